@@ -1,0 +1,39 @@
+//! Criterion benchmarks of the model: one right-hand-side evaluation and one 10 ms advance at
+//! the default solver settings, for each variant. Figures: docs/performance.md.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+
+use crane_fmu::model::{Params, Simulation, State, Variant};
+
+fn bench(c: &mut Criterion) {
+    for variant in Variant::ALL {
+        let p = Params {
+            variant,
+            ..Params::default()
+        };
+        let mut sim = Simulation::new(p).unwrap();
+        // A state in the middle of the gust response, where every term is non-zero.
+        for _ in 0..2500 {
+            sim.advance(0.01).unwrap();
+        }
+        let y: State = *sim.state();
+        c.bench_function(&format!("rhs/{}", variant.name()), |b| {
+            b.iter(|| sim.derivative(black_box(25.0), black_box(&y)).unwrap())
+        });
+        c.bench_function(&format!("advance_10ms/{}", variant.name()), |b| {
+            b.iter_batched_ref(
+                || sim.clone(),
+                |s| s.advance(black_box(0.01)).unwrap(),
+                criterion::BatchSize::SmallInput,
+            )
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
+    targets = bench
+}
+criterion_main!(benches);

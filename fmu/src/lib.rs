@@ -1,0 +1,3 @@
+//! The CHAYA-SC crane–airship model ([`model`]), free of any FMI concern.
+
+pub mod model;

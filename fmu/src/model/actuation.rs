@@ -1,0 +1,106 @@
+//! What pushes the system: the paper's PD stabiliser (eq. 28/29) or external forces for the
+//! thrusters and the crane, and the Ricker gust plus an external gust force (MODEL.md §5.4).
+
+use std::f64::consts::PI;
+
+use super::params::{ix, Control, Gust};
+
+/// Forces set from outside the model and held constant between steps (zero-order hold), N.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Inputs {
+    /// Thruster force, used when `Control::airship_internal` is false (`in.FA`).
+    pub fa: f64,
+    /// Crane force, used when `Control::crane_internal` is false (`in.FC`).
+    pub fc: f64,
+    /// External gust force, always added to the wavelet (`in.Fgust`).
+    pub fgust: f64,
+}
+
+/// The three horizontal forces acting at one instant, N.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Forces {
+    pub fa: f64,
+    pub fc: f64,
+    pub gust: f64,
+}
+
+/// F_gust(t) = A (1 − 2π²f²(t−t0)²) exp(−π²f²(t−t0)²).
+pub fn ricker(gust: &Gust, t: f64) -> f64 {
+    if gust.amplitude == 0.0 {
+        return 0.0;
+    }
+    let a = (PI * gust.frequency * (t - gust.t0)).powi(2);
+    gust.amplitude * (1.0 - 2.0 * a) * (-a).exp()
+}
+
+/// The forces at time t and state y (order of [`ix`]).
+pub fn forces(control: &Control, gust: &Gust, inputs: &Inputs, t: f64, y: &[f64]) -> Forces {
+    let fa = if control.airship_internal {
+        -control.kp_a * (y[ix::XA] - control.xa_d) - control.kv_a * y[ix::VA]
+    } else {
+        inputs.fa
+    };
+    let fc = if control.crane_internal {
+        control.sign
+            * (control.kp_theta * y[ix::THETA]
+                + control.kv_theta * y[ix::OMEGA]
+                + control.kp_delta * y[ix::DELTA]
+                + control.kv_delta * y[ix::DELTA_DOT])
+            - control.kp_c * (y[ix::XC] - control.xc_d)
+            - control.kv_c * y[ix::VC]
+    } else {
+        inputs.fc
+    };
+    Forces {
+        fa,
+        fc,
+        gust: ricker(gust, t) + inputs.fgust,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ricker_peak_and_minima_match_the_spec() {
+        let g = Gust {
+            amplitude: 200.0,
+            frequency: 0.05,
+            t0: 20.0,
+        };
+        assert_eq!(ricker(&g, 20.0), 200.0);
+        // Minima −2e^{−3/2} A at t0 ± √1.5/(πf): −89.3 N at 12.2 s and 27.8 s (MODEL.md §5.4).
+        let dt = 1.5f64.sqrt() / (PI * 0.05);
+        for t in [20.0 - dt, 20.0 + dt] {
+            let f = ricker(&g, t);
+            assert!((f + 2.0 * (-1.5f64).exp() * 200.0).abs() < 1e-12);
+            assert!(ricker(&g, t + 1e-4) > f && ricker(&g, t - 1e-4) > f);
+        }
+        assert!((20.0 - dt - 12.2).abs() < 0.05 && (ricker(&g, 20.0 + dt) + 89.3).abs() < 0.05);
+        let off = Gust {
+            amplitude: 0.0,
+            ..g
+        };
+        assert_eq!(ricker(&off, 20.0), 0.0);
+    }
+
+    #[test]
+    fn ricker_has_zero_net_impulse() {
+        let g = Gust {
+            amplitude: 200.0,
+            frequency: 0.05,
+            t0: 0.0,
+        };
+        // Trapezoid over ±200 s (the tails are below 1e-300 there).
+        let h = 1e-3;
+        let n = 400_000;
+        let sum: f64 = (0..=n)
+            .map(|k| {
+                let w = if k == 0 || k == n { 0.5 } else { 1.0 };
+                w * ricker(&g, -200.0 + k as f64 * h)
+            })
+            .sum();
+        assert!((sum * h).abs() < 1e-9, "impulse {}", sum * h);
+    }
+}

@@ -1,0 +1,310 @@
+//! Equations of motion M(X) Ẍ + C(X, Ẋ) + Q(X) + B Ẋ = τ (MODEL.md §5) and the energies,
+//! momenta and load position derived from the same mass matrix.
+
+use nalgebra::{Matrix4, Vector4};
+
+use super::coefficients::Coefficients;
+use super::error::ModelError;
+use super::params::{Params, Variant};
+
+/// Generalised coordinates X = (x_A, x_C, θ, δ) or their rates.
+pub type Vec4 = Vector4<f64>;
+
+/// The variable entries of M (MODEL.md §5.1) and their partial derivatives, which give the
+/// Christoffel form of C (§5.2) for every variant.
+#[derive(Clone, Copy, Debug)]
+struct MassTerms {
+    m13: f64,
+    m13_t: f64,
+    m13_d: f64,
+    m14: f64,
+    m14_t: f64,
+    m14_d: f64,
+    m33: f64,
+    m33_d: f64,
+}
+
+/// A validated parameter set with its coefficients: everything the right-hand side needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Model {
+    params: Params,
+    coefficients: Coefficients,
+}
+
+impl Model {
+    /// Validates the parameters (each domain, then M(X0) positive definite) and computes the
+    /// coefficients.
+    pub fn new(params: Params) -> Result<Model, ModelError> {
+        params.validate()?;
+        let model = Model {
+            coefficients: Coefficients::new(&params),
+            params,
+        };
+        let y0 = params.initial;
+        let x0 = Vec4::new(y0[0], y0[1], y0[2], y0[3]);
+        if model.mass_matrix(&x0).cholesky().is_none() {
+            return Err(ModelError::MassMatrix {
+                t: 0.0,
+                theta: x0[2],
+                delta: x0[3],
+            });
+        }
+        Ok(model)
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    pub fn coefficients(&self) -> &Coefficients {
+        &self.coefficients
+    }
+
+    /// The variable entries at δ, with (s, co) = (sin θ, cos θ).
+    fn mass_terms(&self, s: f64, co: f64, delta: f64) -> MassTerms {
+        let c = &self.coefficients;
+        match self.params.variant {
+            Variant::Full => MassTerms {
+                m13: 0.5 * ((c.a8 + c.a9 * delta * delta) * co + c.a10 * delta * s),
+                m13_t: 0.5 * (-(c.a8 + c.a9 * delta * delta) * s + c.a10 * delta * co),
+                m13_d: 0.5 * (2.0 * c.a9 * delta * co + c.a10 * s),
+                m14: 0.5 * (c.a5 * co + c.a6 * delta * s),
+                m14_t: 0.5 * (-c.a5 * s + c.a6 * delta * co),
+                m14_d: 0.5 * c.a6 * s,
+                m33: c.a3 + c.a4 * delta * delta,
+                m33_d: 2.0 * c.a4 * delta,
+            },
+            Variant::Reduced => MassTerms {
+                m13: 0.5 * c.a8,
+                m13_t: 0.0,
+                m13_d: 0.0,
+                m14: 0.5 * c.a5 * co,
+                m14_t: -0.5 * c.a5 * s,
+                m14_d: 0.0,
+                m33: c.a3,
+                m33_d: 0.0,
+            },
+            Variant::ReducedConsistent => MassTerms {
+                m13: 0.5 * (c.a8 * co + c.a10 * delta * s),
+                m13_t: 0.5 * (-c.a8 * s + c.a10 * delta * co),
+                m13_d: 0.5 * c.a10 * s,
+                m14: 0.5 * c.a5 * co,
+                m14_t: -0.5 * c.a5 * s,
+                m14_d: 0.0,
+                m33: c.a3,
+                m33_d: 0.0,
+            },
+        }
+    }
+
+    fn assemble(&self, m: &MassTerms) -> Matrix4<f64> {
+        let c = &self.coefficients;
+        let (h2, h7) = (0.5 * c.a2, 0.5 * c.a7);
+        #[rustfmt::skip]
+        let mass = Matrix4::new(
+            c.a0,  h2,    m.m13, m.m14,
+            h2,    c.a1,  m.m13, m.m14,
+            m.m13, m.m13, m.m33, h7,
+            m.m14, m.m14, h7,    c.a11,
+        );
+        mass
+    }
+
+    /// M(X) of the chosen variant (MODEL.md §5.1).
+    pub fn mass_matrix(&self, x: &Vec4) -> Matrix4<f64> {
+        let (s, co) = x[2].sin_cos();
+        self.assemble(&self.mass_terms(s, co, x[3]))
+    }
+
+    /// Potential energy V(X) (MODEL.md §3, §5.3).
+    pub fn potential(&self, x: &Vec4) -> f64 {
+        let c = &self.coefficients;
+        let (s, co) = x[2].sin_cos();
+        let d = x[3];
+        0.5 * c.k_ff * d * d + c.g_rr * co + 0.5 * c.g_rf * d * d * co + c.g_ff * d * s
+    }
+
+    /// Kinetic energy T = ½ Ẋᵀ M(X) Ẋ.
+    pub fn kinetic(&self, x: &Vec4, v: &Vec4) -> f64 {
+        0.5 * v.dot(&(self.mass_matrix(x) * v))
+    }
+
+    /// Generalised momenta M(X) Ẋ; components 0 and 1 are p_A and p_C (MODEL.md §8).
+    pub fn momenta(&self, x: &Vec4, v: &Vec4) -> Vec4 {
+        self.mass_matrix(x) * v
+    }
+
+    /// Ẍ = M⁻¹(τ − C − Q − BẊ) for generalised forces τ = (F_A + F_gust, F_C, 0, 0);
+    /// `None` where M(X) is not positive definite.
+    pub fn accelerations(&self, x: &Vec4, v: &Vec4, tau: &Vec4) -> Option<Vec4> {
+        let (m, r) = self.balance(x, v, tau);
+        self.solve(&m, r)
+    }
+
+    /// The mass-matrix entries at X and the right-hand side r = τ − C − Q − BẊ.
+    fn balance(&self, x: &Vec4, v: &Vec4, tau: &Vec4) -> (MassTerms, [f64; 4]) {
+        let c = &self.coefficients;
+        let delta = x[3];
+        let (s, co) = x[2].sin_cos();
+        let m = self.mass_terms(s, co, delta);
+        let (u, td, dd) = (v[0] + v[1], v[2], v[3]);
+
+        // Christoffel form (MODEL.md §5.2); u = u_A + u_C.
+        let c12 = m.m13_t * td * td + (m.m13_d + m.m14_t) * td * dd + m.m14_d * dd * dd;
+        let c3 = (m.m13_d - m.m14_t) * u * dd + m.m33_d * td * dd;
+        let c4 = (m.m14_t - m.m13_d) * u * td - 0.5 * m.m33_d * td * td;
+        // Potential forces ∂V/∂X (§5.3).
+        let q3 = -(c.g_rr + 0.5 * c.g_rf * delta * delta) * s + c.g_ff * delta * co;
+        let q4 = c.k_ff * delta + c.g_rf * delta * co + c.g_ff * s;
+        let r = [
+            tau[0] - c12,
+            tau[1] - c12,
+            tau[2] - c3 - q3,
+            tau[3] - c4 - q4 - c.b44 * dd,
+        ];
+        (m, r)
+    }
+
+    /// Solves M Ẍ = r by its block structure: rows 1 and 2 of M share their θ and δ entries
+    /// w = (m13, m14) (MODEL.md §5.1), so with N = [[m33, a7/2], [a7/2, a11]] and U = ẍ_A + ẍ_C,
+    /// (θ̈, δ̈) = N⁻¹(r₃₄ − U w) and (ẍ_A, ẍ_C) solve a 2×2 system with the Schur complement
+    /// s = wᵀN⁻¹w. M is positive definite exactly when N and that 2×2 matrix are, which is
+    /// checked on the way; `None` otherwise. About half the work of a general 4×4 Cholesky.
+    fn solve(&self, m: &MassTerms, r: [f64; 4]) -> Option<Vec4> {
+        let c = &self.coefficients;
+        let (h2, h7) = (0.5 * c.a2, 0.5 * c.a7);
+        let det_n = m.m33 * c.a11 - h7 * h7;
+        if !(m.m33 > 0.0 && det_n > 0.0) {
+            return None;
+        }
+        // N⁻¹ w and N⁻¹ r₃₄ (N symmetric 2×2).
+        let n_inv = |x: f64, y: f64| ((c.a11 * x - h7 * y) / det_n, (m.m33 * y - h7 * x) / det_n);
+        let (wt, wd) = n_inv(m.m13, m.m14);
+        let (rt, rd) = n_inv(r[2], r[3]);
+        let s = m.m13 * wt + m.m14 * wd;
+        let q = m.m13 * rt + m.m14 * rd;
+        // [[a0 − s, h2 − s], [h2 − s, a1 − s]] (ẍ_A, ẍ_C) = (r1 − q, r2 − q).
+        let (p11, p12, p22) = (c.a0 - s, h2 - s, c.a1 - s);
+        let det_p = p11 * p22 - p12 * p12;
+        if !(p11 > 0.0 && det_p > 0.0) {
+            return None;
+        }
+        let (e1, e2) = (r[0] - q, r[1] - q);
+        let xa = (p22 * e1 - p12 * e2) / det_p;
+        let xc = (p11 * e2 - p12 * e1) / det_p;
+        let u = xa + xc;
+        Some(Vec4::new(xa, xc, rt - u * wt, rd - u * wd))
+    }
+
+    /// Absolute position (x, z) of the load centre (MODEL.md §1); z is measured up from the
+    /// suspension point G'.
+    pub fn load_position(&self, x: &Vec4) -> (f64, f64) {
+        let (l, r) = (self.params.cable_length, self.params.load_radius);
+        let (theta, delta) = (x[2], x[3]);
+        let (s, co) = theta.sin_cos();
+        let phi = 2.0 * l * delta; // end tangent angle w_z(l)
+                                   // Foreshortened chord length s(l) = l − ½ δ² ∫Φ'² and the load offsets.
+        let s_end = l - 0.5 * delta * delta * (4.0 * l.powi(3) / 3.0);
+        let s_l = s_end + r * (1.0 - 0.5 * phi * phi);
+        let q_l = l * l * delta + r * phi;
+        // p_L = (x_A + x_C, 0) + s_L a + q_L b with a = (sin θ, −cos θ), b = (cos θ, sin θ).
+        (x[0] + x[1] + s_l * s + q_l * co, -s_l * co + q_l * s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic generator, so the test needs no crate and always sees the same states.
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    #[test]
+    fn block_solve_equals_a_general_lu_solve() {
+        let mut seed = 7;
+        for variant in Variant::ALL {
+            let model = Model::new(Params {
+                variant,
+                ..Params::default()
+            })
+            .unwrap();
+            for _ in 0..200 {
+                let x = Vec4::new(
+                    lcg(&mut seed),
+                    lcg(&mut seed),
+                    0.3 * lcg(&mut seed),
+                    1e-3 * lcg(&mut seed),
+                );
+                let v = Vec4::new(
+                    lcg(&mut seed),
+                    lcg(&mut seed),
+                    lcg(&mut seed),
+                    1e-3 * lcg(&mut seed),
+                );
+                let tau = Vec4::new(300.0 * lcg(&mut seed), 30.0 * lcg(&mut seed), 0.0, 0.0);
+                let acc = model.accelerations(&x, &v, &tau).unwrap();
+                let (terms, r) = model.balance(&x, &v, &tau);
+                let lu = model.assemble(&terms).lu().solve(&Vec4::from(r)).unwrap();
+                assert!(
+                    (lu - acc).norm() <= 1e-9 * acc.norm().max(1e-12),
+                    "{variant:?}"
+                );
+                // And the energy balance: d/dt (T + V) = Ẋᵀ(τ − BẊ) at this instant.
+                let dt = 1e-6;
+                let e = |s: f64| {
+                    let xs = x + v * s + acc * (0.5 * s * s);
+                    let vs = v + acc * s;
+                    model.kinetic(&xs, &vs) + model.potential(&xs)
+                };
+                let power = v.dot(&tau) - model.coefficients().b44 * v[3] * v[3];
+                let de = (e(dt) - e(-dt)) / (2.0 * dt);
+                assert!(
+                    (de - power).abs() <= 1e-5 * (power.abs() + 1.0),
+                    "{variant:?}: {de} vs {power}"
+                );
+            }
+        }
+    }
+
+    /// MODEL.md §5.5 says M stays positive definite for |δ| < √(a3/|a4|) = 0.116; that bound
+    /// only keeps M33 > 0. The θ–δ block N loses definiteness much earlier, once a4δ² has taken
+    /// the 1.6 % margin of 1 − M34²/(M33 M44): at |δ| = 0.0145 for Table 1 (still 35 times the
+    /// largest |δ| of the reference runs).
+    #[test]
+    fn full_mass_matrix_is_positive_definite_up_to_delta_0_0145() {
+        let model = Model::new(Params {
+            variant: Variant::Full,
+            ..Params::default()
+        })
+        .unwrap();
+        let pd = |d: f64| {
+            model
+                .mass_matrix(&Vec4::new(0.0, 0.0, 0.0, d))
+                .cholesky()
+                .is_some()
+        };
+        let (mut lo, mut hi) = (0.0, 0.116);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if pd(mid) {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        assert!((lo - 0.0145).abs() < 1e-4, "threshold {lo}");
+        let tau = Vec4::zeros();
+        let v = Vec4::zeros();
+        assert!(model
+            .accelerations(&Vec4::new(0.0, 0.0, 0.0, 0.99 * lo), &v, &tau)
+            .is_some());
+        assert!(model
+            .accelerations(&Vec4::new(0.0, 0.0, 0.0, 1.01 * lo), &v, &tau)
+            .is_none());
+    }
+}

@@ -1,0 +1,27 @@
+//! The planar airship – cuboid – flexible cable – load model of Guesmi, Azouz and Neji (2023),
+//! as specified, with the paper's typos resolved, in MODEL.md. Nothing here knows of FMI.
+//!
+//! - [`params`]: every parameter with its default, domain and public name;
+//! - [`coefficients`]: the constants a0 … a11, K_ff, G_ff, G_rf, G_rr, B44 (§4);
+//! - [`dynamics`]: M(X), C(X, Ẋ), Q(X), B, energies and momenta (§5);
+//! - [`actuation`]: the PD stabiliser, external forces and the Ricker gust (§5.4);
+//! - [`simulation`]: state, clock and the RK4 stepper;
+//! - [`outputs`]: what is reported at each instant;
+//! - [`linear`]: the linearisation at the origin (§6).
+
+pub mod actuation;
+pub mod coefficients;
+pub mod dynamics;
+pub mod error;
+pub mod linear;
+pub mod outputs;
+pub mod params;
+pub mod simulation;
+
+pub use actuation::{Forces, Inputs};
+pub use coefficients::Coefficients;
+pub use dynamics::Model;
+pub use error::ModelError;
+pub use outputs::{Outputs, OUTPUTS};
+pub use params::{CuboidEnergy, Params, Variant, REAL_PARAMS};
+pub use simulation::{Clock, Simulation, State};

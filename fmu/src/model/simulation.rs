@@ -1,0 +1,341 @@
+//! A running simulation: the state, a drift-free clock, the held inputs, and the adaptive
+//! Runge–Kutta stepper that advances them over any interval h > 0 with bounded work.
+
+use nalgebra::SVector;
+
+use super::actuation::{forces, Forces, Inputs};
+use super::dynamics::{Model, Vec4};
+use super::error::ModelError;
+use super::outputs::Outputs;
+use super::params::Params;
+
+/// y = (x_A, x_C, θ, δ, ẋ_A, ẋ_C, θ̇, δ̇).
+pub type State = SVector<f64, 8>;
+
+/// Simulation time as a compensated (Neumaier) sum, so that 10⁶ steps of 0.01 s end at exactly
+/// the double nearest to 10⁴ s, whatever the sequence of step sizes.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Clock {
+    hi: f64,
+    lo: f64,
+}
+
+impl Clock {
+    /// A clock reading `t`, or resuming from a saved (hi, lo) pair.
+    pub fn from_parts(hi: f64, lo: f64) -> Clock {
+        Clock { hi, lo }
+    }
+
+    pub fn parts(&self) -> (f64, f64) {
+        (self.hi, self.lo)
+    }
+
+    pub fn now(&self) -> f64 {
+        self.hi + self.lo
+    }
+
+    pub fn add(&mut self, h: f64) {
+        let s = self.hi + h;
+        self.lo += if self.hi.abs() >= h.abs() {
+            (self.hi - s) + h
+        } else {
+            (h - s) + self.hi
+        };
+        self.hi = s;
+    }
+}
+
+/// Absolute tolerance of each state component per unit of relative tolerance: the scale below
+/// which a component counts as zero. δ and δ̇ are 10⁴ times smaller than the rest (MODEL.md §7),
+/// so their scale is too; the reference data were made with the same ratios (§5.5).
+const ABS_SCALE: [f64; 8] = [1e-2, 1e-2, 1e-2, 1e-6, 1e-2, 1e-2, 1e-2, 1e-6];
+
+/// The first internal step a new simulation tries, s; the controller adapts it at once.
+const FIRST_STEP: f64 = 1e-3;
+
+/// RMS of the local error scaled by rtol·(scale + max(|y|, |y_new|)) (Hairer et al. II.4
+/// (4.11)); a non-finite trial counts as a failed step.
+fn error_norm(err: &State, y: &State, y_new: &State, rtol: f64) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..8 {
+        let sc = rtol * (ABS_SCALE[i] + y[i].abs().max(y_new[i].abs()));
+        sum += (err[i] / sc).powi(2);
+    }
+    let norm = (sum / 8.0).sqrt();
+    if norm.is_finite() {
+        norm
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The factor for the next step from the error norm of this one: 0.9·norm^(−1/5) within [0.2, 5].
+fn step_factor(norm: f64) -> f64 {
+    if norm == 0.0 {
+        5.0
+    } else {
+        (0.9 * norm.powf(-0.2)).clamp(0.2, 5.0)
+    }
+}
+
+/// The model with its state in time.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Simulation {
+    model: Model,
+    y: State,
+    clock: Clock,
+    inputs: Inputs,
+    /// The step-size controller's next internal step, s (solver state).
+    step: f64,
+}
+
+impl Simulation {
+    /// A simulation at t = 0 in the parameters' initial state, with zero inputs.
+    pub fn new(params: Params) -> Result<Simulation, ModelError> {
+        let model = Model::new(params)?;
+        Ok(Simulation {
+            y: State::from(params.initial),
+            model,
+            clock: Clock::default(),
+            inputs: Inputs::default(),
+            step: FIRST_STEP,
+        })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    pub fn params(&self) -> &Params {
+        self.model.params()
+    }
+
+    /// Replaces the parameters, keeping time, state and inputs (for tunable changes between
+    /// steps). Refused parameters leave the simulation as it was.
+    pub fn set_params(&mut self, params: Params) -> Result<(), ModelError> {
+        self.model = Model::new(params)?;
+        Ok(())
+    }
+
+    pub fn time(&self) -> f64 {
+        self.clock.now()
+    }
+
+    pub fn clock(&self) -> Clock {
+        self.clock
+    }
+
+    pub fn state(&self) -> &State {
+        &self.y
+    }
+
+    /// The step-size controller's next internal step, s.
+    pub fn next_step(&self) -> f64 {
+        self.step
+    }
+
+    /// Restores a saved time, state and controller step (FMU state, restarts). All must be
+    /// finite and the step positive.
+    pub fn restore(&mut self, clock: Clock, y: State, step: f64) -> Result<(), ModelError> {
+        if !clock.now().is_finite() || !y.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::NonFinite { t: clock.now() });
+        }
+        if !(step.is_finite() && step > 0.0) {
+            return Err(ModelError::StepSize { h: step });
+        }
+        self.clock = clock;
+        self.y = y;
+        self.step = step;
+        Ok(())
+    }
+
+    pub fn inputs(&self) -> Inputs {
+        self.inputs
+    }
+
+    /// Sets the held external forces; a non-finite one is refused and nothing changes.
+    pub fn set_inputs(&mut self, inputs: Inputs) -> Result<(), ModelError> {
+        for (name, value) in [
+            ("in.FA", inputs.fa),
+            ("in.FC", inputs.fc),
+            ("in.Fgust", inputs.fgust),
+        ] {
+            if !value.is_finite() {
+                return Err(ModelError::Input { name, value });
+            }
+        }
+        self.inputs = inputs;
+        Ok(())
+    }
+
+    /// The forces acting at time t in state y.
+    pub fn forces_at(&self, t: f64, y: &State) -> Forces {
+        let p = self.model.params();
+        forces(&p.control, &p.gust, &self.inputs, t, y.as_slice())
+    }
+
+    /// ẏ = f(t, y), and the forces used for it.
+    pub fn derivative(&self, t: f64, y: &State) -> Result<(State, Forces), ModelError> {
+        let f = self.forces_at(t, y);
+        let x = Vec4::new(y[0], y[1], y[2], y[3]);
+        let v = Vec4::new(y[4], y[5], y[6], y[7]);
+        let tau = Vec4::new(f.fa + f.gust, f.fc, 0.0, 0.0);
+        let a = self
+            .model
+            .accelerations(&x, &v, &tau)
+            .ok_or(ModelError::MassMatrix {
+                t,
+                theta: y[2],
+                delta: y[3],
+            })?;
+        Ok((
+            State::from([v[0], v[1], v[2], v[3], a[0], a[1], a[2], a[3]]),
+            f,
+        ))
+    }
+
+    /// Advances time and state by h with the adaptive Dormand–Prince 5(4) pair (Hairer, Nørsett
+    /// and Wanner, Solving ODEs I, §II.5, with the step-size control of §II.4), the last internal
+    /// step clipped to land exactly on t + h. The controller's proposed step is carried from one
+    /// advance to the next. On any error the simulation is left exactly as it was.
+    pub fn advance(&mut self, h: f64) -> Result<(), ModelError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(ModelError::StepSize { h });
+        }
+        let solver = self.model.params().solver;
+        let cap = solver.max_steps;
+        // h / maxStep is a lower bound on the steps needed: refuse at once what cannot fit.
+        if h / solver.max_step > cap as f64 {
+            return Err(ModelError::WorkCap { h, cap });
+        }
+        let t0 = self.time();
+        let mut y = self.y;
+        let mut step = self.step.min(solver.max_step);
+        let mut k1 = self.derivative(t0, &y)?.0;
+        let mut done = 0.0;
+        let mut taken = 0u64;
+        while done < h {
+            taken += 1;
+            if taken > cap {
+                return Err(ModelError::WorkCap { h, cap });
+            }
+            let remaining = h - done;
+            let last = step >= remaining * (1.0 - 1e-12);
+            let hs = if last { remaining } else { step };
+            let t = t0 + done;
+            if hs <= 1e-14 * t.abs().max(1.0) {
+                return Err(ModelError::StepUnderflow { t, step: hs });
+            }
+            let (y_new, k7, err) = self.dopri_step(t, &y, &k1, hs)?;
+            let norm = error_norm(&err, &y, &y_new, solver.tolerance);
+            if norm <= 1.0 {
+                done = if last { h } else { done + hs };
+                y = y_new;
+                k1 = k7;
+                let proposal = (hs * step_factor(norm)).min(solver.max_step);
+                // A step clipped to the end says nothing about the step the dynamics allow.
+                step = if last { step.max(proposal) } else { proposal };
+            } else {
+                step = hs * step_factor(norm).min(1.0);
+            }
+        }
+        self.y = y;
+        self.step = step;
+        self.clock.add(h);
+        Ok(())
+    }
+
+    /// One Dormand–Prince step of size h from (t, y) with k1 = f(t, y): the 5th-order solution,
+    /// f at its end (FSAL: the next step's k1) and the local error estimate.
+    fn dopri_step(
+        &self,
+        t: f64,
+        y: &State,
+        k1: &State,
+        h: f64,
+    ) -> Result<(State, State, State), ModelError> {
+        let f = |dt: f64, y: State| -> Result<State, ModelError> {
+            if !y.iter().all(|v| v.is_finite()) {
+                return Err(ModelError::NonFinite { t });
+            }
+            Ok(self.derivative(t + dt, &y)?.0)
+        };
+        let k2 = f(h / 5.0, y + k1 * (h / 5.0))?;
+        let k3 = f(0.3 * h, y + (k1 * (3.0 / 40.0) + k2 * (9.0 / 40.0)) * h)?;
+        let k4 = f(
+            0.8 * h,
+            y + (k1 * (44.0 / 45.0) + k2 * (-56.0 / 15.0) + k3 * (32.0 / 9.0)) * h,
+        )?;
+        let k5 = f(
+            8.0 / 9.0 * h,
+            y + (k1 * (19372.0 / 6561.0)
+                + k2 * (-25360.0 / 2187.0)
+                + k3 * (64448.0 / 6561.0)
+                + k4 * (-212.0 / 729.0))
+                * h,
+        )?;
+        let k6 = f(
+            h,
+            y + (k1 * (9017.0 / 3168.0)
+                + k2 * (-355.0 / 33.0)
+                + k3 * (46732.0 / 5247.0)
+                + k4 * (49.0 / 176.0)
+                + k5 * (-5103.0 / 18656.0))
+                * h,
+        )?;
+        let y_new = y
+            + (k1 * (35.0 / 384.0)
+                + k3 * (500.0 / 1113.0)
+                + k4 * (125.0 / 192.0)
+                + k5 * (-2187.0 / 6784.0)
+                + k6 * (11.0 / 84.0))
+                * h;
+        let k7 = f(h, y_new)?;
+        // b − b̂: the 5th-order weights less the embedded 4th-order ones.
+        let err = (k1 * (71.0 / 57600.0)
+            + k3 * (-71.0 / 16695.0)
+            + k4 * (71.0 / 1920.0)
+            + k5 * (-17253.0 / 339200.0)
+            + k6 * (22.0 / 525.0)
+            + k7 * (-1.0 / 40.0))
+            * h;
+        Ok((y_new, k7, err))
+    }
+
+    /// Every output at the current time.
+    pub fn outputs(&self) -> Result<Outputs, ModelError> {
+        let t = self.time();
+        let (dy, forces) = self.derivative(t, &self.y)?;
+        Ok(Outputs::new(&self.model, t, &self.y, &dy, &forces))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn clock_has_no_drift_over_a_million_steps() {
+        let mut c = Clock::default();
+        for _ in 0..1_000_000 {
+            c.add(0.01);
+        }
+        assert_eq!(c.now(), 10_000.0);
+        // Naive summation drifts by about 1.6e-7 s here; the compensated sum does not.
+        let naive = (0..1_000_000).fold(0.0f64, |t, _| t + 0.01);
+        assert!((naive - 10_000.0).abs() > 1e-8);
+    }
+
+    #[test]
+    fn clock_is_exact_for_mixed_steps() {
+        let mut c = Clock::default();
+        let steps = [1e-4, 0.01, 0.3, 2.5e-3, 1.0 / 3.0];
+        for _ in 0..200_000 {
+            for h in steps {
+                c.add(h);
+            }
+        }
+        let exact = 200_000.0 * steps.iter().sum::<f64>();
+        assert!((c.now() - exact).abs() <= 2.0 * f64::EPSILON * exact);
+    }
+}

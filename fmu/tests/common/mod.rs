@@ -1,0 +1,64 @@
+//! Shared helpers of the model's integration tests: the reference CSVs and a plain run loop.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use crane_fmu::model::{Outputs, Params, Simulation};
+
+/// A CSV file of `tests/data/` (see its README for where each came from).
+pub struct Table {
+    pub header: Vec<String>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    pub fn read(name: &str) -> Table {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../tests/data")
+            .join(name);
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut lines = text.lines();
+        let header = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        Table { header, rows }
+    }
+
+    pub fn column(&self, name: &str) -> Vec<f64> {
+        let j = self
+            .header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        self.rows.iter().map(|r| r[j]).collect()
+    }
+}
+
+/// Runs `params` for `steps` communication steps of `h`, returning the outputs at t = 0 and
+/// after every step.
+pub fn run(params: Params, h: f64, steps: usize) -> Vec<Outputs> {
+    let mut sim = Simulation::new(params).unwrap();
+    let mut out = vec![sim.outputs().unwrap()];
+    for _ in 0..steps {
+        sim.advance(h).unwrap();
+        out.push(sim.outputs().unwrap());
+    }
+    out
+}
+
+pub fn max_abs(v: impl IntoIterator<Item = f64>) -> f64 {
+    v.into_iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// max_t |a − b| / max_t |b|.
+pub fn rel_max_error(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    max_abs(a.iter().zip(b).map(|(x, y)| x - y)) / max_abs(b.iter().copied())
+}
