@@ -21,6 +21,19 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("rhs/{}", variant.name()), |b| {
             b.iter(|| sim.derivative(black_box(25.0), black_box(&y)).unwrap())
         });
+        c.bench_function(&format!("scenario_100s/{}", variant.name()), |b| {
+            b.iter(|| {
+                // The paper's scenario as the scenario command runs it: 10⁴ steps of 10 ms, with
+                // every output computed at each step.
+                let mut s = Simulation::new(p).unwrap();
+                let mut last = s.outputs().unwrap();
+                for _ in 0..10_000 {
+                    s.advance(0.01).unwrap();
+                    last = s.outputs().unwrap();
+                }
+                black_box(last)
+            })
+        });
         c.bench_function(&format!("advance_10ms/{}", variant.name()), |b| {
             b.iter_batched_ref(
                 || sim.clone(),

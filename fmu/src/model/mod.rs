@@ -24,4 +24,4 @@ pub use dynamics::Model;
 pub use error::ModelError;
 pub use outputs::{Outputs, OUTPUTS};
 pub use params::{CuboidEnergy, Params, Variant, REAL_PARAMS};
-pub use simulation::{Clock, Simulation, State};
+pub use simulation::{Clock, Simulation, SolverStats, State};

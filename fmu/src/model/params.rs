@@ -588,6 +588,44 @@ pub fn real_param(name: &str) -> Option<&'static RealParam> {
 pub const LOAD_INERTIA: &str = "load.I";
 /// Name of the work cap (an integer, so not in [`REAL_PARAMS`]).
 pub const MAX_STEPS: &str = "solver.maxSteps";
+pub const MODEL: &str = "model";
+pub const CUBOID_ENERGY: &str = "cuboidEnergy";
+pub const AIRSHIP_INTERNAL: &str = "ctrl.airshipInternal";
+pub const CRANE_INTERNAL: &str = "ctrl.craneInternal";
+
+/// The parameters that are not reals: (name, accepted values, description).
+pub const OTHER_PARAMS: &[(&str, &str, &str)] = &[
+    (
+        MODEL,
+        "reduced | full | reduced_consistent",
+        "Model variant (MODEL.md §5.1)",
+    ),
+    (
+        CUBOID_ENERGY,
+        "paper | consistent",
+        "Cuboid kinetic-energy convention (MODEL.md §9)",
+    ),
+    (
+        AIRSHIP_INTERNAL,
+        "true | false",
+        "F_A from the internal PD law (true) or the input in.FA",
+    ),
+    (
+        CRANE_INTERNAL,
+        "true | false",
+        "F_C from the internal PD law (true) or the input in.FC",
+    ),
+    (
+        LOAD_INERTIA,
+        "kg.m2",
+        "Load moment of inertia; default 2 m_L r_L^2 / 5",
+    ),
+    (
+        MAX_STEPS,
+        "integer >= 1",
+        "Work cap: most internal steps one advance may take",
+    ),
+];
 
 impl Params {
     /// I_L: the explicit value if one was set, else 2 m_L r_L²/5 (MODEL.md §2).
@@ -607,8 +645,49 @@ impl Params {
                 self.load_inertia = Some(value);
                 Ok(())
             }
-            None => Err(format!("unknown parameter '{name}'")),
+            None => Err(format!(
+                "unknown parameter '{name}' (known: {})",
+                Params::names().collect::<Vec<_>>().join(", ")
+            )),
         }
+    }
+
+    /// Sets any parameter by its public name from text, as command lines and scenario files
+    /// give them. Domains are checked later, by [`Params::validate`].
+    pub fn set_text(&mut self, name: &str, text: &str) -> Result<(), String> {
+        let text = text.trim();
+        let bad = |what: &str| format!("parameter {name}: '{text}' is not {what}");
+        let boolean = || match text {
+            "true" | "1" => Ok(true),
+            "false" | "0" => Ok(false),
+            _ => Err(bad("true or false")),
+        };
+        match name {
+            MODEL => {
+                self.variant = Variant::from_name(text)
+                    .ok_or_else(|| bad("reduced, full or reduced_consistent"))?
+            }
+            CUBOID_ENERGY => {
+                self.cuboid_energy =
+                    CuboidEnergy::from_name(text).ok_or_else(|| bad("paper or consistent"))?
+            }
+            AIRSHIP_INTERNAL => self.control.airship_internal = boolean()?,
+            CRANE_INTERNAL => self.control.crane_internal = boolean()?,
+            MAX_STEPS => self.solver.max_steps = text.parse().map_err(|_| bad("a whole number"))?,
+            _ => {
+                let value: f64 = text.parse().map_err(|_| bad("a number"))?;
+                self.set(name, value)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Every public parameter name, reals first.
+    pub fn names() -> impl Iterator<Item = &'static str> {
+        REAL_PARAMS
+            .iter()
+            .map(|p| p.name)
+            .chain(OTHER_PARAMS.iter().map(|p| p.0))
     }
 
     /// Checks every parameter against its domain. The mass-matrix check needs the coefficients
@@ -661,6 +740,39 @@ mod tests {
             p.set(row.name, v).unwrap();
             assert_eq!((row.get)(&p), v, "{}", row.name);
         }
+    }
+
+    #[test]
+    fn text_settings_reach_every_kind_of_parameter() {
+        let mut p = Params::default();
+        p.set_text(MODEL, "full").unwrap();
+        p.set_text(CUBOID_ENERGY, "consistent").unwrap();
+        p.set_text(AIRSHIP_INTERNAL, "false").unwrap();
+        p.set_text(CRANE_INTERNAL, "0").unwrap();
+        p.set_text(MAX_STEPS, "10").unwrap();
+        p.set_text("cable.length", " 8 ").unwrap();
+        p.set_text(LOAD_INERTIA, "3").unwrap();
+        assert_eq!(p.variant, Variant::Full);
+        assert_eq!(p.cuboid_energy, CuboidEnergy::Consistent);
+        assert!(!p.control.airship_internal && !p.control.crane_internal);
+        assert_eq!(
+            (p.solver.max_steps, p.cable_length, p.load_inertia),
+            (10, 8.0, Some(3.0))
+        );
+        for (name, text) in [
+            (MODEL, "fast"),
+            (CRANE_INTERNAL, "yes"),
+            (MAX_STEPS, "1.5"),
+            ("g", "x"),
+            ("nope", "1"),
+        ] {
+            let err = p.set_text(name, text).unwrap_err();
+            assert!(err.contains(name), "{err}");
+        }
+        assert_eq!(
+            Params::names().count(),
+            REAL_PARAMS.len() + OTHER_PARAMS.len()
+        );
     }
 
     #[test]

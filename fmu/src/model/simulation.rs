@@ -87,6 +87,16 @@ pub struct Simulation {
     inputs: Inputs,
     /// The step-size controller's next internal step, s (solver state).
     step: f64,
+    stats: SolverStats,
+}
+
+/// Work done by the stepper since the simulation was created (for benchmarks and diagnostics;
+/// it never affects the trajectory).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SolverStats {
+    pub accepted: u64,
+    pub rejected: u64,
+    pub evaluations: u64,
 }
 
 impl Simulation {
@@ -99,6 +109,7 @@ impl Simulation {
             clock: Clock::default(),
             inputs: Inputs::default(),
             step: FIRST_STEP,
+            stats: SolverStats::default(),
         })
     }
 
@@ -127,6 +138,10 @@ impl Simulation {
 
     pub fn state(&self) -> &State {
         &self.y
+    }
+
+    pub fn stats(&self) -> SolverStats {
+        self.stats
     }
 
     /// The step-size controller's next internal step, s.
@@ -214,6 +229,8 @@ impl Simulation {
         let mut k1 = self.derivative(t0, &y)?.0;
         let mut done = 0.0;
         let mut taken = 0u64;
+        let mut stats = self.stats;
+        stats.evaluations += 1;
         while done < h {
             taken += 1;
             if taken > cap {
@@ -227,8 +244,10 @@ impl Simulation {
                 return Err(ModelError::StepUnderflow { t, step: hs });
             }
             let (y_new, k7, err) = self.dopri_step(t, &y, &k1, hs)?;
+            stats.evaluations += 6;
             let norm = error_norm(&err, &y, &y_new, solver.tolerance);
             if norm <= 1.0 {
+                stats.accepted += 1;
                 done = if last { h } else { done + hs };
                 y = y_new;
                 k1 = k7;
@@ -236,11 +255,13 @@ impl Simulation {
                 // A step clipped to the end says nothing about the step the dynamics allow.
                 step = if last { step.max(proposal) } else { proposal };
             } else {
+                stats.rejected += 1;
                 step = hs * step_factor(norm).min(1.0);
             }
         }
         self.y = y;
         self.step = step;
+        self.stats = stats;
         self.clock.add(h);
         Ok(())
     }

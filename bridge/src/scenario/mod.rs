@@ -1,0 +1,199 @@
+//! The paper's gust scenario (Figs 10–14): what to run ([`Scenario`], from a TOML or JSON file
+//! and the command line), running it, and writing its CSV files and plots.
+
+mod csv;
+mod plot;
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use crane_fmu::model::{Outputs, Params, Simulation, Variant};
+use serde::Deserialize;
+
+pub use csv::write_csv;
+pub use plot::{write_plots, FIGURES, PLOT_SIZE};
+
+/// Everything that defines one scenario run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// The variants to run, each on the same parameters; plotted on the same axes.
+    pub models: Vec<Variant>,
+    /// Parameters (the variant in it is overridden by each of `models`).
+    pub params: Params,
+    pub horizon: f64,
+    pub output_step: f64,
+    pub output_dir: PathBuf,
+}
+
+impl Default for Scenario {
+    /// The paper's scenario: 100 s, Table 1, the default gust, reduced model, 10 ms output.
+    fn default() -> Self {
+        Scenario {
+            models: vec![Variant::Reduced],
+            params: Params::default(),
+            horizon: 100.0,
+            output_step: 0.01,
+            output_dir: PathBuf::from("out/scenario"),
+        }
+    }
+}
+
+/// A scenario file: every key optional, parameters by their public names.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    pub models: Option<Vec<String>>,
+    pub horizon: Option<f64>,
+    pub output_step: Option<f64>,
+    pub output_dir: Option<PathBuf>,
+    #[serde(default)]
+    pub parameters: BTreeMap<String, Setting>,
+}
+
+/// A parameter value in a file: a number, a boolean or a name.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Setting {
+    Bool(bool),
+    Number(f64),
+    Text(String),
+}
+
+impl fmt::Display for Setting {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Setting::Bool(b) => write!(f, "{b}"),
+            Setting::Number(x) => write!(f, "{x}"),
+            Setting::Text(s) => write!(f, "{s}"),
+        }
+    }
+}
+
+impl ScenarioFile {
+    /// Reads a `.toml` or `.json` file.
+    pub fn read(path: &Path) -> Result<ScenarioFile, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let parsed = match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => serde_json::from_str(&text).map_err(|e| e.to_string()),
+            Some("toml") => toml::from_str(&text).map_err(|e| e.to_string()),
+            _ => Err("a scenario file must end in .toml or .json".to_string()),
+        };
+        parsed.map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Applies the file's settings on top of `scenario`.
+    pub fn apply(&self, scenario: &mut Scenario) -> Result<(), String> {
+        if let Some(models) = &self.models {
+            scenario.models = parse_models(models)?;
+        }
+        if let Some(h) = self.horizon {
+            scenario.horizon = h;
+        }
+        if let Some(h) = self.output_step {
+            scenario.output_step = h;
+        }
+        if let Some(d) = &self.output_dir {
+            scenario.output_dir = d.clone();
+        }
+        for (name, value) in &self.parameters {
+            scenario.params.set_text(name, &value.to_string())?;
+        }
+        Ok(())
+    }
+}
+
+/// Variant names to variants; "both" is reduced and full, the paper's comparison.
+pub fn parse_models<S: AsRef<str>>(names: &[S]) -> Result<Vec<Variant>, String> {
+    let mut out = Vec::new();
+    for name in names {
+        let name = name.as_ref();
+        let add = match name {
+            "both" => vec![Variant::Reduced, Variant::Full],
+            "all" => Variant::ALL.to_vec(),
+            _ => vec![Variant::from_name(name).ok_or_else(|| {
+                format!(
+                    "unknown model '{name}': use reduced, full, reduced_consistent, both or all"
+                )
+            })?],
+        };
+        for v in add {
+            if !out.contains(&v) {
+                out.push(v);
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err("no model to run".into());
+    }
+    Ok(out)
+}
+
+/// The outputs of one variant at every output step, t = 0 included.
+pub struct Run {
+    pub variant: Variant,
+    pub outputs: Vec<Outputs>,
+}
+
+impl Scenario {
+    /// The number of output steps: the horizon is rounded to a whole number of them.
+    pub fn steps(&self) -> Result<usize, String> {
+        if !(self.horizon.is_finite() && self.horizon > 0.0) {
+            return Err(format!(
+                "horizon = {}: must be a finite number > 0",
+                self.horizon
+            ));
+        }
+        if !(self.output_step.is_finite() && self.output_step > 0.0) {
+            return Err(format!(
+                "output step = {}: must be a finite number > 0",
+                self.output_step
+            ));
+        }
+        let n = (self.horizon / self.output_step).round();
+        if !(1.0..=1e8).contains(&n) {
+            return Err(format!(
+                "horizon / output step = {n}: must be between 1 and 1e8 output points"
+            ));
+        }
+        Ok(n as usize)
+    }
+
+    /// Validates everything before any run starts.
+    pub fn check(&self) -> Result<(), String> {
+        self.steps()?;
+        for &variant in &self.models {
+            Simulation::new(Params {
+                variant,
+                ..self.params
+            })
+            .map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+
+    /// Runs every variant; `progress` is called after each output step.
+    pub fn run(&self, mut progress: impl FnMut()) -> Result<Vec<Run>, String> {
+        self.check()?;
+        let steps = self.steps()?;
+        let mut runs = Vec::new();
+        for &variant in &self.models {
+            let mut sim = Simulation::new(Params {
+                variant,
+                ..self.params
+            })
+            .map_err(|e| e.to_string())?;
+            let mut outputs = Vec::with_capacity(steps + 1);
+            outputs.push(sim.outputs().map_err(|e| e.to_string())?);
+            for _ in 0..steps {
+                sim.advance(self.output_step)
+                    .and_then(|()| sim.outputs())
+                    .map(|o| outputs.push(o))
+                    .map_err(|e| format!("{} model: {e}", variant.name()))?;
+                progress();
+            }
+            runs.push(Run { variant, outputs });
+        }
+        Ok(runs)
+    }
+}
