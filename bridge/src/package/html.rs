@@ -1,0 +1,123 @@
+//! `documentation/index.html`: the model, its variables, units and enumerations, from the same
+//! description the XML is written from.
+
+use model_description::{ModelDescription, VariableKind};
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn start_text(kind: &VariableKind) -> (String, String) {
+    match kind {
+        VariableKind::Real(r) => (
+            "Real".into(),
+            r.start.map(|v| format!("{v}")).unwrap_or_default()
+                + &r.unit.as_ref().map(|u| format!(" {u}")).unwrap_or_default(),
+        ),
+        VariableKind::Integer(i) => (
+            "Integer".into(),
+            i.start.map(|v| v.to_string()).unwrap_or_default(),
+        ),
+        VariableKind::Boolean(b) => (
+            "Boolean".into(),
+            b.start.map(|v| v.to_string()).unwrap_or_default(),
+        ),
+        VariableKind::String(s) => ("String".into(), s.start.clone().unwrap_or_default()),
+        VariableKind::Enumeration(e) => (
+            format!("Enumeration {}", e.declared_type),
+            e.start.map(|v| v.to_string()).unwrap_or_default(),
+        ),
+    }
+}
+
+/// The page, with the minimum glibc version the binary needs.
+pub fn documentation(md: &ModelDescription, glibc: &str) -> String {
+    let mut rows = String::new();
+    for v in &md.model_variables.variables {
+        let (ty, start) = start_text(&v.kind);
+        rows.push_str(&format!(
+            "<tr><td><code>{}</code></td><td>{}</td><td>{:?}</td><td>{:?}</td><td>{}</td><td>{}</td><td>{}</td></tr>\n",
+            esc(&v.name),
+            v.value_reference,
+            v.causality.unwrap_or(model_description::Causality::Local),
+            v.variability.unwrap_or(model_description::Variability::Continuous),
+            esc(&ty),
+            esc(&start),
+            esc(v.description.as_deref().unwrap_or("")),
+        ));
+    }
+    let mut types = String::new();
+    for t in md.type_definitions.iter().flat_map(|t| &t.simple_types) {
+        if let model_description::SimpleTypeKind::Enumeration(e) = &t.kind {
+            let items: Vec<String> = e
+                .items
+                .iter()
+                .map(|i| {
+                    format!(
+                        "{} = <code>{}</code> ({})",
+                        i.value,
+                        esc(&i.name),
+                        esc(i.description.as_deref().unwrap_or(""))
+                    )
+                })
+                .collect();
+            types.push_str(&format!(
+                "<li><b>{}</b>: {}</li>\n",
+                esc(&t.name),
+                items.join("; ")
+            ));
+        }
+    }
+    let exp = md.default_experiment.clone().unwrap_or_default();
+    format!(
+        r#"<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{name}</title>
+<style>body{{font-family:sans-serif;max-width:72em;margin:2em auto;line-height:1.4}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:0.2em 0.5em;text-align:left;vertical-align:top}}</style>
+</head><body>
+<h1>{name}</h1>
+<p>{description}</p>
+<p>Physics: F. Guesmi, N. Azouz, J. Neji, <i>Design of an Airship On-Board Crane</i>, Aerospace 2023, 10, 290,
+Sections 3.2&ndash;4 and Appendices A&ndash;D, with the paper's typos resolved as in the project's MODEL.md.
+State X = (x_A, x_C, &theta;, &delta;): airship position, cuboid position relative to the airship, cable swing angle from
+the downward vertical (positive: load towards +X) and cable deformation (tip deflection l_c&sup2;&delta;).
+Equations of motion M(X)&Xuml; + C(X,&Xdot;) + Q(X) + B&Xdot; = (F_A + F_gust, F_C, 0, 0), integrated by an adaptive
+Dormand&ndash;Prince 5(4) method at relative tolerance <code>solver.tolerance</code>.</p>
+<h2>Use</h2>
+<ul>
+<li>FMI 2.0 Co-Simulation, GUID <code>{guid}</code>; variable communication step sizes; FMU state get/set and serialization.</li>
+<li>Default experiment: {start} s to {stop} s, step {step} s (the paper's gust scenario).</li>
+<li>External actuation: set <code>ctrl.airshipInternal</code> / <code>ctrl.craneInternal</code> to false and drive
+<code>in.FA</code> / <code>in.FC</code>; <code>in.Fgust</code> always adds to the Ricker gust (<code>gust.A</code> = 0 switches it off).</li>
+<li>Binary: <code>binaries/linux64/{id}.so</code>, x86_64 Linux, needs glibc {glibc} or newer (and libgcc_s).</li>
+<li>Log categories: {categories}.</li>
+</ul>
+<h2>Enumerations</h2><ul>{types}</ul>
+<h2>Variables</h2>
+<table><tr><th>name</th><th>vr</th><th>causality</th><th>variability</th><th>type</th><th>start</th><th>description</th></tr>
+{rows}</table>
+</body></html>
+"#,
+        name = esc(&md.model_name),
+        description = esc(md.description.as_deref().unwrap_or("")),
+        guid = esc(&md.guid),
+        id = esc(&md
+            .co_simulation
+            .as_ref()
+            .map(|c| c.model_identifier.clone())
+            .unwrap_or_default()),
+        start = exp.start_time.unwrap_or(0.0),
+        stop = exp.stop_time.unwrap_or(0.0),
+        step = exp.step_size.unwrap_or(0.0),
+        categories = md
+            .log_categories
+            .iter()
+            .flat_map(|c| &c.categories)
+            .map(|c| format!("<code>{}</code>", esc(&c.name)))
+            .collect::<Vec<_>>()
+            .join(", "),
+    )
+}

@@ -1,0 +1,293 @@
+//! The crane–airship model as an FMU: its variable table ([`variables`]) and the glue between
+//! the generic FMI layer and the model library (initialisation, stepping, saving state).
+
+mod variables;
+
+use std::path::PathBuf;
+
+use model_description::DefaultExperiment;
+
+use crate::fmi2::state::ByteWriter;
+use crate::fmi2::{ByteReader, EnumerationType, FmuModel, Variable};
+use crate::model::params::{Tunability, REAL_PARAMS};
+use crate::model::{Clock, CuboidEnergy, Inputs, Outputs, Params, Simulation, State, Variant};
+
+/// The FMU's model: the parameters as set, the held inputs, and once initialised the running
+/// simulation with a cache of its outputs.
+#[derive(Clone, Debug)]
+pub struct Crane {
+    params: Params,
+    inputs: Inputs,
+    start_time: f64,
+    sim: Option<Simulation>,
+    outputs: Option<Outputs>,
+}
+
+/// The enumeration codes of `model` and `cuboidEnergy` (FMI enumerations start at 1).
+pub const VARIANTS: [(Variant, i32); 3] = [
+    (Variant::Reduced, 1),
+    (Variant::Full, 2),
+    (Variant::ReducedConsistent, 3),
+];
+pub const ENERGIES: [(CuboidEnergy, i32); 2] =
+    [(CuboidEnergy::Paper, 1), (CuboidEnergy::Consistent, 2)];
+
+impl Crane {
+    fn code<T: PartialEq + Copy>(table: &[(T, i32)], v: T) -> i32 {
+        table.iter().find(|(x, _)| *x == v).map_or(0, |e| e.1)
+    }
+
+    fn from_code<T: Copy>(table: &[(T, i32)], code: i32) -> Result<T, String> {
+        table
+            .iter()
+            .find(|(_, c)| *c == code)
+            .map(|e| e.0)
+            .ok_or_else(|| format!("{code} is not one of the enumeration's values"))
+    }
+
+    /// Applies a parameter change: checked against every domain at once, passed to the running
+    /// simulation if there is one (tunables), or making it be rebuilt (fixed, before the end of
+    /// initialisation).
+    fn change(
+        &mut self,
+        edit: impl FnOnce(&mut Params),
+        tunability: Tunability,
+    ) -> Result<(), String> {
+        let mut p = self.params;
+        edit(&mut p);
+        p.validate().map_err(|e| e.to_string())?;
+        match (&mut self.sim, tunability) {
+            (Some(sim), Tunability::Tunable) => sim.set_params(p).map_err(|e| e.to_string())?,
+            _ => self.sim = None,
+        }
+        self.params = p;
+        self.outputs = None;
+        Ok(())
+    }
+
+    fn set_input(&mut self, edit: impl FnOnce(&mut Inputs)) -> Result<(), String> {
+        let mut i = self.inputs;
+        edit(&mut i);
+        if let Some(sim) = &mut self.sim {
+            sim.set_inputs(i).map_err(|e| e.to_string())?;
+        } else {
+            // Checked the same way before the simulation exists.
+            Simulation::new(Params::default())
+                .and_then(|mut s| s.set_inputs(i))
+                .map_err(|e| e.to_string())?;
+        }
+        self.inputs = i;
+        self.outputs = None;
+        Ok(())
+    }
+
+    /// The simulation, built from the parameters at the start time if it does not exist yet.
+    fn simulation(&mut self) -> Result<&mut Simulation, String> {
+        if self.sim.is_none() {
+            let mut sim = Simulation::new(self.params).map_err(|e| e.to_string())?;
+            sim.set_inputs(self.inputs).map_err(|e| e.to_string())?;
+            let y = *sim.state();
+            sim.restore(Clock::from_parts(self.start_time, 0.0), y, sim.next_step())
+                .map_err(|e| e.to_string())?;
+            self.sim = Some(sim);
+        }
+        Ok(self.sim.as_mut().expect("built above"))
+    }
+
+    /// The outputs at the current time (valid after `prepare_outputs`).
+    fn out(&self) -> Outputs {
+        self.outputs.unwrap_or_default()
+    }
+}
+
+const ENUMERATIONS: &[EnumerationType] = &[
+    (
+        "ModelVariant",
+        "Mass matrix and Coriolis vector (MODEL.md 5.1)",
+        &[
+            ("reduced", 1, "The paper's reduced model (eq. 27)"),
+            ("full", 2, "Full second-order model (eq. A5, corrected)"),
+            (
+                "reduced_consistent",
+                3,
+                "Consistent reduction, Galilean-invariant",
+            ),
+        ],
+    ),
+    (
+        "CuboidEnergy",
+        "Cuboid kinetic-energy convention (MODEL.md 9)",
+        &[
+            ("paper", 1, "T_C = 1/2 m_C xC'^2 (eq. 9)"),
+            ("consistent", 2, "T_C = 1/2 m_C (xA' + xC')^2"),
+        ],
+    ),
+];
+
+impl FmuModel for Crane {
+    const MODEL_NAME: &'static str = "CraneAirship";
+    const VERSION: &'static str = env!("CARGO_PKG_VERSION");
+    const DESCRIPTION: &'static str = "CHAYA-SC airship on-board crane: planar airship, crane cuboid, \
+        heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
+        Design of an Airship On-Board Crane, Aerospace 2023)";
+    const AUTHOR: &'static str = "CHAYA-SC simulation team";
+    const LICENSE: &'static str = "MIT OR Apache-2.0";
+
+    fn table() -> &'static [Variable<Crane>] {
+        variables::table()
+    }
+
+    fn enumerations() -> &'static [EnumerationType] {
+        ENUMERATIONS
+    }
+
+    fn default_experiment() -> DefaultExperiment {
+        // The paper's scenario.
+        DefaultExperiment {
+            start_time: Some(0.0),
+            stop_time: Some(100.0),
+            tolerance: None,
+            step_size: Some(0.01),
+        }
+    }
+
+    fn instantiate(_resources: Option<PathBuf>) -> Result<Crane, String> {
+        Ok(Crane {
+            params: Params::default(),
+            inputs: Inputs::default(),
+            start_time: 0.0,
+            sim: None,
+            outputs: None,
+        })
+    }
+
+    fn setup_experiment(&mut self, start_time: f64) -> Result<(), String> {
+        self.start_time = start_time;
+        self.sim = None;
+        self.outputs = None;
+        Ok(())
+    }
+
+    fn exit_initialization(&mut self) -> Result<(), String> {
+        self.prepare_outputs()
+    }
+
+    fn prepare_outputs(&mut self) -> Result<(), String> {
+        if self.outputs.is_none() {
+            let o = self.simulation()?.outputs().map_err(|e| e.to_string())?;
+            self.outputs = Some(o);
+        }
+        Ok(())
+    }
+
+    fn time(&self) -> f64 {
+        self.sim.as_ref().map_or(self.start_time, |s| s.time())
+    }
+
+    fn do_step(&mut self, h: f64) -> Result<(), String> {
+        let sim = self.simulation()?;
+        sim.advance(h).map_err(|e| e.to_string())?;
+        self.outputs = None;
+        Ok(())
+    }
+
+    fn save(&self, out: &mut Vec<u8>) {
+        let p = &self.params;
+        for row in REAL_PARAMS {
+            out.put_f64((row.get)(p));
+        }
+        out.put_u8(p.load_inertia.is_some() as u8);
+        out.put_f64(p.load_inertia.unwrap_or(0.0));
+        out.put_u64(p.solver.max_steps);
+        out.put_u8(Crane::code(&VARIANTS, p.variant) as u8);
+        out.put_u8(Crane::code(&ENERGIES, p.cuboid_energy) as u8);
+        out.put_u8(p.control.airship_internal as u8);
+        out.put_u8(p.control.crane_internal as u8);
+        for v in [
+            self.inputs.fa,
+            self.inputs.fc,
+            self.inputs.fgust,
+            self.start_time,
+        ] {
+            out.put_f64(v);
+        }
+        match &self.sim {
+            None => out.put_u8(0),
+            Some(sim) => {
+                out.put_u8(1);
+                let (hi, lo) = sim.clock().parts();
+                out.put_f64(hi);
+                out.put_f64(lo);
+                for v in sim.state().iter() {
+                    out.put_f64(*v);
+                }
+                out.put_f64(sim.next_step());
+            }
+        }
+    }
+
+    fn load(&mut self, r: &mut ByteReader) -> Result<(), String> {
+        let mut p = Params::default();
+        for row in REAL_PARAMS {
+            (row.set)(&mut p, r.f64()?);
+        }
+        let has_inertia = r.u8()?;
+        let inertia = r.f64()?;
+        p.load_inertia = match has_inertia {
+            0 => None,
+            1 => Some(inertia),
+            b => return Err(format!("serialized state: bad load.I flag {b}")),
+        };
+        p.solver.max_steps = r.u64()?;
+        p.variant = Crane::from_code(&VARIANTS, i32::from(r.u8()?))?;
+        p.cuboid_energy = Crane::from_code(&ENERGIES, i32::from(r.u8()?))?;
+        let flag = |b: u8| match b {
+            0 => Ok(false),
+            1 => Ok(true),
+            _ => Err(format!("serialized state: bad Boolean {b}")),
+        };
+        p.control.airship_internal = flag(r.u8()?)?;
+        p.control.crane_internal = flag(r.u8()?)?;
+        p.validate().map_err(|e| format!("serialized state: {e}"))?;
+        let inputs = Inputs {
+            fa: r.f64()?,
+            fc: r.f64()?,
+            fgust: r.f64()?,
+        };
+        let start_time = r.f64()?;
+        if !start_time.is_finite() {
+            return Err("serialized state: start time is not finite".into());
+        }
+        let sim = match r.u8()? {
+            0 => None,
+            1 => {
+                let clock = Clock::from_parts(r.f64()?, r.f64()?);
+                let mut y = State::zeros();
+                for k in 0..8 {
+                    y[k] = r.f64()?;
+                }
+                let step = r.f64()?;
+                let mut sim = Simulation::new(p).map_err(|e| format!("serialized state: {e}"))?;
+                sim.set_inputs(inputs)
+                    .map_err(|e| format!("serialized state: {e}"))?;
+                sim.restore(clock, y, step)
+                    .map_err(|e| format!("serialized state: {e}"))?;
+                Some(sim)
+            }
+            b => return Err(format!("serialized state: bad simulation flag {b}")),
+        };
+        if sim.is_none()
+            && !(inputs.fa.is_finite() && inputs.fc.is_finite() && inputs.fgust.is_finite())
+        {
+            return Err("serialized state: inputs are not finite".into());
+        }
+        *self = Crane {
+            params: p,
+            inputs,
+            start_time,
+            sim,
+            outputs: None,
+        };
+        Ok(())
+    }
+}

@@ -1,0 +1,278 @@
+//! `modelDescription.xml` generated from a model's variable table.
+
+use model_description::*;
+
+use super::variables::{guid, Value, Variable};
+use super::FmuModel;
+
+/// The log categories every FMU of this layer declares and honours.
+pub const LOG_CATEGORIES: [(&str, &str); 6] = [
+    (
+        "logEvents",
+        "Mode changes, parameter changes and other events",
+    ),
+    ("logStatusWarning", "Messages with status fmi2Warning"),
+    ("logStatusDiscard", "Messages with status fmi2Discard"),
+    ("logStatusError", "Messages with status fmi2Error"),
+    ("logStatusFatal", "Messages with status fmi2Fatal"),
+    ("logAll", "Every message"),
+];
+
+/// The GUID of model M, derived from its table.
+pub fn model_guid<M: FmuModel>() -> String {
+    guid(M::MODEL_NAME, M::VERSION, M::table())
+}
+
+/// SI base-unit exponents of a unit written as `a.b2/c` or `1/(a.b)` with the symbols this
+/// layer knows (kg, m, s, rad, N, J, W, Pa, Hz); `None` for "1" or an unknown symbol.
+pub fn base_unit(unit: &str) -> Option<BaseUnit> {
+    let mut e = [0i32; 4]; // kg, m, s, rad
+    let (num, den) = match unit.split_once('/') {
+        Some((n, d)) => (n, d.trim_start_matches('(').trim_end_matches(')')),
+        None => (unit, ""),
+    };
+    for (part, sign) in [(num, 1), (den, -1)] {
+        for token in part.split('.').filter(|t| !t.is_empty() && *t != "1") {
+            let split = token
+                .find(|c: char| c.is_ascii_digit())
+                .unwrap_or(token.len());
+            let (symbol, power) = token.split_at(split);
+            let power: i32 = if power.is_empty() {
+                1
+            } else {
+                power.parse().ok()?
+            };
+            let dims: [i32; 4] = match symbol {
+                "kg" => [1, 0, 0, 0],
+                "m" => [0, 1, 0, 0],
+                "s" => [0, 0, 1, 0],
+                "rad" => [0, 0, 0, 1],
+                "N" => [1, 1, -2, 0],
+                "J" => [1, 2, -2, 0],
+                "W" => [1, 2, -3, 0],
+                "Pa" => [1, -1, -2, 0],
+                "Hz" => [0, 0, -1, 0],
+                _ => return None,
+            };
+            for k in 0..4 {
+                e[k] += sign * power * dims[k];
+            }
+        }
+    }
+    if e == [0; 4] {
+        return None;
+    }
+    let nz = |x: i32| (x != 0).then_some(x);
+    Some(BaseUnit {
+        kg: nz(e[0]),
+        m: nz(e[1]),
+        s: nz(e[2]),
+        rad: nz(e[3]),
+        ..BaseUnit::default()
+    })
+}
+
+/// Degrees for every unit that is radians over time.
+fn display_unit(unit: &str) -> Option<DisplayUnit> {
+    let rest = unit.strip_prefix("rad")?;
+    Some(DisplayUnit {
+        name: format!("deg{rest}"),
+        factor: Some(180.0 / std::f64::consts::PI),
+        offset: None,
+    })
+}
+
+fn index_of<M>(table: &[Variable<M>], name: &str) -> u32 {
+    let i = table
+        .iter()
+        .position(|v| v.name == name)
+        .unwrap_or_else(|| panic!("variable table: dependency {name} is not a variable"));
+    i as u32 + 1
+}
+
+/// The whole description of model M: the table's variables in order, with start values read
+/// from a freshly instantiated model, so that defaults exist once, in the model.
+pub fn model_description<M: FmuModel>() -> Result<ModelDescription, String> {
+    let table = M::table();
+    let defaults = M::instantiate(None)?;
+    let mut units: Vec<Unit> = Vec::new();
+    let mut variables = Vec::new();
+    for v in table {
+        let start = v.has_start();
+        let kind = match &v.value {
+            Value::Real {
+                unit,
+                min,
+                max,
+                get,
+                ..
+            } => {
+                let display = display_unit(unit).map(|d| d.name);
+                let unit = (*unit != "1").then(|| unit.to_string());
+                if let Some(u) = &unit {
+                    if !units.iter().any(|x| &x.name == u) {
+                        units.push(Unit {
+                            name: u.clone(),
+                            base_unit: base_unit(u),
+                            display_units: display_unit(u).into_iter().collect(),
+                        });
+                    }
+                }
+                VariableKind::Real(RealVariable {
+                    unit,
+                    display_unit: display,
+                    min: *min,
+                    max: *max,
+                    start: start.then(|| get(&defaults)),
+                    ..RealVariable::default()
+                })
+            }
+            Value::Integer { min, max, get, .. } => VariableKind::Integer(IntegerVariable {
+                min: *min,
+                max: *max,
+                start: start.then(|| get(&defaults)),
+                ..IntegerVariable::default()
+            }),
+            Value::Boolean { get, .. } => VariableKind::Boolean(BooleanVariable {
+                start: start.then(|| get(&defaults)),
+                ..BooleanVariable::default()
+            }),
+            Value::Enumeration { type_name, get, .. } => {
+                VariableKind::Enumeration(EnumerationVariable {
+                    declared_type: type_name.to_string(),
+                    start: start.then(|| get(&defaults)),
+                    ..EnumerationVariable::default()
+                })
+            }
+        };
+        variables.push(ScalarVariable {
+            name: v.name.to_string(),
+            value_reference: v.value_reference,
+            description: Some(v.description.to_string()),
+            causality: Some(v.causality),
+            variability: Some(v.variability),
+            initial: v.initial,
+            kind,
+        });
+    }
+
+    let deps = |v: &Variable<M>| {
+        let mut d: Vec<u32> = v.depends_on.iter().map(|n| index_of(table, n)).collect();
+        d.sort_unstable();
+        d
+    };
+    let mut outputs = Vec::new();
+    let mut initial_unknowns = Vec::new();
+    for (i, v) in table.iter().enumerate() {
+        let index = i as u32 + 1;
+        match v.causality {
+            Causality::Output => {
+                outputs.push(Unknown {
+                    index,
+                    dependencies: Some(deps(v)),
+                    dependencies_kind: None,
+                });
+                if v.initial != Some(Initial::Exact) {
+                    // Computed at initialisation from every known (parameters and inputs).
+                    initial_unknowns.push(Unknown {
+                        index,
+                        ..Unknown::default()
+                    });
+                }
+            }
+            Causality::CalculatedParameter => initial_unknowns.push(Unknown {
+                index,
+                dependencies: Some(deps(v)),
+                dependencies_kind: None,
+            }),
+            _ => {}
+        }
+    }
+
+    let simple_types = M::enumerations()
+        .iter()
+        .map(|(name, description, items)| SimpleType {
+            name: name.to_string(),
+            description: Some(description.to_string()),
+            kind: SimpleTypeKind::Enumeration(EnumerationType {
+                quantity: None,
+                items: items
+                    .iter()
+                    .map(|(n, value, d)| Item {
+                        name: n.to_string(),
+                        value: *value,
+                        description: Some(d.to_string()),
+                    })
+                    .collect(),
+            }),
+        })
+        .collect();
+
+    Ok(ModelDescription {
+        fmi_version: "2.0".into(),
+        model_name: M::MODEL_NAME.into(),
+        guid: model_guid::<M>(),
+        description: Some(M::DESCRIPTION.into()),
+        author: Some(M::AUTHOR.into()),
+        version: Some(M::VERSION.into()),
+        license: Some(M::LICENSE.into()),
+        generation_tool: Some(format!("crane_fmu {}", env!("CARGO_PKG_VERSION"))),
+        variable_naming_convention: Some("structured".into()),
+        number_of_event_indicators: Some(0),
+        co_simulation: Some(CoSimulation {
+            model_identifier: M::MODEL_NAME.into(),
+            needs_execution_tool: Some(false),
+            can_handle_variable_communication_step_size: Some(true),
+            can_interpolate_inputs: Some(false),
+            max_output_derivative_order: Some(0),
+            can_run_asynchronuously: Some(false),
+            can_be_instantiated_only_once_per_process: Some(false),
+            can_not_use_memory_management_functions: Some(true),
+            can_get_and_set_fmu_state: Some(true),
+            can_serialize_fmu_state: Some(true),
+            provides_directional_derivative: Some(false),
+        }),
+        unit_definitions: Some(UnitDefinitions { units }),
+        type_definitions: Some(TypeDefinitions { simple_types }),
+        log_categories: Some(LogCategories {
+            categories: LOG_CATEGORIES
+                .iter()
+                .map(|(n, d)| Category {
+                    name: n.to_string(),
+                    description: Some(d.to_string()),
+                })
+                .collect(),
+        }),
+        default_experiment: Some(M::default_experiment()),
+        model_variables: ModelVariables { variables },
+        model_structure: ModelStructure {
+            outputs: Some(Unknowns { unknowns: outputs }),
+            derivatives: None,
+            initial_unknowns: Some(Unknowns {
+                unknowns: initial_unknowns,
+            }),
+        },
+        ..ModelDescription::default()
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base_units_of_compound_units() {
+        let b = base_unit("N.s/m").unwrap();
+        assert_eq!((b.kg, b.m, b.s), (Some(1), None, Some(-1)));
+        let b = base_unit("1/(m.s2)").unwrap();
+        assert_eq!((b.kg, b.m, b.s), (None, Some(-1), Some(-2)));
+        let b = base_unit("kg.m2").unwrap();
+        assert_eq!((b.kg, b.m), (Some(1), Some(2)));
+        let b = base_unit("rad/s2").unwrap();
+        assert_eq!((b.rad, b.s), (Some(1), Some(-2)));
+        assert_eq!(base_unit("J").unwrap().m, Some(2));
+        assert!(base_unit("1").is_none() && base_unit("furlong").is_none());
+        assert_eq!(display_unit("rad/s").unwrap().name, "deg/s");
+        assert!(display_unit("m").is_none());
+    }
+}

@@ -1,0 +1,598 @@
+//! The 34 fmi2 functions of FMI 2.0 Co-Simulation, exported with their standard names for the
+//! one model this binary carries ([`Exported`]). Every function checks its pointers and its
+//! state before anything else, and no panic crosses the boundary: a caught panic answers
+//! fmi2Fatal.
+
+#![allow(non_snake_case)]
+#![allow(clippy::missing_safety_doc)]
+
+use std::ffi::{c_char, CStr};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use libc::size_t;
+
+use super::instance::{allowed, Failure, Instance, Outcome};
+use super::types::*;
+use super::variables::{BaseType, Value};
+
+/// The model exported by this binary.
+pub type Exported = crate::crane::Crane;
+type Inst = Instance<Exported>;
+
+use fmi2Status::*;
+
+fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "panic".into())
+}
+
+/// Runs `f` on a checked instance in an allowed state, catching any panic.
+fn call(
+    c: fmi2Component,
+    function: &str,
+    mask: u32,
+    f: impl FnOnce(&mut Inst) -> Outcome,
+) -> fmi2Status {
+    let ptr = c as *mut Inst;
+    // SAFETY: a master passes null or the pointer fmi2Instantiate returned; null, misaligned and
+    // freed instances (magic cleared) are refused here.
+    if !unsafe { Inst::is_instance(ptr) } {
+        return fmi2Error;
+    }
+    // SAFETY: checked above; FMI forbids concurrent calls on one instance.
+    let inst = unsafe { &mut *ptr };
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let outcome = inst.check_phase(function, mask).and_then(|()| f(inst));
+        inst.finish(function, outcome)
+    }));
+    match result {
+        Ok(status) => status,
+        Err(p) => inst.fatal(function, &panic_text(p.as_ref())),
+    }
+}
+
+/// A master's array argument: empty when n = 0, refused when null.
+unsafe fn slice<'a, T>(ptr: *const T, n: size_t, what: &str) -> Result<&'a [T], Failure> {
+    if n == 0 {
+        Ok(&[])
+    } else if ptr.is_null() {
+        Err(Failure::Refused(format!("{what} is a null pointer")))
+    } else {
+        Ok(std::slice::from_raw_parts(ptr, n))
+    }
+}
+
+unsafe fn slice_mut<'a, T>(ptr: *mut T, n: size_t, what: &str) -> Result<&'a mut [T], Failure> {
+    if n == 0 {
+        Ok(&mut [])
+    } else if ptr.is_null() {
+        Err(Failure::Refused(format!("{what} is a null pointer")))
+    } else {
+        Ok(std::slice::from_raw_parts_mut(ptr, n))
+    }
+}
+
+unsafe fn out_ptr<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, Failure> {
+    ptr.as_mut()
+        .ok_or_else(|| Failure::Refused(format!("{what} is a null pointer")))
+}
+
+unsafe fn text<'a>(s: fmi2String) -> Option<&'a str> {
+    if s.is_null() {
+        None
+    } else {
+        CStr::from_ptr(s).to_str().ok()
+    }
+}
+
+fn unsupported(what: &str) -> Outcome {
+    Err(Failure::Refused(format!(
+        "{what} is not supported by this FMU"
+    )))
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: fmi2Component,
+    logging_on: fmi2Boolean,
+    n: size_t,
+    categories: *const fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2SetDebugLogging", allowed::SET_DEBUG_LOGGING, |i| {
+        let names = slice(categories, n, "categories")?;
+        let mut list = Vec::with_capacity(names.len());
+        for &p in names {
+            if p.is_null() {
+                return Err(Failure::Refused("a category name is a null pointer".into()));
+            }
+            list.push(CStr::from_ptr(p));
+        }
+        i.set_debug_logging(logging_on != FMI2_FALSE, &list)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Instantiate(
+    instance_name: fmi2String,
+    fmu_type: libc::c_int,
+    guid: fmi2String,
+    resource_location: fmi2String,
+    functions: *const fmi2CallbackFunctions,
+    _visible: fmi2Boolean,
+    logging_on: fmi2Boolean,
+) -> fmi2Component {
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let callbacks = functions.as_ref().copied();
+        let name = text(instance_name).unwrap_or("");
+        let fail = |msg: &str| {
+            if let Some(logger) = callbacks.and_then(|c| c.logger) {
+                let m =
+                    std::ffi::CString::new(format!("fmi2Instantiate: {msg}").replace('%', "%%"))
+                        .unwrap_or_default();
+                let n = std::ffi::CString::new(name).unwrap_or_default();
+                let env = callbacks.map_or(std::ptr::null_mut(), |c| c.component_environment);
+                logger(
+                    env,
+                    n.as_ptr(),
+                    fmi2Error,
+                    c"logStatusError".as_ptr(),
+                    m.as_ptr(),
+                );
+            }
+            std::ptr::null_mut()
+        };
+        if name.is_empty() {
+            return fail("instanceName must be a non-empty string");
+        }
+        if fmu_type != FMI2_CO_SIMULATION {
+            return fail("this FMU supports Co-Simulation only (fmuType = fmi2CoSimulation)");
+        }
+        let Some(guid) = text(guid) else {
+            return fail("fmuGUID is a null pointer");
+        };
+        match Inst::new(
+            name,
+            guid,
+            text(resource_location),
+            callbacks,
+            logging_on != FMI2_FALSE,
+        ) {
+            Ok(inst) => {
+                inst.log_event("instantiated");
+                Box::into_raw(inst).cast()
+            }
+            Err(e) => fail(&e),
+        }
+    }));
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+    let ptr = c as *mut Inst;
+    if !Inst::is_instance(ptr)
+        || (*ptr)
+            .check_phase("fmi2FreeInstance", allowed::FREE_INSTANCE)
+            .is_err()
+    {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        let mut inst = Box::from_raw(ptr);
+        inst.retire();
+    }));
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetupExperiment(
+    c: fmi2Component,
+    tolerance_defined: fmi2Boolean,
+    tolerance: fmi2Real,
+    start_time: fmi2Real,
+    stop_time_defined: fmi2Boolean,
+    stop_time: fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2SetupExperiment", allowed::SETUP_EXPERIMENT, |i| {
+        i.setup_experiment(
+            (tolerance_defined != FMI2_FALSE).then_some(tolerance),
+            start_time,
+            (stop_time_defined != FMI2_FALSE).then_some(stop_time),
+        )
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
+    call(
+        c,
+        "fmi2EnterInitializationMode",
+        allowed::ENTER_INITIALIZATION,
+        |i| i.enter_initialization(),
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
+    call(
+        c,
+        "fmi2ExitInitializationMode",
+        allowed::EXIT_INITIALIZATION,
+        |i| i.exit_initialization(),
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2Terminate", allowed::TERMINATE, |i| i.terminate())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2Reset", allowed::RESET, |i| i.reset())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetReal(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *mut fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2GetReal", allowed::GET, |i| {
+        let (vrs, out) = (slice(vr, n, "vr")?, slice_mut(value, n, "value")?);
+        i.get(BaseType::Real, vrs, out, |v, m| match v {
+            Value::Real { get, .. } => get(m),
+            _ => unreachable!("Real vr maps to a Real variable"),
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    call(c, "fmi2GetInteger", allowed::GET, |i| {
+        let (vrs, out) = (slice(vr, n, "vr")?, slice_mut(value, n, "value")?);
+        i.get(BaseType::Integer, vrs, out, |v, m| match v {
+            Value::Integer { get, .. } | Value::Enumeration { get, .. } => get(m),
+            _ => unreachable!("Integer vr maps to an Integer variable"),
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBoolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *mut fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2GetBoolean", allowed::GET, |i| {
+        let (vrs, out) = (slice(vr, n, "vr")?, slice_mut(value, n, "value")?);
+        i.get(BaseType::Boolean, vrs, out, |v, m| match v {
+            Value::Boolean { get, .. } => get(m) as fmi2Boolean,
+            _ => unreachable!("Boolean vr maps to a Boolean variable"),
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetString(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2GetString", allowed::GET, |_| {
+        let (vrs, _) = (slice(vr, n, "vr")?, slice_mut(value, n, "value")?);
+        match vrs.first() {
+            None => Ok(fmi2OK),
+            Some(v) => Err(Failure::Refused(format!(
+                "no String variable has value reference {v}"
+            ))),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetReal(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *const fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2SetReal", allowed::SET, |i| {
+        let (vrs, vals) = (slice(vr, n, "vr")?, slice(value, n, "value")?);
+        i.set(BaseType::Real, vrs, vals, |v, m, x| match v {
+            Value::Real { set, .. } => set.as_ref().map(|s| s(m, x)),
+            _ => None,
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *const fmi2Integer,
+) -> fmi2Status {
+    call(c, "fmi2SetInteger", allowed::SET, |i| {
+        let (vrs, vals) = (slice(vr, n, "vr")?, slice(value, n, "value")?);
+        i.set(BaseType::Integer, vrs, vals, |v, m, x| match v {
+            Value::Integer { set, .. } | Value::Enumeration { set, .. } => {
+                set.as_ref().map(|s| s(m, x))
+            }
+            _ => None,
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetBoolean(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *const fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2SetBoolean", allowed::SET, |i| {
+        let (vrs, vals) = (slice(vr, n, "vr")?, slice(value, n, "value")?);
+        i.set(BaseType::Boolean, vrs, vals, |v, m, x| match v {
+            Value::Boolean { set, .. } => set.as_ref().map(|s| s(m, x != FMI2_FALSE)),
+            _ => None,
+        })
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetString(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    n: size_t,
+    value: *const fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2SetString", allowed::SET, |_| {
+        let (vrs, _) = (slice(vr, n, "vr")?, slice(value, n, "value")?);
+        match vrs.first() {
+            None => Ok(fmi2OK),
+            Some(v) => Err(Failure::Refused(format!(
+                "no String variable has value reference {v}"
+            ))),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2GetFMUstate", allowed::FMU_STATE, |i| {
+        i.get_state(out_ptr(state, "FMUstate")?)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2SetFMUstate", allowed::FMU_STATE, |i| {
+        i.set_state(state)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeFMUstate(
+    c: fmi2Component,
+    state: *mut fmi2FMUstate,
+) -> fmi2Status {
+    call(c, "fmi2FreeFMUstate", allowed::FMU_STATE, |i| {
+        i.free_state(out_ptr(state, "FMUstate")?)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    size: *mut size_t,
+) -> fmi2Status {
+    call(c, "fmi2SerializedFMUstateSize", allowed::FMU_STATE, |i| {
+        let out = out_ptr(size, "size")?;
+        *out = i.serialize(state)?.len();
+        Ok(fmi2OK)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: fmi2Component,
+    state: fmi2FMUstate,
+    bytes: *mut fmi2Byte,
+    size: size_t,
+) -> fmi2Status {
+    call(c, "fmi2SerializeFMUstate", allowed::FMU_STATE, |i| {
+        let data = i.serialize(state)?;
+        if size < data.len() {
+            return Err(Failure::Refused(format!(
+                "buffer of {size} bytes is smaller than the {} needed",
+                data.len()
+            )));
+        }
+        let out = slice_mut(bytes, data.len(), "serializedState")?;
+        for (o, b) in out.iter_mut().zip(&data) {
+            *o = *b as fmi2Byte;
+        }
+        Ok(fmi2OK)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: fmi2Component,
+    bytes: *const fmi2Byte,
+    size: size_t,
+    state: *mut fmi2FMUstate,
+) -> fmi2Status {
+    call(c, "fmi2DeSerializeFMUstate", allowed::FMU_STATE, |i| {
+        let data = slice(bytes as *const u8, size, "serializedState")?;
+        i.deserialize(data, out_ptr(state, "FMUstate")?)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+    c: fmi2Component,
+    _unknown: *const fmi2ValueReference,
+    _n_unknown: size_t,
+    _known: *const fmi2ValueReference,
+    _n_known: size_t,
+    _dv_known: *const fmi2Real,
+    _dv_unknown: *mut fmi2Real,
+) -> fmi2Status {
+    call(
+        c,
+        "fmi2GetDirectionalDerivative",
+        allowed::DIRECTIONAL_DERIVATIVE,
+        |_| unsupported("fmi2GetDirectionalDerivative (providesDirectionalDerivative is false)"),
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _n: size_t,
+    _order: *const fmi2Integer,
+    _value: *const fmi2Real,
+) -> fmi2Status {
+    call(
+        c,
+        "fmi2SetRealInputDerivatives",
+        allowed::SET_INPUT_DERIVATIVES,
+        |_| unsupported("fmi2SetRealInputDerivatives (canInterpolateInputs is false)"),
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+    c: fmi2Component,
+    _vr: *const fmi2ValueReference,
+    _n: size_t,
+    _order: *const fmi2Integer,
+    _value: *mut fmi2Real,
+) -> fmi2Status {
+    call(
+        c,
+        "fmi2GetRealOutputDerivatives",
+        allowed::GET_OUTPUT_DERIVATIVES,
+        |_| unsupported("fmi2GetRealOutputDerivatives (maxOutputDerivativeOrder is 0)"),
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DoStep(
+    c: fmi2Component,
+    t: fmi2Real,
+    h: fmi2Real,
+    _no_prior: fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2DoStep", allowed::DO_STEP, |i| i.do_step(t, h))
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2CancelStep", allowed::CANCEL_STEP, |_| {
+        unsupported("fmi2CancelStep")
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStatus(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Status,
+) -> fmi2Status {
+    call(c, "fmi2GetStatus", allowed::GET_STATUS, |_| {
+        let out = out_ptr(value, "value")?;
+        match kind {
+            // doStep is never pending: every step completes before it returns.
+            DO_STEP_STATUS => {
+                *out = fmi2OK;
+                Ok(fmi2OK)
+            }
+            _ => Ok(fmi2Discard),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealStatus(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2GetRealStatus", allowed::GET_STATUS, |i| {
+        let out = out_ptr(value, "value")?;
+        match kind {
+            LAST_SUCCESSFUL_TIME => {
+                *out = i.time();
+                Ok(fmi2OK)
+            }
+            _ => Ok(fmi2Discard),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetIntegerStatus(
+    c: fmi2Component,
+    _kind: fmi2StatusKind,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    call(c, "fmi2GetIntegerStatus", allowed::GET_STATUS, |_| {
+        out_ptr(value, "value")?;
+        Ok(fmi2Discard)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBooleanStatus(
+    c: fmi2Component,
+    kind: fmi2StatusKind,
+    value: *mut fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2GetBooleanStatus", allowed::GET_STATUS, |_| {
+        let out = out_ptr(value, "value")?;
+        match kind {
+            // The FMU never asks the master to stop.
+            TERMINATED => {
+                *out = FMI2_FALSE;
+                Ok(fmi2OK)
+            }
+            _ => Ok(fmi2Discard),
+        }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: fmi2Component,
+    _kind: fmi2StatusKind,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2GetStringStatus", allowed::GET_STATUS, |_| {
+        out_ptr(value, "value")?;
+        Ok(fmi2Discard)
+    })
+}

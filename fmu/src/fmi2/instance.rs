@@ -1,0 +1,562 @@
+//! One FMU instance: the FMI 2.0 Co-Simulation state machine, logging through the master's
+//! callback, value dispatch through the variable table, and FMU states.
+
+use std::collections::{HashMap, HashSet};
+use std::ffi::{CStr, CString};
+use std::path::PathBuf;
+
+use model_description::Causality;
+
+use super::description::{model_guid, LOG_CATEGORIES};
+use super::state;
+use super::types::*;
+use super::variables::{BaseType, Value, Variable};
+use super::FmuModel;
+
+/// Marks a live instance; checked before any instance pointer from a master is used.
+pub const MAGIC: u64 = 0x4352_414e_4546_4d55; // "CRANEFMU"
+
+/// The states of the FMI 2.0 Co-Simulation state machine that a synchronous FMU can be in
+/// (FMI 2.0.4 §4.2.4; no doStep runs asynchronously, so stepInProgress and stepCanceled never
+/// occur). The numbers are part of the serialised FMU state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum Phase {
+    Instantiated = 0,
+    InitializationMode = 1,
+    StepComplete = 2,
+    StepFailed = 3,
+    Terminated = 4,
+    Error = 5,
+    Fatal = 6,
+}
+
+impl Phase {
+    fn from_u8(v: u8) -> Option<Phase> {
+        use Phase::*;
+        [
+            Instantiated,
+            InitializationMode,
+            StepComplete,
+            StepFailed,
+            Terminated,
+            Error,
+            Fatal,
+        ]
+        .into_iter()
+        .find(|p| *p as u8 == v)
+    }
+
+    const fn bit(self) -> u32 {
+        1 << self as u32
+    }
+}
+
+/// Sets of phases in which a function may be called (FMI 2.0.4 §4.2.4, table of the CS state
+/// machine).
+pub mod allowed {
+    use super::Phase::*;
+
+    const fn mask(phases: &[super::Phase]) -> u32 {
+        let mut m = 0;
+        let mut i = 0;
+        while i < phases.len() {
+            m |= phases[i].bit();
+            i += 1;
+        }
+        m
+    }
+
+    pub const SET_DEBUG_LOGGING: u32 = mask(&[
+        Instantiated,
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+    ]);
+    pub const FREE_INSTANCE: u32 = mask(&[
+        Instantiated,
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+        Fatal,
+    ]);
+    pub const SETUP_EXPERIMENT: u32 = mask(&[Instantiated]);
+    pub const ENTER_INITIALIZATION: u32 = mask(&[Instantiated]);
+    pub const EXIT_INITIALIZATION: u32 = mask(&[InitializationMode]);
+    pub const TERMINATE: u32 = mask(&[StepComplete, StepFailed]);
+    pub const RESET: u32 = mask(&[
+        Instantiated,
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+    ]);
+    pub const GET: u32 = mask(&[
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+    ]);
+    pub const SET: u32 = mask(&[Instantiated, InitializationMode, StepComplete]);
+    pub const FMU_STATE: u32 = mask(&[
+        Instantiated,
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+    ]);
+    pub const DIRECTIONAL_DERIVATIVE: u32 = mask(&[
+        InitializationMode,
+        StepComplete,
+        StepFailed,
+        Terminated,
+        Error,
+    ]);
+    pub const SET_INPUT_DERIVATIVES: u32 = mask(&[Instantiated, InitializationMode, StepComplete]);
+    pub const GET_OUTPUT_DERIVATIVES: u32 = mask(&[StepComplete, StepFailed, Terminated, Error]);
+    pub const DO_STEP: u32 = mask(&[StepComplete]);
+    /// stepInProgress only, which a synchronous FMU never is in.
+    pub const CANCEL_STEP: u32 = 0;
+    pub const GET_STATUS: u32 = mask(&[StepComplete, StepFailed, Terminated]);
+}
+
+/// Why a call failed.
+#[derive(Debug)]
+pub enum Failure {
+    /// A bad argument or a call in the wrong state: nothing changed, the instance stays usable.
+    Refused(String),
+    /// The model failed (a step, the initialisation): the instance enters the error state, from
+    /// which the master may restore an FMU state, reset or free it.
+    Failed(String),
+}
+
+pub type Outcome = Result<fmi2Status, Failure>;
+
+fn refused<T>(msg: impl Into<String>) -> Result<T, Failure> {
+    Err(Failure::Refused(msg.into()))
+}
+
+/// A saved FMU state.
+#[derive(Clone)]
+pub struct Snapshot<M> {
+    phase: Phase,
+    model: M,
+}
+
+/// An FMU instance. `magic` comes first so that a master's pointer can be checked.
+#[repr(C)]
+pub struct Instance<M: FmuModel> {
+    magic: u64,
+    name: CString,
+    callbacks: Option<fmi2CallbackFunctions>,
+    logging_on: bool,
+    /// Enabled flags in the order of [`LOG_CATEGORIES`].
+    categories: [bool; LOG_CATEGORIES.len()],
+    pub(crate) phase: Phase,
+    resources: Option<PathBuf>,
+    guid: String,
+    by_vr: HashMap<(BaseType, u32), usize>,
+    /// Every FMU state handed out and not yet freed, by address: no other pointer is trusted.
+    states: HashSet<usize>,
+    model: M,
+}
+
+/// Turns an FMI resource location (a file URI) into a path: `file:///a/b`, `file:/a/b`,
+/// `file://localhost/a/b`, with percent-encoding.
+pub fn file_uri_to_path(uri: &str) -> Option<PathBuf> {
+    let rest = uri.strip_prefix("file:")?;
+    let path = if let Some(r) = rest.strip_prefix("//") {
+        let slash = r.find('/')?;
+        let host = &r[..slash];
+        if !(host.is_empty() || host == "localhost") {
+            return None;
+        }
+        &r[slash..]
+    } else {
+        rest
+    };
+    if !path.starts_with('/') {
+        return None;
+    }
+    let bytes = path.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    use std::os::unix::ffi::OsStringExt;
+    Some(PathBuf::from(std::ffi::OsString::from_vec(out)))
+}
+
+impl<M: FmuModel> Instance<M> {
+    /// A new instance, or the reason there cannot be one.
+    pub fn new(
+        name: &str,
+        guid: &str,
+        resource_location: Option<&str>,
+        callbacks: Option<fmi2CallbackFunctions>,
+        logging_on: bool,
+    ) -> Result<Box<Instance<M>>, String> {
+        let ours = model_guid::<M>();
+        if guid != ours {
+            return Err(format!("GUID {guid} does not match this FMU's {ours}"));
+        }
+        let resources = resource_location.and_then(file_uri_to_path);
+        let model = M::instantiate(resources.clone())?;
+        let by_vr = M::table()
+            .iter()
+            .enumerate()
+            .map(|(i, v)| ((v.value.base_type(), v.value_reference), i))
+            .collect();
+        Ok(Box::new(Instance {
+            magic: MAGIC,
+            name: CString::new(name.replace('\0', "")).unwrap_or_default(),
+            callbacks,
+            logging_on,
+            categories: [true; LOG_CATEGORIES.len()],
+            phase: Phase::Instantiated,
+            resources,
+            guid: ours,
+            by_vr,
+            states: HashSet::new(),
+            model,
+        }))
+    }
+
+    /// Whether `ptr` points at a live instance (null and foreign pointers are refused).
+    ///
+    /// # Safety
+    /// `ptr` must be null or readable for 8 bytes.
+    pub unsafe fn is_instance(ptr: *const Instance<M>) -> bool {
+        !ptr.is_null()
+            && (ptr as usize) % std::mem::align_of::<Instance<M>>() == 0
+            && (*ptr).magic == MAGIC
+    }
+
+    /// Clears the magic before the memory is released, so a second free is recognised.
+    pub fn retire(&mut self) {
+        self.magic = 0;
+        for s in self.states.drain() {
+            // SAFETY: every address in `states` came from Box::into_raw of a Snapshot<M>.
+            drop(unsafe { Box::from_raw(s as *mut Snapshot<M>) });
+        }
+    }
+
+    /// Sends a message to the master's logger if its category is enabled; errors and fatal
+    /// errors are always sent. `%` is escaped as `%%`: masters run printf on the message.
+    pub fn log(&self, status: fmi2Status, category: &str, message: &str) {
+        let Some(cb) = &self.callbacks else { return };
+        let Some(logger) = cb.logger else { return };
+        let enabled = match status {
+            fmi2Status::fmi2Error | fmi2Status::fmi2Fatal => true,
+            _ => {
+                let on = |c: &str| {
+                    LOG_CATEGORIES
+                        .iter()
+                        .position(|(n, _)| *n == c)
+                        .is_some_and(|i| self.categories[i])
+                };
+                self.logging_on && (on(category) || on("logAll"))
+            }
+        };
+        if !enabled {
+            return;
+        }
+        let text = CString::new(message.replace('\0', " ").replace('%', "%%")).unwrap_or_default();
+        let cat = CString::new(category).unwrap_or_default();
+        // SAFETY: the logger is the master's callback; every string is a valid C string that
+        // outlives the call, and the format contains no conversion specifications.
+        unsafe {
+            logger(
+                cb.component_environment,
+                self.name.as_ptr(),
+                status,
+                cat.as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+
+    pub fn log_event(&self, message: &str) {
+        self.log(fmi2Status::fmi2OK, "logEvents", message);
+    }
+
+    /// Checks that a function may be called now.
+    pub fn check_phase(&self, function: &str, mask: u32) -> Result<(), Failure> {
+        if mask & self.phase.bit() != 0 {
+            Ok(())
+        } else {
+            refused(format!(
+                "{function} may not be called in state {:?}",
+                self.phase
+            ))
+        }
+    }
+
+    /// Applies the outcome of a call: logs a failure and moves to the error state where due.
+    pub fn finish(&mut self, function: &str, outcome: Outcome) -> fmi2Status {
+        match outcome {
+            Ok(status) => status,
+            Err(Failure::Refused(msg)) => {
+                self.log(
+                    fmi2Status::fmi2Error,
+                    "logStatusError",
+                    &format!("{function}: {msg}"),
+                );
+                fmi2Status::fmi2Error
+            }
+            Err(Failure::Failed(msg)) => {
+                self.phase = Phase::Error;
+                self.log(
+                    fmi2Status::fmi2Error,
+                    "logStatusError",
+                    &format!("{function}: {msg}"),
+                );
+                fmi2Status::fmi2Error
+            }
+        }
+    }
+
+    /// A panic was caught at the boundary: the instance is unusable but can still be freed.
+    pub fn fatal(&mut self, function: &str, what: &str) -> fmi2Status {
+        self.phase = Phase::Fatal;
+        self.log(
+            fmi2Status::fmi2Fatal,
+            "logStatusFatal",
+            &format!("{function}: internal error: {what}"),
+        );
+        fmi2Status::fmi2Fatal
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&CStr]) -> Outcome {
+        let mut flags = [categories.is_empty(); LOG_CATEGORIES.len()];
+        for c in categories {
+            let name = c.to_string_lossy();
+            match LOG_CATEGORIES.iter().position(|(n, _)| *n == name) {
+                Some(i) => flags[i] = true,
+                None => return refused(format!("unknown log category '{name}'")),
+            }
+        }
+        self.logging_on = on;
+        self.categories = flags;
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn setup_experiment(
+        &mut self,
+        tolerance: Option<f64>,
+        start: f64,
+        stop: Option<f64>,
+    ) -> Outcome {
+        if !start.is_finite() {
+            return refused(format!("startTime = {start} is not finite"));
+        }
+        if let Some(stop) = stop {
+            if !(stop.is_finite() && stop >= start) {
+                return refused(format!("stopTime = {stop} is before startTime = {start}"));
+            }
+        }
+        if let Some(tol) = tolerance {
+            // The model keeps its own solver.tolerance; a master's tolerance is noted only.
+            self.log_event(&format!(
+                "master tolerance {tol} noted; the FMU uses solver.tolerance"
+            ));
+        }
+        self.model
+            .setup_experiment(start)
+            .map_err(Failure::Refused)?;
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn enter_initialization(&mut self) -> Outcome {
+        self.phase = Phase::InitializationMode;
+        self.log_event("entered initialization mode");
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn exit_initialization(&mut self) -> Outcome {
+        self.model.exit_initialization().map_err(Failure::Failed)?;
+        self.phase = Phase::StepComplete;
+        self.log_event("initialization done");
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn terminate(&mut self) -> Outcome {
+        self.phase = Phase::Terminated;
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn reset(&mut self) -> Outcome {
+        self.model = M::instantiate(self.resources.clone()).map_err(Failure::Failed)?;
+        self.phase = Phase::Instantiated;
+        self.log_event("reset to the instantiated state");
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    fn variable(&self, base: BaseType, vr: u32) -> Result<&'static Variable<M>, Failure> {
+        match self.by_vr.get(&(base, vr)) {
+            Some(&i) => Ok(&M::table()[i]),
+            None => refused(format!("no {base:?} variable has value reference {vr}")),
+        }
+    }
+
+    /// Reads values of one base type.
+    pub fn get<T>(
+        &mut self,
+        base: BaseType,
+        vrs: &[u32],
+        out: &mut [T],
+        read: impl Fn(&Value<M>, &M) -> T,
+    ) -> Outcome {
+        self.model.prepare_outputs().map_err(Failure::Refused)?;
+        for (vr, slot) in vrs.iter().zip(out.iter_mut()) {
+            let v = self.variable(base, *vr)?;
+            *slot = read(&v.value, &self.model);
+        }
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    /// Writes values of one base type, all or none: a refused value leaves every variable as
+    /// it was.
+    pub fn set<T: Copy + std::fmt::Debug>(
+        &mut self,
+        base: BaseType,
+        vrs: &[u32],
+        values: &[T],
+        write: impl Fn(&Value<M>, &mut M, T) -> Option<Result<(), String>>,
+    ) -> Outcome {
+        let initialised = self.phase == Phase::StepComplete;
+        let mut model = self.model.clone();
+        for (vr, value) in vrs.iter().zip(values) {
+            let v = self.variable(base, *vr)?;
+            if !v.settable(initialised) {
+                let why = match v.causality {
+                    Causality::Parameter => "a fixed parameter cannot change after initialization",
+                    _ => "only parameters and inputs can be set",
+                };
+                return refused(format!("cannot set {} (vr {vr}): {why}", v.name));
+            }
+            match write(&v.value, &mut model, *value) {
+                Some(Ok(())) => {}
+                Some(Err(e)) => return refused(format!("{} = {value:?} refused: {e}", v.name)),
+                None => return refused(format!("{} cannot be set", v.name)),
+            }
+        }
+        self.model = model;
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Outcome {
+        if !(h.is_finite() && h > 0.0) {
+            return refused(format!(
+                "communicationStepSize = {h} must be a finite number > 0"
+            ));
+        }
+        let now = self.model.time();
+        // Masters' rounding noise (0.009999999999999787 for 0.01) is accepted, not a gap.
+        if !t.is_finite() || (t - now).abs() > 1e-9 * now.abs().max(1.0) {
+            return refused(format!(
+                "currentCommunicationPoint = {t} does not match the FMU's time {now}"
+            ));
+        }
+        self.model.do_step(h).map_err(Failure::Failed)?;
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn time(&self) -> f64 {
+        self.model.time()
+    }
+
+    fn snapshot(&self) -> Snapshot<M> {
+        Snapshot {
+            phase: self.phase,
+            model: self.model.clone(),
+        }
+    }
+
+    fn own_state(&self, state: fmi2FMUstate) -> Result<*mut Snapshot<M>, Failure> {
+        if state.is_null() || !self.states.contains(&(state as usize)) {
+            return refused(
+                "the FMU state pointer was not created by this instance (or was freed)",
+            );
+        }
+        Ok(state as *mut Snapshot<M>)
+    }
+
+    /// fmi2GetFMUstate: a new state, or the master's own one overwritten.
+    pub fn get_state(&mut self, slot: &mut fmi2FMUstate) -> Outcome {
+        let snap = self.snapshot();
+        if !slot.is_null() && self.states.contains(&(*slot as usize)) {
+            // SAFETY: the address is one of ours (checked above) and live.
+            unsafe { *(*slot as *mut Snapshot<M>) = snap };
+        } else {
+            let ptr = Box::into_raw(Box::new(snap));
+            self.states.insert(ptr as usize);
+            *slot = ptr.cast();
+        }
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn set_state(&mut self, state: fmi2FMUstate) -> Outcome {
+        let ptr = self.own_state(state)?;
+        // SAFETY: checked to be a live Snapshot<M> of this instance.
+        let snap = unsafe { &*ptr }.clone();
+        self.phase = snap.phase;
+        self.model = snap.model;
+        self.log_event(&format!("FMU state restored at t = {}", self.model.time()));
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    pub fn free_state(&mut self, slot: &mut fmi2FMUstate) -> Outcome {
+        if slot.is_null() {
+            return Ok(fmi2Status::fmi2OK);
+        }
+        let ptr = self.own_state(*slot)?;
+        self.states.remove(&(ptr as usize));
+        // SAFETY: created by Box::into_raw in get_state/deserialize, removed from the registry.
+        drop(unsafe { Box::from_raw(ptr) });
+        *slot = std::ptr::null_mut();
+        Ok(fmi2Status::fmi2OK)
+    }
+
+    /// The serialised bytes of a state.
+    pub fn serialize(&self, state: fmi2FMUstate) -> Result<Vec<u8>, Failure> {
+        let ptr = self.own_state(state)?;
+        // SAFETY: checked to be a live Snapshot<M> of this instance.
+        let snap = unsafe { &*ptr };
+        let mut payload = Vec::new();
+        snap.model.save(&mut payload);
+        Ok(state::encode(&self.guid, snap.phase as u8, &payload))
+    }
+
+    pub fn deserialize(&mut self, bytes: &[u8], slot: &mut fmi2FMUstate) -> Outcome {
+        let (phase, payload) = state::decode(&self.guid, bytes).map_err(Failure::Refused)?;
+        let phase = Phase::from_u8(phase)
+            .filter(|p| *p != Phase::Fatal)
+            .ok_or_else(|| {
+                Failure::Refused(format!("serialized state has an invalid phase {phase}"))
+            })?;
+        let mut model = self.model.clone();
+        let mut reader = state::ByteReader::new(payload);
+        model.load(&mut reader).map_err(Failure::Refused)?;
+        reader.finish().map_err(Failure::Refused)?;
+        let ptr = Box::into_raw(Box::new(Snapshot { phase, model }));
+        self.states.insert(ptr as usize);
+        *slot = ptr.cast();
+        Ok(fmi2Status::fmi2OK)
+    }
+}

@@ -1,0 +1,60 @@
+//! A thin, generic FMI 2.0 Co-Simulation layer, in the spirit of the Reference FMUs' shared
+//! `fmi2Functions.c`: a model provides its variable table and its equations through
+//! [`FmuModel`]; this layer provides everything FMI — the C ABI ([`functions`]), the state
+//! machine and logging ([`instance`]), FMU-state serialisation ([`state`]) and the
+//! `modelDescription.xml` ([`description`]).
+
+pub mod description;
+pub mod functions;
+pub mod instance;
+pub mod state;
+pub mod types;
+pub mod variables;
+
+use std::path::PathBuf;
+
+use model_description::DefaultExperiment;
+
+pub use state::ByteReader;
+pub use variables::{Value, Variable};
+
+/// An enumeration type: name, description and items (name, value, description).
+pub type EnumerationType = (
+    &'static str,
+    &'static str,
+    &'static [(&'static str, i32, &'static str)],
+);
+
+/// What a model provides to be exported as an FMU.
+pub trait FmuModel: Clone + Send + Sized + 'static {
+    /// modelName and modelIdentifier (the binary's name).
+    const MODEL_NAME: &'static str;
+    const VERSION: &'static str;
+    const DESCRIPTION: &'static str;
+    const AUTHOR: &'static str;
+    const LICENSE: &'static str;
+
+    /// The variable table, built once.
+    fn table() -> &'static [Variable<Self>];
+    /// The enumeration types the table's Enumeration variables declare.
+    fn enumerations() -> &'static [EnumerationType];
+    fn default_experiment() -> DefaultExperiment;
+
+    /// A model with every variable at its start value; `resources` is the FMU's resources folder.
+    fn instantiate(resources: Option<PathBuf>) -> Result<Self, String>;
+    /// fmi2SetupExperiment: the start time.
+    fn setup_experiment(&mut self, start_time: f64) -> Result<(), String>;
+    /// fmi2ExitInitializationMode: the parameters are final; check them and start.
+    fn exit_initialization(&mut self) -> Result<(), String>;
+    /// Called before values are read, so that outputs reflect the latest inputs.
+    fn prepare_outputs(&mut self) -> Result<(), String>;
+    /// The model's time, s.
+    fn time(&self) -> f64;
+    /// Advances by h from `time()`.
+    fn do_step(&mut self, h: f64) -> Result<(), String>;
+    /// Appends everything needed to continue bit-identically (time, state, parameters, inputs,
+    /// solver state) in a portable byte format.
+    fn save(&self, out: &mut Vec<u8>);
+    /// Restores what [`FmuModel::save`] wrote; refuses anything inconsistent.
+    fn load(&mut self, input: &mut ByteReader) -> Result<(), String>;
+}
