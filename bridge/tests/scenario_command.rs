@@ -1,5 +1,7 @@
 //! The scenario command end to end: the real binary, its CSV against the library, its PNGs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -183,4 +185,41 @@ fn bad_input_is_refused_before_anything_is_written() {
     for name in Params::names() {
         assert!(text.contains(name), "--help does not mention {name}");
     }
+}
+
+#[test]
+fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
+    let fmu = common::packaged_fmu();
+    let out = scratch("engines");
+    let (lib_dir, fmu_dir) = (out.join("lib"), out.join("fmu"));
+    for (dir, extra) in [
+        (&lib_dir, vec![]),
+        (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap()]),
+    ] {
+        let mut args = vec![
+            "--model",
+            "all",
+            "--horizon",
+            "30",
+            "--no-plots",
+            "--cable.length",
+            "8",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let run = crane_scenario(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    for v in Variant::ALL {
+        let name = format!("scenario_{}.csv", v.name());
+        let a = std::fs::read(lib_dir.join(&name)).unwrap();
+        let b = std::fs::read(fmu_dir.join(&name)).unwrap();
+        assert!(a == b, "{name} differs between the library and the FMU");
+    }
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -5,7 +5,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Arg, ArgAction, ArgMatches, Command};
-use crane_bridge::scenario::{parse_models, write_csv, write_plots, Scenario, ScenarioFile};
+use crane_bridge::scenario::{
+    parse_models, write_csv, write_plots, Engine, Scenario, ScenarioFile,
+};
 use crane_fmu::model::params::{MODEL, OTHER_PARAMS};
 use crane_fmu::model::{Params, REAL_PARAMS};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -74,6 +76,13 @@ fn command() -> Command {
                 .value_name("DIR")
                 .value_parser(clap::value_parser!(PathBuf))
                 .help("Output folder [default: out/scenario]"),
+        )
+        .arg(
+            Arg::new("fmu")
+                .long("fmu")
+                .value_name("FMU")
+                .value_parser(clap::value_parser!(PathBuf))
+                .help("Run through this FMI 2.0 FMU's C ABI (e.g. target/fmu/CraneAirship.fmu from crane-package) instead of the model library"),
         )
         .arg(
             Arg::new("no-plots")
@@ -170,7 +179,11 @@ fn run(m: &ArgMatches) -> Result<(), String> {
     );
     bar.set_message("simulating");
     let start = std::time::Instant::now();
-    let runs = s.run(|| bar.inc(1))?;
+    let engine = match m.get_one::<PathBuf>("fmu") {
+        Some(path) => Engine::Fmu(path.clone()),
+        None => Engine::Library,
+    };
+    let runs = s.run(&engine, || bar.inc(1))?;
     bar.finish_and_clear();
     let elapsed = start.elapsed();
 
@@ -187,8 +200,12 @@ fn run(m: &ArgMatches) -> Result<(), String> {
         written.extend(write_plots(&s.output_dir, &runs)?);
     }
     let names: Vec<_> = s.models.iter().map(|v| v.name()).collect();
+    let through = match &engine {
+        Engine::Library => "the model library".to_string(),
+        Engine::Fmu(p) => format!("the FMU {}", p.display()),
+    };
     println!(
-        "Simulated {} s of the gust scenario ({} model) in {:.3} s; wrote:",
+        "Simulated {} s of the gust scenario ({} model) through {through} in {:.3} s; wrote:",
         s.horizon,
         names.join(" and "),
         elapsed.as_secs_f64()
@@ -200,6 +217,7 @@ fn run(m: &ArgMatches) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let matches = command().get_matches();
     match run(&matches) {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,8 +3,6 @@
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use crane_fmu::model::OUTPUTS;
-
 use super::Run;
 
 /// Writes `<dir>/scenario_<variant>.csv` (full precision, `%.17g`-like shortest round-trip
@@ -12,18 +10,11 @@ use super::Run;
 pub fn write_csv(dir: &Path, run: &Run) -> std::io::Result<PathBuf> {
     let path = dir.join(format!("scenario_{}.csv", run.variant.name()));
     let mut w = BufWriter::new(std::fs::File::create(&path)?);
-    write!(w, "time")?;
-    for o in OUTPUTS {
-        write!(w, ",{}", o.name)?;
-    }
-    writeln!(w)?;
-    for out in &run.outputs {
+    writeln!(w, "{}", run.columns.join(","))?;
+    for row in &run.rows {
         // Rust's `{:e}` prints the shortest text that reads back to the same double.
-        write!(w, "{:e}", out.time)?;
-        for o in OUTPUTS {
-            write!(w, ",{:e}", (o.get)(out))?;
-        }
-        writeln!(w)?;
+        let text: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
+        writeln!(w, "{}", text.join(","))?;
     }
     w.flush()?;
     Ok(path)

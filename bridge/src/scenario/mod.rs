@@ -8,8 +8,12 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crane_fmu::model::{Outputs, Params, Simulation, Variant};
+use crane_fmu::crane::{ENERGIES, VARIANTS};
+use crane_fmu::model::params::{AIRSHIP_INTERNAL, CRANE_INTERNAL, CUBOID_ENERGY, MAX_STEPS, MODEL};
+use crane_fmu::model::{Outputs, Params, Simulation, Variant, OUTPUTS, REAL_PARAMS};
 use serde::Deserialize;
+
+use crate::fmu_host::{Fmu, HostError};
 
 pub use csv::write_csv;
 pub use plot::{write_plots, FIGURES, PLOT_SIZE};
@@ -129,10 +133,37 @@ pub fn parse_models<S: AsRef<str>>(names: &[S]) -> Result<Vec<Variant>, String> 
     Ok(out)
 }
 
-/// The outputs of one variant at every output step, t = 0 included.
+/// The outputs of one variant at every output step, t = 0 included: `time` and then every
+/// output of the model's table, by name.
 pub struct Run {
     pub variant: Variant,
-    pub outputs: Vec<Outputs>,
+    pub columns: Vec<&'static str>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Run {
+    fn new(variant: Variant, capacity: usize) -> Run {
+        Run {
+            variant,
+            columns: std::iter::once("time")
+                .chain(OUTPUTS.iter().map(|o| o.name))
+                .collect(),
+            rows: Vec::with_capacity(capacity),
+        }
+    }
+
+    /// The values of one column.
+    pub fn values<'a>(&'a self, name: &str) -> impl Iterator<Item = f64> + 'a {
+        let j = self.columns.iter().position(|c| *c == name);
+        self.rows.iter().filter_map(move |r| j.map(|j| r[j]))
+    }
+}
+
+/// What computes the scenario: the model library directly, or a packaged FMU through its C ABI.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Engine {
+    Library,
+    Fmu(PathBuf),
 }
 
 impl Scenario {
@@ -172,28 +203,117 @@ impl Scenario {
         Ok(())
     }
 
-    /// Runs every variant; `progress` is called after each output step.
-    pub fn run(&self, mut progress: impl FnMut()) -> Result<Vec<Run>, String> {
+    /// Runs every variant on `engine`; `progress` is called after each output step.
+    pub fn run(&self, engine: &Engine, mut progress: impl FnMut()) -> Result<Vec<Run>, String> {
         self.check()?;
+        match engine {
+            Engine::Library => self
+                .models
+                .iter()
+                .map(|&v| self.run_library(v, &mut progress))
+                .collect(),
+            Engine::Fmu(path) => {
+                let fmu = Fmu::load(path).map_err(|e| e.to_string())?;
+                self.models
+                    .iter()
+                    .map(|&v| {
+                        self.run_fmu(&fmu, v, &mut progress)
+                            .map_err(|e| e.to_string())
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    fn run_library(&self, variant: Variant, progress: &mut impl FnMut()) -> Result<Run, String> {
         let steps = self.steps()?;
-        let mut runs = Vec::new();
-        for &variant in &self.models {
-            let mut sim = Simulation::new(Params {
-                variant,
-                ..self.params
-            })
-            .map_err(|e| e.to_string())?;
-            let mut outputs = Vec::with_capacity(steps + 1);
-            outputs.push(sim.outputs().map_err(|e| e.to_string())?);
-            for _ in 0..steps {
-                sim.advance(self.output_step)
-                    .and_then(|()| sim.outputs())
-                    .map(|o| outputs.push(o))
-                    .map_err(|e| format!("{} model: {e}", variant.name()))?;
+        let mut run = Run::new(variant, steps + 1);
+        let mut sim = Simulation::new(Params {
+            variant,
+            ..self.params
+        })
+        .map_err(|e| e.to_string())?;
+        let row = |o: &Outputs| {
+            std::iter::once(o.time)
+                .chain(OUTPUTS.iter().map(|s| (s.get)(o)))
+                .collect()
+        };
+        run.rows
+            .push(row(&sim.outputs().map_err(|e| e.to_string())?));
+        for _ in 0..steps {
+            sim.advance(self.output_step)
+                .and_then(|()| sim.outputs())
+                .map(|o| run.rows.push(row(&o)))
+                .map_err(|e| format!("{} model: {e}", variant.name()))?;
+            progress();
+        }
+        Ok(run)
+    }
+
+    /// The same run through the FMU: every parameter set by its FMU name, communication points
+    /// t = k · output step.
+    fn run_fmu(
+        &self,
+        fmu: &Fmu,
+        variant: Variant,
+        progress: &mut impl FnMut(),
+    ) -> Result<Run, HostError> {
+        let steps = self.steps().map_err(|e| fmu_error(fmu, e))?;
+        let p = Params {
+            variant,
+            ..self.params
+        };
+        if p.load_inertia.is_some() {
+            return Err(fmu_error(fmu, "load.I is a calculated parameter of the FMU and cannot be set; run without --fmu to override it".into()));
+        }
+        let mut inst = fmu.instantiate(&format!("scenario-{}", variant.name()), false)?;
+        for row in REAL_PARAMS {
+            inst.set_by_name(row.name, (row.get)(&p))?;
+        }
+        let code =
+            |table: &[(Variant, i32)]| table.iter().find(|e| e.0 == p.variant).map_or(0, |e| e.1);
+        inst.set_by_name(MODEL, f64::from(code(&VARIANTS)))?;
+        let energy = ENERGIES
+            .iter()
+            .find(|e| e.0 == p.cuboid_energy)
+            .map_or(0, |e| e.1);
+        inst.set_by_name(CUBOID_ENERGY, f64::from(energy))?;
+        inst.set_by_name(
+            AIRSHIP_INTERNAL,
+            f64::from(u8::from(p.control.airship_internal)),
+        )?;
+        inst.set_by_name(
+            CRANE_INTERNAL,
+            f64::from(u8::from(p.control.crane_internal)),
+        )?;
+        inst.set_by_name(MAX_STEPS, p.solver.max_steps as f64)?;
+        inst.setup_experiment(0.0, Some(self.horizon))?;
+        inst.enter_initialization_mode()?;
+        inst.exit_initialization_mode()?;
+
+        let mut run = Run::new(variant, steps + 1);
+        let vrs = inst.real_refs(&run.columns[1..])?;
+        let mut values = vec![0.0; vrs.len()];
+        for k in 0..=steps {
+            let t = k as f64 * self.output_step;
+            if k > 0 {
+                inst.do_step((k - 1) as f64 * self.output_step, self.output_step)?;
                 progress();
             }
-            runs.push(Run { variant, outputs });
+            inst.get_real(&vrs, &mut values)?;
+            run.rows
+                .push(std::iter::once(t).chain(values.iter().copied()).collect());
         }
-        Ok(runs)
+        inst.terminate()?;
+        Ok(run)
+    }
+}
+
+fn fmu_error(fmu: &Fmu, message: String) -> HostError {
+    HostError {
+        fmu: fmu.name().to_string(),
+        function: "scenario".into(),
+        status: None,
+        message,
     }
 }

@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Once;
 
-use crane_fmu::model::{Outputs, Variant};
+use crane_fmu::model::Variant;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
@@ -12,12 +12,12 @@ use super::Run;
 /// Width and height of every figure, pixels.
 pub const PLOT_SIZE: (u32, u32) = (1200, 700);
 
-/// One figure: file name, title, y-axis label, and the plotted quantity.
+/// One figure: file name, title, y-axis label, and the plotted output (by name).
 pub struct Figure {
     pub file: &'static str,
     pub title: &'static str,
     pub y_label: &'static str,
-    pub value: fn(&Outputs) -> f64,
+    pub output: &'static str,
 }
 
 /// The paper's Figs 10–14 (Section 4).
@@ -26,31 +26,31 @@ pub const FIGURES: [Figure; 5] = [
         file: "fig10_gust.png",
         title: "Fig. 10 — Gust force on the airship (Ricker wavelet)",
         y_label: "F_gust [N]",
-        value: |o| o.forces.gust,
+        output: "force.gust",
     },
     Figure {
         file: "fig11_airship_position.png",
         title: "Fig. 11 — Position of the airship",
         y_label: "x_A [m]",
-        value: |o| o.y[0],
+        output: "airship.x",
     },
     Figure {
         file: "fig12_cuboid_position.png",
         title: "Fig. 12 — Position of the cuboid (relative to the airship)",
         y_label: "x_C [m]",
-        value: |o| o.y[1],
+        output: "cuboid.x",
     },
     Figure {
         file: "fig13_theta.png",
         title: "Fig. 13 — Oscillation angle θ",
         y_label: "θ [rad]",
-        value: |o| o.y[2],
+        output: "cable.theta",
     },
     Figure {
         file: "fig14_delta.png",
         title: "Fig. 14 — Deformation of the cable δ",
         y_label: "δ [1/m]",
-        value: |o| o.y[3],
+        output: "cable.delta",
     },
 ];
 
@@ -91,7 +91,7 @@ fn tick(v: &f64, span: f64) -> String {
 }
 
 fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::error::Error>> {
-    let values = runs.iter().flat_map(|r| r.outputs.iter().map(fig.value));
+    let values = runs.iter().flat_map(|r| r.values(fig.output));
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
     });
@@ -103,8 +103,7 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
     let (lo, hi) = (lo - pad, hi + pad);
     let t_end = runs
         .iter()
-        .filter_map(|r| r.outputs.last())
-        .map(|o| o.time)
+        .filter_map(|r| r.values("time").last())
         .fold(0.0, f64::max)
         .max(1e-9);
 
@@ -132,7 +131,7 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
         let width = 3u32.saturating_sub(k as u32).max(1);
         chart
             .draw_series(LineSeries::new(
-                run.outputs.iter().map(|o| (o.time, (fig.value)(o))),
+                run.values("time").zip(run.values(fig.output)),
                 c.stroke_width(width),
             ))?
             .label(label(run.variant))

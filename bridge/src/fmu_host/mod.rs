@@ -1,0 +1,544 @@
+//! Hosts any FMI 2.0 Co-Simulation FMU: unzips it into a private temporary folder, reads its
+//! `modelDescription.xml`, loads the binary with `dlopen`, resolves the fmi2 functions and
+//! drives instances by variable name. Nothing here knows the crane model.
+
+mod api;
+
+use std::ffi::{c_char, c_void, CStr, CString};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use crane_fmu::fmi2::types::*;
+use model_description::{ModelDescription, VariableKind};
+
+use api::Api;
+
+/// An error of the host: which FMU, which function, what status or cause.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostError {
+    pub fmu: String,
+    pub function: String,
+    pub status: Option<fmi2Status>,
+    pub message: String,
+}
+
+impl fmt::Display for HostError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.status {
+            Some(s) => write!(f, "{}: {} returned {:?}", self.fmu, self.function, s)?,
+            None => write!(f, "{}: {}", self.fmu, self.function)?,
+        }
+        if !self.message.is_empty() {
+            write!(f, ": {}", self.message)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for HostError {}
+
+/// A message the FMU logged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogMessage {
+    pub status: fmi2Status,
+    pub category: String,
+    pub message: String,
+}
+
+/// A folder removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(fmu_name: &str) -> std::io::Result<TempDir> {
+        use std::os::unix::fs::DirBuilderExt;
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static COUNTER: AtomicU64 = AtomicU64::new(0);
+        let nanos = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos());
+        let path = std::env::temp_dir().join(format!(
+            "fmu-{}-{}-{}-{nanos}",
+            fmu_name,
+            std::process::id(),
+            COUNTER.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::DirBuilder::new().mode(0o700).create(&path)?;
+        Ok(TempDir(path))
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A loaded FMU: its description and its resolved functions.
+pub struct Fmu {
+    name: String,
+    description: ModelDescription,
+    api: Api,
+    handle: *mut c_void,
+    dir: TempDir,
+}
+
+// SAFETY: the library handle and function pointers are process-wide and immutable; instances
+// carry their own state.
+unsafe impl Send for Fmu {}
+unsafe impl Sync for Fmu {}
+
+impl Drop for Fmu {
+    fn drop(&mut self) {
+        // SAFETY: the handle came from dlopen and every instance borrowing this Fmu is gone.
+        unsafe { libc::dlclose(self.handle) };
+    }
+}
+
+fn unzip(archive: &Path, into: &Path) -> Result<(), String> {
+    let file = std::fs::File::open(archive).map_err(|e| e.to_string())?;
+    let mut zip = zip::ZipArchive::new(file).map_err(|e| format!("not a zip archive: {e}"))?;
+    for i in 0..zip.len() {
+        let mut entry = zip.by_index(i).map_err(|e| e.to_string())?;
+        // Entries that would land outside the folder are refused (zip-slip).
+        let Some(rel) = entry.enclosed_name() else {
+            return Err(format!("archive entry {i} escapes the folder"));
+        };
+        let path = into.join(rel);
+        if entry.is_dir() {
+            std::fs::create_dir_all(&path).map_err(|e| e.to_string())?;
+        } else {
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).map_err(|e| e.to_string())?;
+            }
+            let mut out = std::fs::File::create(&path).map_err(|e| e.to_string())?;
+            std::io::copy(&mut entry, &mut out).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
+}
+
+impl Fmu {
+    /// Loads a `.fmu` archive.
+    pub fn load(path: &Path) -> Result<Fmu, HostError> {
+        let name = path
+            .file_stem()
+            .map_or_else(|| "fmu".into(), |s| s.to_string_lossy().into_owned());
+        let err = |function: &str, message: String| HostError {
+            fmu: name.clone(),
+            function: function.into(),
+            status: None,
+            message,
+        };
+        let dir = TempDir::new(&name).map_err(|e| err("unpacking", e.to_string()))?;
+        unzip(path, &dir.0).map_err(|e| err("unpacking", format!("{}: {e}", path.display())))?;
+        let xml = std::fs::read_to_string(dir.0.join("modelDescription.xml"))
+            .map_err(|e| err("reading modelDescription.xml", e.to_string()))?;
+        let description = ModelDescription::from_xml(&xml)
+            .map_err(|e| err("reading modelDescription.xml", e.to_string()))?;
+        let id = description
+            .co_simulation
+            .as_ref()
+            .map(|c| c.model_identifier.clone())
+            .ok_or_else(|| {
+                err(
+                    "reading modelDescription.xml",
+                    "not a Co-Simulation FMU".into(),
+                )
+            })?;
+        let so = dir
+            .0
+            .join("binaries")
+            .join("linux64")
+            .join(format!("{id}.so"));
+        let c_path = CString::new(so.to_string_lossy().as_bytes())
+            .map_err(|e| err("dlopen", e.to_string()))?;
+        // SAFETY: a NUL-terminated path; RTLD_LOCAL keeps this FMU's symbols to itself.
+        let handle = unsafe { libc::dlopen(c_path.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
+        if handle.is_null() {
+            // SAFETY: dlerror returns a static C string or null.
+            let why = unsafe { libc::dlerror() };
+            let why = if why.is_null() {
+                "unknown error".into()
+            } else {
+                unsafe { CStr::from_ptr(why) }
+                    .to_string_lossy()
+                    .into_owned()
+            };
+            return Err(err("dlopen", format!("{}: {why}", so.display())));
+        }
+        // SAFETY: the handle is live; each symbol is resolved by its standard name and type.
+        let api = match unsafe { Api::resolve(handle) } {
+            Ok(api) => api,
+            Err(missing) => {
+                unsafe { libc::dlclose(handle) };
+                return Err(err("dlsym", format!("missing function {missing}")));
+            }
+        };
+        Ok(Fmu {
+            name: description.model_name.clone(),
+            description,
+            api,
+            handle,
+            dir,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn description(&self) -> &ModelDescription {
+        &self.description
+    }
+
+    /// The unpacked folder (its `resources/` is passed to instances).
+    pub fn folder(&self) -> &Path {
+        &self.dir.0
+    }
+
+    /// A new instance, named for logs.
+    pub fn instantiate(
+        &self,
+        instance_name: &str,
+        logging_on: bool,
+    ) -> Result<Instance<'_>, HostError> {
+        let sink = Box::new(Sink {
+            fmu: self.name.clone(),
+            messages: Mutex::new(Vec::new()),
+        });
+        let callbacks = fmi2CallbackFunctions {
+            logger: Some(api::crane_host_logger),
+            allocate_memory: Some(libc_calloc),
+            free_memory: Some(libc_free),
+            step_finished: None,
+            component_environment: (&*sink as *const Sink).cast_mut().cast(),
+        };
+        let name = CString::new(instance_name)
+            .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
+        let guid = CString::new(self.description.guid.as_str())
+            .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
+        let resources = format!("file://{}", self.dir.0.join("resources").display());
+        let resources = CString::new(resources)
+            .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
+        let callbacks = Box::new(callbacks);
+        // SAFETY: every argument is valid for the call; `callbacks` and `sink` are boxed and
+        // outlive the instance (dropped after fmi2FreeInstance).
+        let c = unsafe {
+            (self.api.instantiate)(
+                name.as_ptr(),
+                FMI2_CO_SIMULATION,
+                guid.as_ptr(),
+                resources.as_ptr(),
+                &*callbacks,
+                FMI2_FALSE,
+                logging_on as fmi2Boolean,
+            )
+        };
+        if c.is_null() {
+            let why = sink
+                .take()
+                .into_iter()
+                .map(|m| m.message)
+                .collect::<Vec<_>>()
+                .join("; ");
+            return Err(self.error(
+                "fmi2Instantiate",
+                None,
+                if why.is_empty() {
+                    "returned NULL".into()
+                } else {
+                    why
+                },
+            ));
+        }
+        Ok(Instance {
+            fmu: self,
+            c,
+            sink,
+            _callbacks: callbacks,
+        })
+    }
+
+    fn error(&self, function: &str, status: Option<fmi2Status>, message: String) -> HostError {
+        HostError {
+            fmu: self.name.clone(),
+            function: function.into(),
+            status,
+            message,
+        }
+    }
+
+    /// The value reference and type element of a variable.
+    pub fn variable(&self, name: &str) -> Result<(u32, &VariableKind), HostError> {
+        self.description
+            .variable(name)
+            .map(|(_, v)| (v.value_reference, &v.kind))
+            .ok_or_else(|| {
+                self.error(
+                    "variable lookup",
+                    None,
+                    format!("no variable named '{name}'"),
+                )
+            })
+    }
+}
+
+unsafe extern "C" fn libc_calloc(n: libc::size_t, size: libc::size_t) -> *mut c_void {
+    libc::calloc(n, size)
+}
+
+unsafe extern "C" fn libc_free(p: *mut c_void) {
+    libc::free(p)
+}
+
+/// Where an instance's log messages go: the `log` facade, and a buffer for the caller.
+struct Sink {
+    fmu: String,
+    messages: Mutex<Vec<LogMessage>>,
+}
+
+impl Sink {
+    fn take(&self) -> Vec<LogMessage> {
+        std::mem::take(&mut *self.messages.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
+/// Called by the C shim with the formatted message.
+#[no_mangle]
+extern "C" fn crane_host_log(
+    env: *mut c_void,
+    instance: *const c_char,
+    status: fmi2Status,
+    category: *const c_char,
+    message: *const c_char,
+) {
+    let _ = std::panic::catch_unwind(|| {
+        let text = |p: *const c_char| {
+            if p.is_null() {
+                String::new()
+            } else {
+                // SAFETY: the FMU passes C strings, the shim a NUL-terminated buffer.
+                unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+            }
+        };
+        let msg = LogMessage {
+            status,
+            category: text(category),
+            message: text(message),
+        };
+        if env.is_null() {
+            return;
+        }
+        // SAFETY: env is the Sink this host registered for the instance.
+        let sink = unsafe { &*(env as *const Sink) };
+        let level = match status {
+            fmi2Status::fmi2OK | fmi2Status::fmi2Pending => log::Level::Info,
+            fmi2Status::fmi2Warning | fmi2Status::fmi2Discard => log::Level::Warn,
+            fmi2Status::fmi2Error | fmi2Status::fmi2Fatal => log::Level::Error,
+        };
+        log::log!(target: "fmu", level, "[{} {}] {}: {}", sink.fmu, text(instance), msg.category, msg.message);
+        sink.messages
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(msg);
+    });
+}
+
+/// A saved FMU state of one instance.
+pub struct FmuState(fmi2FMUstate);
+
+/// A live FMU instance; freed when dropped.
+pub struct Instance<'a> {
+    fmu: &'a Fmu,
+    c: fmi2Component,
+    sink: Box<Sink>,
+    _callbacks: Box<fmi2CallbackFunctions>,
+}
+
+// SAFETY: an FMI instance may be used from any thread, one call at a time (FMI 2.0 §2.1.5);
+// `&mut self` methods guarantee the one-at-a-time.
+unsafe impl Send for Instance<'_> {}
+
+impl Drop for Instance<'_> {
+    fn drop(&mut self) {
+        // SAFETY: `c` is this instance's live component.
+        unsafe { (self.fmu.api.free_instance)(self.c) };
+    }
+}
+
+impl Instance<'_> {
+    fn check(&self, function: &str, status: fmi2Status) -> Result<fmi2Status, HostError> {
+        if status <= fmi2Status::fmi2Warning {
+            Ok(status)
+        } else {
+            let why = self
+                .sink
+                .messages
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .iter()
+                .rev()
+                .find(|m| m.status >= fmi2Status::fmi2Error)
+                .map(|m| m.message.clone())
+                .unwrap_or_default();
+            Err(self.fmu.error(function, Some(status), why))
+        }
+    }
+
+    /// The messages logged since the last call.
+    pub fn take_messages(&self) -> Vec<LogMessage> {
+        self.sink.take()
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Result<(), HostError> {
+        let owned: Vec<CString> = categories
+            .iter()
+            .map(|c| {
+                CString::new(*c)
+                    .map_err(|e| self.fmu.error("fmi2SetDebugLogging", None, e.to_string()))
+            })
+            .collect::<Result<_, _>>()?;
+        let ptrs: Vec<fmi2String> = owned.iter().map(|c| c.as_ptr()).collect();
+        let s = unsafe {
+            (self.fmu.api.set_debug_logging)(self.c, on as fmi2Boolean, ptrs.len(), ptrs.as_ptr())
+        };
+        self.check("fmi2SetDebugLogging", s).map(drop)
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<(), HostError> {
+        let s = unsafe {
+            (self.fmu.api.setup_experiment)(
+                self.c,
+                FMI2_FALSE,
+                0.0,
+                start,
+                stop.is_some() as fmi2Boolean,
+                stop.unwrap_or(0.0),
+            )
+        };
+        self.check("fmi2SetupExperiment", s).map(drop)
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.enter_initialization_mode)(self.c) };
+        self.check("fmi2EnterInitializationMode", s).map(drop)
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.exit_initialization_mode)(self.c) };
+        self.check("fmi2ExitInitializationMode", s).map(drop)
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.do_step)(self.c, t, h, FMI2_TRUE) };
+        self.check("fmi2DoStep", s).map(drop)
+    }
+
+    pub fn terminate(&mut self) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.terminate)(self.c) };
+        self.check("fmi2Terminate", s).map(drop)
+    }
+
+    pub fn reset(&mut self) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.reset)(self.c) };
+        self.check("fmi2Reset", s).map(drop)
+    }
+
+    pub fn get_real(&mut self, vrs: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), out.len());
+        let s =
+            unsafe { (self.fmu.api.get_real)(self.c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr()) };
+        self.check("fmi2GetReal", s).map(drop)
+    }
+
+    pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), values.len());
+        let s =
+            unsafe { (self.fmu.api.set_real)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        self.check("fmi2SetReal", s).map(drop)
+    }
+
+    pub fn get_integer(&mut self, vrs: &[u32], out: &mut [i32]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), out.len());
+        let s = unsafe {
+            (self.fmu.api.get_integer)(self.c, vrs.as_ptr(), vrs.len(), out.as_mut_ptr())
+        };
+        self.check("fmi2GetInteger", s).map(drop)
+    }
+
+    pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), values.len());
+        let s =
+            unsafe { (self.fmu.api.set_integer)(self.c, vrs.as_ptr(), vrs.len(), values.as_ptr()) };
+        self.check("fmi2SetInteger", s).map(drop)
+    }
+
+    pub fn set_boolean(&mut self, vrs: &[u32], values: &[bool]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), values.len());
+        let v: Vec<fmi2Boolean> = values.iter().map(|b| *b as fmi2Boolean).collect();
+        let s = unsafe { (self.fmu.api.set_boolean)(self.c, vrs.as_ptr(), vrs.len(), v.as_ptr()) };
+        self.check("fmi2SetBoolean", s).map(drop)
+    }
+
+    pub fn get_boolean(&mut self, vrs: &[u32], out: &mut [bool]) -> Result<(), HostError> {
+        assert_eq!(vrs.len(), out.len());
+        let mut v = vec![FMI2_FALSE; vrs.len()];
+        let s =
+            unsafe { (self.fmu.api.get_boolean)(self.c, vrs.as_ptr(), vrs.len(), v.as_mut_ptr()) };
+        self.check("fmi2GetBoolean", s)?;
+        for (o, b) in out.iter_mut().zip(v) {
+            *o = b != FMI2_FALSE;
+        }
+        Ok(())
+    }
+
+    /// Saves the FMU state (fmi2GetFMUstate); free it with [`Instance::free_state`].
+    pub fn get_state(&mut self) -> Result<FmuState, HostError> {
+        let mut state: fmi2FMUstate = std::ptr::null_mut();
+        let s = unsafe { (self.fmu.api.get_fmu_state)(self.c, &mut state) };
+        self.check("fmi2GetFMUstate", s)?;
+        Ok(FmuState(state))
+    }
+
+    pub fn set_state(&mut self, state: &FmuState) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.set_fmu_state)(self.c, state.0) };
+        self.check("fmi2SetFMUstate", s).map(drop)
+    }
+
+    pub fn free_state(&mut self, mut state: FmuState) -> Result<(), HostError> {
+        let s = unsafe { (self.fmu.api.free_fmu_state)(self.c, &mut state.0) };
+        self.check("fmi2FreeFMUstate", s).map(drop)
+    }
+
+    /// Sets a variable by name from a number: Real, Integer/Enumeration (must be whole) or
+    /// Boolean (0 or 1).
+    pub fn set_by_name(&mut self, name: &str, value: f64) -> Result<(), HostError> {
+        let (vr, kind) = self.fmu.variable(name)?;
+        match kind {
+            VariableKind::Real(_) => self.set_real(&[vr], &[value]),
+            VariableKind::Integer(_) | VariableKind::Enumeration(_) if value.fract() == 0.0 => {
+                self.set_integer(&[vr], &[value as i32])
+            }
+            VariableKind::Boolean(_) if value == 0.0 || value == 1.0 => {
+                self.set_boolean(&[vr], &[value == 1.0])
+            }
+            _ => Err(self
+                .fmu
+                .error("set", None, format!("{name} cannot take the value {value}"))),
+        }
+    }
+
+    /// Value references of Real variables, by name.
+    pub fn real_refs(&self, names: &[&str]) -> Result<Vec<u32>, HostError> {
+        names
+            .iter()
+            .map(|n| match self.fmu.variable(n)? {
+                (vr, VariableKind::Real(_)) => Ok(vr),
+                _ => Err(self
+                    .fmu
+                    .error("variable lookup", None, format!("{n} is not a Real"))),
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,151 @@
+//! The FMU host driving the real packaged CraneAirship.fmu: errors that name the FMU, the
+//! function and the status; log messages; bad archives; many instances on many threads.
+
+mod common;
+
+use std::io::Write;
+
+use crane_bridge::fmu_host::Fmu;
+use crane_fmu::fmi2::types::fmi2Status;
+
+fn run(fmu: &Fmu, amplitude: f64, steps: usize) -> Vec<f64> {
+    let mut inst = fmu.instantiate("run", false).unwrap();
+    inst.set_by_name("gust.A", amplitude).unwrap();
+    inst.set_by_name("model", 2.0).unwrap();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    let vrs = inst
+        .real_refs(&["airship.x", "cable.theta", "cable.delta"])
+        .unwrap();
+    let mut out = vec![0.0; 3];
+    let mut trace = Vec::new();
+    for k in 0..steps {
+        inst.do_step(k as f64 * 0.01, 0.01).unwrap();
+        inst.get_real(&vrs, &mut out).unwrap();
+        trace.extend_from_slice(&out);
+    }
+    trace
+}
+
+#[test]
+fn sixteen_instances_on_threads_equal_each_run_alone() {
+    let fmu = Fmu::load(&common::packaged_fmu()).unwrap();
+    let amplitudes: Vec<f64> = (0..16).map(|k| 50.0 + 40.0 * k as f64).collect();
+    let alone: Vec<Vec<f64>> = amplitudes.iter().map(|&a| run(&fmu, a, 3000)).collect();
+    let together: Vec<Vec<f64>> = std::thread::scope(|s| {
+        let handles: Vec<_> = amplitudes
+            .iter()
+            .map(|&a| {
+                let fmu = &fmu;
+                s.spawn(move || run(fmu, a, 3000))
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for (k, (a, b)) in alone.iter().zip(&together).enumerate() {
+        assert!(a == b, "instance {k} differs when run concurrently");
+    }
+    // The runs really differ from each other (the test could not pass by accident).
+    assert!(alone[0] != alone[15]);
+}
+
+#[test]
+fn errors_name_the_fmu_the_function_the_status_and_the_reason() {
+    let fmu = Fmu::load(&common::packaged_fmu()).unwrap();
+    let mut inst = fmu.instantiate("errors", false).unwrap();
+    let e = inst.do_step(0.0, 0.01).unwrap_err();
+    assert_eq!(
+        (e.fmu.as_str(), e.function.as_str(), e.status),
+        ("CraneAirship", "fmi2DoStep", Some(fmi2Status::fmi2Error))
+    );
+    assert!(
+        e.message
+            .contains("may not be called in state Instantiated"),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("CraneAirship: fmi2DoStep returned fmi2Error: "),
+        "{e}"
+    );
+    let e = inst.set_by_name("ctrl.sign", 0.5).unwrap_err();
+    assert!(e.message.contains("ctrl.sign"), "{e}");
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    let e = inst.do_step(0.5, 0.01).unwrap_err();
+    assert!(e.message.contains("does not match the FMU's time 0"), "{e}");
+    assert!(fmu.variable("no.such").is_err());
+}
+
+#[test]
+fn log_messages_arrive_formatted_and_percent_signs_are_not_conversions() {
+    let fmu = Fmu::load(&common::packaged_fmu()).unwrap();
+    let mut inst = fmu.instantiate("logs", true).unwrap();
+    let events = inst.take_messages();
+    assert!(
+        events
+            .iter()
+            .any(|m| m.category == "logEvents" && m.message == "instantiated"),
+        "{events:?}"
+    );
+    // A category name full of printf conversions comes back verbatim in the error message:
+    // the FMU escapes '%' and the host's vsnprintf turns '%%' back into '%'.
+    let e = inst.set_debug_logging(true, &["%s%n%d"]).unwrap_err();
+    assert!(e.message.contains("unknown log category '%s%n%d'"), "{e}");
+    inst.set_debug_logging(false, &[]).unwrap();
+    inst.take_messages();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    assert!(
+        inst.take_messages().is_empty(),
+        "logging off: no event messages"
+    );
+    inst.set_debug_logging(true, &["logEvents"]).unwrap();
+    inst.exit_initialization_mode().unwrap();
+    assert!(inst
+        .take_messages()
+        .iter()
+        .any(|m| m.message == "initialization done"));
+}
+
+#[test]
+fn bad_archives_are_refused_with_the_reason() {
+    let dir = std::env::temp_dir().join(format!("fmu-host-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let missing = Fmu::load(&dir.join("missing.fmu")).err().unwrap();
+    assert_eq!(missing.function, "unpacking");
+    let not_zip = dir.join("not.fmu");
+    std::fs::write(&not_zip, b"hello").unwrap();
+    assert!(Fmu::load(&not_zip)
+        .err()
+        .unwrap()
+        .message
+        .contains("not a zip"));
+    let zip_file = |name: &str, entries: &[(&str, &[u8])]| {
+        let p = dir.join(name);
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&p).unwrap());
+        for (n, data) in entries {
+            z.start_file(*n, zip::write::SimpleFileOptions::default())
+                .unwrap();
+            z.write_all(data).unwrap();
+        }
+        z.finish().unwrap();
+        p
+    };
+    let empty = zip_file("empty.fmu", &[("readme.txt", b"x")]);
+    assert!(Fmu::load(&empty)
+        .err()
+        .unwrap()
+        .function
+        .contains("modelDescription"));
+    let slip = zip_file("slip.fmu", &[("../../evil.txt", b"x")]);
+    assert!(Fmu::load(&slip).err().unwrap().message.contains("escapes"));
+    let garbage = zip_file(
+        "garbage.fmu",
+        &[("modelDescription.xml", b"<fmiModelDescription")],
+    );
+    assert!(Fmu::load(&garbage).is_err());
+    let _ = std::fs::remove_dir_all(&dir);
+}
