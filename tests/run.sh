@@ -1,7 +1,30 @@
 #!/usr/bin/env bash
 # The project's test command (README): installs what the tests need and runs every test.
+#   1. packages the FMU (release build) into target/fmu/CraneAirship.fmu;
+#   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands);
+#   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU, from a
+#      Python venv this script makes in tests/.venv with the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# Rust: the model's unit and integration tests, and the scenario command end to end.
+# binutils (nm, readelf) check the FMU binary's symbols and libraries.
+if ! command -v readelf >/dev/null || ! command -v nm >/dev/null; then
+  apt-get update -qq && apt-get install -y -qq binutils
+fi
+if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
+  apt-get update -qq && apt-get install -y -qq python3-venv
+fi
+
+echo "== packaging the FMU"
+cargo run --release --locked -q -p bridge --bin crane-package
+export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
+
+echo "== Rust tests"
 cargo test --workspace --locked
+
+echo "== system tests (fmpy, libcosim, fmutool)"
+if [ ! -x tests/.venv/bin/python ]; then
+  python3 -m venv tests/.venv
+fi
+tests/.venv/bin/python -m pip install -q --disable-pip-version-check -r tests/requirements.txt
+tests/.venv/bin/python -m pytest -q tests/system

@@ -1,0 +1,54 @@
+//! One fmi2DoStep of 10 ms of the packaged CraneAirship.fmu, called natively through its C ABI
+//! by the FMU host (the cost every master pays at least). Figures: docs/fmu.md.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+
+use crane_bridge::fmu_host::Fmu;
+use crane_bridge::package::{build_library, default_fmu_path, write_fmu};
+
+fn fmu_path() -> std::path::PathBuf {
+    let path = std::env::var_os("CRANE_FMU").map_or_else(default_fmu_path, Into::into);
+    if !path.exists() {
+        write_fmu(&build_library().unwrap(), &path).unwrap();
+    }
+    path
+}
+
+fn bench(c: &mut Criterion) {
+    let fmu = Fmu::load(&fmu_path()).unwrap();
+    for (model, code) in [("reduced", 1.0), ("full", 2.0), ("reduced_consistent", 3.0)] {
+        let mut inst = fmu.instantiate("bench", false).unwrap();
+        inst.set_by_name("model", code).unwrap();
+        inst.setup_experiment(0.0, None).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        let mut k = 0u64;
+        // Into the gust response first, where every term is active.
+        while k < 2000 {
+            inst.do_step(k as f64 * 0.01, 0.01).unwrap();
+            k += 1;
+        }
+        c.bench_function(&format!("fmi2DoStep_10ms/{model}"), |b| {
+            b.iter(|| {
+                inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
+                k += 1;
+            })
+        });
+        let vrs = inst
+            .real_refs(&["airship.x", "cuboid.x", "cable.theta", "cable.delta"])
+            .unwrap();
+        let mut out = [0.0; 4];
+        c.bench_function(&format!("fmi2GetReal_4/{model}"), |b| {
+            b.iter(|| inst.get_real(black_box(&vrs), &mut out).unwrap())
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
+    targets = bench
+}
+criterion_main!(benches);

@@ -1,0 +1,32 @@
+"""Benchmark (not a test): the FMU driven by fmpy. Prints the cost of one 10 ms fmi2DoStep
+through fmpy's low-level API in a Python loop, and the wall time of simulate_fmu for the
+paper's 100 s scenario. Run: tests/.venv/bin/python tests/bench_fmpy.py [FMU]"""
+
+import sys
+import time
+
+sys.path.insert(0, __import__("pathlib").Path(__file__).with_name("system").as_posix())
+
+from fmpy import simulate_fmu  # noqa: E402
+
+from helpers import Crane  # noqa: E402
+
+fmu = sys.argv[1] if len(sys.argv) > 1 else "target/fmu/CraneAirship.fmu"
+
+crane = Crane(fmu)
+crane.start()
+n = 20000
+t0 = time.perf_counter()
+for k in range(n):
+    crane.fmu.doStep(k * 0.01, 0.01)
+loop = (time.perf_counter() - t0) / n
+crane.free()
+print(f"fmpy low-level doStep loop: {loop * 1e6:.2f} us per 10 ms step ({n} steps)")
+
+for output_interval in [0.01]:
+    best = min(
+        (lambda: (lambda s: (simulate_fmu(fmu, output_interval=output_interval, stop_time=100.0),
+                              time.perf_counter() - s)[1])(time.perf_counter()))()
+        for _ in range(5)
+    )
+    print(f"fmpy simulate_fmu, 100 s at {output_interval} s: {best * 1e3:.1f} ms (best of 5)")

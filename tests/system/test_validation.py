@@ -1,0 +1,98 @@
+"""The FMU passes the validators real masters use, and its binary is what it must be."""
+
+import re
+import subprocess
+import sys
+import zipfile
+import pathlib
+
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+FMI2_FUNCTIONS = """fmi2GetTypesPlatform fmi2GetVersion fmi2SetDebugLogging fmi2Instantiate fmi2FreeInstance
+fmi2SetupExperiment fmi2EnterInitializationMode fmi2ExitInitializationMode fmi2Terminate fmi2Reset
+fmi2GetReal fmi2GetInteger fmi2GetBoolean fmi2GetString fmi2SetReal fmi2SetInteger fmi2SetBoolean
+fmi2SetString fmi2GetFMUstate fmi2SetFMUstate fmi2FreeFMUstate fmi2SerializedFMUstateSize
+fmi2SerializeFMUstate fmi2DeSerializeFMUstate fmi2GetDirectionalDerivative fmi2SetRealInputDerivatives
+fmi2GetRealOutputDerivatives fmi2DoStep fmi2CancelStep fmi2GetStatus fmi2GetRealStatus
+fmi2GetIntegerStatus fmi2GetBooleanStatus fmi2GetStringStatus""".split()
+
+ALLOWED_LIBS = {"libc.so.6", "libm.so.6", "libgcc_s.so.1", "libpthread.so.0", "libdl.so.2",
+                "ld-linux-x86-64.so.2"}
+
+
+def test_fmpy_validate_reports_no_problems(fmu_path):
+    assert validate_fmu(fmu_path) == []
+    fmpy = pathlib.Path(sys.executable).with_name("fmpy")
+    cli = subprocess.run([str(fmpy), "validate", fmu_path], capture_output=True, text=True)
+    assert cli.returncode == 0 and "No problems found" in cli.stdout, cli.stdout + cli.stderr
+
+
+def test_fmutool_check_reports_no_semantic_error(fmu_path):
+    fmutool = pathlib.Path(sys.executable).with_name("fmutool")
+    out = subprocess.run([str(fmutool), "-input", fmu_path, "-check"], capture_output=True, text=True)
+    text = out.stdout + out.stderr
+    assert out.returncode == 0, text
+    assert "No semantic error against the FMI-2 standard" in text, text
+    assert not re.search(r"^ERROR", text, re.M), text
+
+
+def test_archive_layout_and_description(fmu_path):
+    names = set(zipfile.ZipFile(fmu_path).namelist())
+    assert {"modelDescription.xml", "binaries/linux64/CraneAirship.so", "documentation/index.html"} <= names
+    md = read_model_description(fmu_path)
+    assert md.modelName == "CraneAirship" and md.coSimulation.modelIdentifier == "CraneAirship"
+    cs = md.coSimulation
+    assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canNotUseMemoryManagementFunctions and not cs.canBeInstantiatedOnlyOncePerProcess
+    assert not cs.needsExecutionTool
+    exp = md.defaultExperiment
+    assert (float(exp.startTime), float(exp.stopTime), float(exp.stepSize)) == (0.0, 100.0, 0.01)
+    variables = {v.name: v for v in md.modelVariables}
+    contract = """airship.m cuboid.m load.m load.r cable.length cable.rho cable.E cable.I cable.ke g model
+    cuboidEnergy ctrl.sign solver.maxStep init.xA init.xC init.theta init.delta init.vA init.vC init.omega
+    init.deltaDot load.I ctrl.kpA ctrl.kvA ctrl.kpTheta ctrl.kvTheta ctrl.kpDelta ctrl.kvDelta ctrl.kpC
+    ctrl.kvC ctrl.xAd ctrl.xCd ctrl.airshipInternal ctrl.craneInternal gust.A gust.f gust.t0 in.FA in.FC
+    in.Fgust airship.x airship.v airship.a cuboid.x cuboid.v cuboid.a cable.theta cable.omega cable.delta
+    cable.deltaDot cable.tip load.x load.z force.FA force.FC force.gust energy.T energy.V momentum.pA
+    momentum.pC""".split()
+    missing = [n for n in contract if n not in variables]
+    assert not missing, missing
+    for name in ["cable.length", "model", "init.theta", "ctrl.sign", "solver.maxStep"]:
+        assert (variables[name].causality, variables[name].variability) == ("parameter", "fixed"), name
+    for name in ["ctrl.kpA", "gust.A", "ctrl.craneInternal"]:
+        assert (variables[name].causality, variables[name].variability) == ("parameter", "tunable"), name
+    assert variables["load.I"].causality == "calculatedParameter"
+    assert variables["cable.theta"].unit == "rad" and variables["cable.theta"].displayUnit == "deg"
+    assert all(v.unit for v in md.modelVariables if v.type == "Real" and v.name != "ctrl.sign"
+               and v.name != "solver.tolerance"), "every Real has a unit"
+    # Direct feedthrough: the accelerations and forces depend on the inputs.
+    outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert outputs["airship.a"] == {"in.FA", "in.FC", "in.Fgust"}
+    assert outputs["force.FA"] == {"in.FA"} and outputs["force.gust"] == {"in.Fgust"}
+    assert outputs["airship.x"] == set()
+
+
+def _so(fmu_path, tmp_path):
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extract("binaries/linux64/CraneAirship.so", tmp_path)
+    return str(tmp_path / "binaries" / "linux64" / "CraneAirship.so")
+
+
+def test_binary_exports_only_fmi2_symbols_and_needs_only_system_libraries(fmu_path, tmp_path):
+    so = _so(fmu_path, tmp_path)
+    nm = subprocess.run(["nm", "-D", "--defined-only", so], capture_output=True, text=True, check=True)
+    exported = sorted(line.split()[-1] for line in nm.stdout.splitlines() if line.strip())
+    assert exported == sorted(FMI2_FUNCTIONS), set(exported) ^ set(FMI2_FUNCTIONS)
+    elf = subprocess.run(["readelf", "-d", so], capture_output=True, text=True, check=True)
+    needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[(.+?)\]", elf.stdout))
+    assert needed and needed <= ALLOWED_LIBS, needed - ALLOWED_LIBS
+
+
+def test_documented_minimum_glibc_is_the_binary_requirement(fmu_path, tmp_path):
+    so = _so(fmu_path, tmp_path)
+    versions = subprocess.run(["readelf", "-V", so], capture_output=True, text=True, check=True).stdout
+    needed = max((tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_(\d+\.\d+(?:\.\d+)?)", versions)))
+    text = ".".join(map(str, needed))
+    doc = zipfile.ZipFile(fmu_path).read("documentation/index.html").decode()
+    assert f"needs glibc {text} or newer" in doc, text
