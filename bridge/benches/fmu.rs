@@ -20,20 +20,32 @@ fn bench(c: &mut Criterion) {
     let fmu = Fmu::load(&fmu_path()).unwrap();
     for (model, code) in [("reduced", 1.0), ("full", 2.0), ("reduced_consistent", 3.0)] {
         let mut inst = fmu.instantiate("bench", false).unwrap();
-        inst.set_by_name("model", code).unwrap();
-        inst.setup_experiment(0.0, None).unwrap();
-        inst.enter_initialization_mode().unwrap();
-        inst.exit_initialization_mode().unwrap();
-        let mut k = 0u64;
-        // Into the gust response first, where every term is active.
-        while k < 2000 {
-            inst.do_step(k as f64 * 0.01, 0.01).unwrap();
-            k += 1;
-        }
+        // Each timed stretch is (part of) the paper's 100 s scenario from its start, so that
+        // every step is a step of the gust response; the re-initialisation is not timed.
+        let mut k = 10_000u64;
         c.bench_function(&format!("fmi2DoStep_10ms/{model}"), |b| {
-            b.iter(|| {
-                inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
-                k += 1;
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                let mut left = iters;
+                while left > 0 {
+                    if k == 10_000 {
+                        inst.reset().unwrap();
+                        inst.set_by_name("model", code).unwrap();
+                        inst.setup_experiment(0.0, None).unwrap();
+                        inst.enter_initialization_mode().unwrap();
+                        inst.exit_initialization_mode().unwrap();
+                        k = 0;
+                    }
+                    let n = left.min(10_000 - k);
+                    let start = std::time::Instant::now();
+                    for _ in 0..n {
+                        inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
+                        k += 1;
+                    }
+                    total += start.elapsed();
+                    left -= n;
+                }
+                total
             })
         });
         let vrs = inst
