@@ -10,6 +10,7 @@
 //! - [`linear`]: the linearisation at the origin (§6).
 
 pub mod actuation;
+pub mod cdpm;
 pub mod coefficients;
 pub mod dynamics;
 pub mod error;

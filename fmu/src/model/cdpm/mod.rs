@@ -1,0 +1,11 @@
+//! The crane's upper part: an 8-cable suspended parallel robot (CoGiRo type) that carries the
+//! cuboid (CDPM.md). Geometry as data ([`geometry`]), 6-DOF kinematics and winch rates
+//! ([`kinematics`]) and the distribution of the cable tensions ([`tension`]).
+
+pub mod geometry;
+pub mod kinematics;
+pub mod tension;
+
+pub use geometry::Geometry;
+pub use kinematics::{external_wrench, kinematics, Kinematics};
+pub use tension::{distribute, is_feasible, Method, TensionResult};

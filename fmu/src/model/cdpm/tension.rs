@@ -1,0 +1,407 @@
+//! Tension distribution (CDPM.md §5): find t with W t = w_req and t_min ≤ t ≤ t_max.
+//! W is 6×8, so at a regular pose the solutions form a plane t = t_p + N λ, λ ∈ R², cut by the
+//! 16 bounds into a convex polygon Λ: the exact feasibility test, the minimum-norm (QP) and
+//! the barycentric solution all work on that polygon.
+
+use nalgebra::{DMatrix, DVector, SMatrix, Vector2, Vector6};
+use serde::{Deserialize, Serialize};
+
+use super::kinematics::{Tensions, WrenchMatrix};
+
+/// The distribution methods of §5.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// §5.1, Pott et al. 2009.
+    ClosedForm,
+    /// §5.2, Pott 2013/2014.
+    ImprovedClosedForm,
+    /// §5.4: minimum ‖t‖₂ (projection of λ = 0 onto Λ).
+    MinimumNorm,
+    /// §5.5: the centroid of Λ, smooth along a trajectory (the default).
+    #[default]
+    Barycentric,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [
+        Method::ClosedForm,
+        Method::ImprovedClosedForm,
+        Method::MinimumNorm,
+        Method::Barycentric,
+    ];
+}
+
+/// The return contract of §5.6.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TensionResult {
+    Ok {
+        t: [f64; 8],
+        method: Method,
+    },
+    /// The closed form (or its improved form) failed although Λ ≠ ∅.
+    MethodFailed {
+        partial: [f64; 8],
+    },
+    /// No feasible distribution: the bounded least-squares tensions and W t_fb − w_req.
+    Infeasible {
+        fallback: [f64; 8],
+        residual: [f64; 6],
+    },
+    /// rank W < 6 (or a cable of zero length).
+    Singular,
+    /// A non-finite input, or t_min ≥ t_max.
+    InvalidInput,
+}
+
+impl TensionResult {
+    /// The CSV's codes: 0 ok, 1 infeasible, 2 method failed, 3 singular (4: invalid input).
+    pub fn status(&self) -> i32 {
+        match self {
+            TensionResult::Ok { .. } => 0,
+            TensionResult::Infeasible { .. } => 1,
+            TensionResult::MethodFailed { .. } => 2,
+            TensionResult::Singular => 3,
+            TensionResult::InvalidInput => 4,
+        }
+    }
+
+    pub fn tensions(&self) -> Option<[f64; 8]> {
+        match self {
+            TensionResult::Ok { t, .. } => Some(*t),
+            _ => None,
+        }
+    }
+}
+
+/// Bound tolerance ε of §5 (N).
+pub const BOUND_TOL: f64 = 1e-6;
+/// Smallest σ6/σ1 of a regular W.
+const RANK_TOL: f64 = 1e-12;
+
+/// W⁺ r = Wᵀ (W Wᵀ)⁻¹ r for a 6×k matrix of rank 6 (a Cholesky solve, not an inverse).
+fn pinv_apply(w: &DMatrix<f64>, r: &DVector<f64>) -> Option<DVector<f64>> {
+    let gram = w * w.transpose();
+    let y = gram.cholesky()?.solve(r);
+    Some(w.transpose() * y)
+}
+
+fn rank_is_full(w: &DMatrix<f64>) -> bool {
+    if w.ncols() < 6 {
+        return false;
+    }
+    let s = w.singular_values();
+    let max = s.max();
+    max > 0.0 && s.min() / max >= RANK_TOL
+}
+
+/// The polygon Λ of §5.3 for one (W, w_req, bounds).
+struct Polygon {
+    t_p: Tensions,
+    n: SMatrix<f64, 8, 2>,
+    g: [Vector2<f64>; 16],
+    h: [f64; 16],
+    /// Vertices in counter-clockwise order; empty ⇔ infeasible.
+    vertices: Vec<Vector2<f64>>,
+}
+
+impl Polygon {
+    fn new(w: &WrenchMatrix, w_req: &Vector6<f64>, t_min: f64, t_max: f64) -> Option<Polygon> {
+        let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
+        let t_p = pinv_apply(&wd, &DVector::from_column_slice(w_req.as_slice()))?;
+        let t_p = Tensions::from_column_slice(t_p.as_slice());
+        // ker W: the right-singular vectors of the two zero singular values of W padded to 8×8.
+        let mut padded = SMatrix::<f64, 8, 8>::zeros();
+        padded.fixed_view_mut::<6, 8>(0, 0).copy_from(w);
+        let svd = padded.svd(false, true);
+        let v_t = svd.v_t?;
+        let mut order: Vec<usize> = (0..8).collect();
+        order.sort_by(|a, b| svd.singular_values[*a].total_cmp(&svd.singular_values[*b]));
+        let mut n = SMatrix::<f64, 8, 2>::zeros();
+        for (c, &k) in order[..2].iter().enumerate() {
+            for r in 0..8 {
+                n[(r, c)] = v_t[(k, r)];
+            }
+        }
+        let mut g = [Vector2::zeros(); 16];
+        let mut h = [0.0; 16];
+        for k in 0..8 {
+            let row = Vector2::new(n[(k, 0)], n[(k, 1)]);
+            g[k] = row;
+            h[k] = t_max - t_p[k];
+            g[k + 8] = -row;
+            h[k + 8] = t_p[k] - t_min;
+        }
+        let mut p = Polygon {
+            t_p,
+            n,
+            g,
+            h,
+            vertices: Vec::new(),
+        };
+        p.vertices = p.find_vertices();
+        Some(p)
+    }
+
+    fn inside(&self, l: &Vector2<f64>) -> bool {
+        (0..16).all(|i| self.g[i].dot(l) <= self.h[i] + 1e-9 * (1.0 + self.h[i].abs()))
+    }
+
+    fn find_vertices(&self) -> Vec<Vector2<f64>> {
+        let mut out: Vec<Vector2<f64>> = Vec::new();
+        for j in 0..16 {
+            for k in j + 1..16 {
+                let (a, b) = (self.g[j], self.g[k]);
+                let det = a.x * b.y - a.y * b.x;
+                if det.abs() <= 1e-12 {
+                    continue;
+                }
+                let l = Vector2::new(
+                    (self.h[j] * b.y - a.y * self.h[k]) / det,
+                    (a.x * self.h[k] - self.h[j] * b.x) / det,
+                );
+                if self.inside(&l) && !out.iter().any(|v| (v - l).norm() < 1e-7 * (1.0 + l.norm()))
+                {
+                    out.push(l);
+                }
+            }
+        }
+        if !out.is_empty() {
+            let mean = out.iter().sum::<Vector2<f64>>() / out.len() as f64;
+            out.sort_by(|a, b| {
+                let aa = (a.y - mean.y).atan2(a.x - mean.x);
+                let bb = (b.y - mean.y).atan2(b.x - mean.x);
+                aa.total_cmp(&bb)
+            });
+        }
+        out
+    }
+
+    fn tensions(&self, l: &Vector2<f64>) -> [f64; 8] {
+        (self.t_p + self.n * l).into()
+    }
+
+    /// §5.4: the projection of λ = 0 onto Λ.
+    fn minimum_norm(&self) -> [f64; 8] {
+        if (0..16).all(|k| self.h[k] >= -1e-9 * (1.0 + self.h[k].abs())) {
+            return self.t_p.into();
+        }
+        let feet = (0..16).filter_map(|k| {
+            let gk = self.g[k];
+            let l = gk * (self.h[k] / gk.norm_squared());
+            (gk.norm_squared() > 0.0 && self.inside(&l)).then_some(l)
+        });
+        let best = self
+            .vertices
+            .iter()
+            .copied()
+            .chain(feet)
+            .min_by(|a, b| a.norm().total_cmp(&b.norm()))
+            .expect("called only on a non-empty polygon");
+        self.tensions(&best)
+    }
+
+    /// §5.5: the area centroid of Λ (the mean of its vertices when degenerate).
+    fn barycentre(&self) -> [f64; 8] {
+        let v = &self.vertices;
+        let m = v.len();
+        let (mut area, mut cx, mut cy) = (0.0, 0.0, 0.0);
+        for k in 0..m {
+            let (a, b) = (v[k], v[(k + 1) % m]);
+            let cross = a.x * b.y - b.x * a.y;
+            area += 0.5 * cross;
+            cx += (a.x + b.x) * cross;
+            cy += (a.y + b.y) * cross;
+        }
+        let c = if area.abs() < 1e-14 {
+            v.iter().sum::<Vector2<f64>>() / m as f64
+        } else {
+            Vector2::new(cx, cy) / (6.0 * area)
+        };
+        self.tensions(&c)
+    }
+}
+
+fn within(t: &[f64], t_min: f64, t_max: f64) -> bool {
+    t.iter()
+        .all(|x| *x >= t_min - BOUND_TOL && *x <= t_max + BOUND_TOL)
+}
+
+/// §5.1.
+fn closed_form(wd: &DMatrix<f64>, w_req: &DVector<f64>, t_m: f64) -> Option<DVector<f64>> {
+    let tm = DVector::from_element(8, t_m);
+    Some(&tm + pinv_apply(wd, &(w_req - wd * &tm))?)
+}
+
+/// §5.2; `Err(partial)` when it fails.
+fn improved_closed_form(
+    wd: &DMatrix<f64>,
+    w_req: &DVector<f64>,
+    t_min: f64,
+    t_max: f64,
+) -> Result<[f64; 8], [f64; 8]> {
+    let t_m = 0.5 * (t_min + t_max);
+    let mut t: Vec<f64> = match closed_form(wd, w_req, t_m) {
+        Some(t) => t.iter().copied().collect(),
+        None => return Err([f64::NAN; 8]),
+    };
+    let mut free: Vec<usize> = (0..8).collect();
+    let mut rhs = w_req.clone();
+    let as_array = |t: &[f64]| -> [f64; 8] { t.try_into().expect("8 tensions") };
+    loop {
+        let (mut lo, mut i_lo) = (f64::NEG_INFINITY, 0);
+        let (mut hi, mut i_hi) = (f64::NEG_INFINITY, 0);
+        for &i in &free {
+            if t_min - t[i] > lo {
+                lo = t_min - t[i];
+                i_lo = i;
+            }
+            if t[i] - t_max > hi {
+                hi = t[i] - t_max;
+                i_hi = i;
+            }
+        }
+        if lo <= BOUND_TOL && hi <= BOUND_TOL {
+            return Ok(as_array(&t));
+        }
+        let i = if hi > lo {
+            t[i_hi] = t_max;
+            i_hi
+        } else {
+            t[i_lo] = t_min;
+            i_lo
+        };
+        free.retain(|&k| k != i);
+        rhs -= wd.column(i) * t[i];
+        let w_free = wd.select_columns(free.iter());
+        if free.len() < 6 || !rank_is_full(&w_free) {
+            return Err(as_array(&t));
+        }
+        let tm = DVector::from_element(free.len(), t_m);
+        let Some(step) = pinv_apply(&w_free, &(&rhs - &w_free * &tm)) else {
+            return Err(as_array(&t));
+        };
+        for (k, &i) in free.iter().enumerate() {
+            t[i] = t_m + step[k];
+        }
+    }
+}
+
+/// The bounded least-squares fallback of §5.6: argmin ‖W t − w_req‖ over the box, by
+/// enumerating every active set (each cable at t_min, at t_max or free: 3⁸ = 6561 small
+/// least-squares problems; used only at infeasible poses).
+pub fn bounded_least_squares(
+    w: &WrenchMatrix,
+    w_req: &Vector6<f64>,
+    t_min: f64,
+    t_max: f64,
+) -> ([f64; 8], [f64; 6]) {
+    let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
+    let target = DVector::from_column_slice(w_req.as_slice());
+    let mut best: Option<(f64, [f64; 8])> = None;
+    for code in 0..3usize.pow(8) {
+        let mut t = [0.0; 8];
+        let mut free = Vec::new();
+        let mut c = code;
+        for (i, ti) in t.iter_mut().enumerate() {
+            match c % 3 {
+                0 => *ti = t_min,
+                1 => *ti = t_max,
+                _ => free.push(i),
+            }
+            c /= 3;
+        }
+        let mut rhs = target.clone();
+        for (i, ti) in t.iter().enumerate() {
+            if !free.contains(&i) {
+                rhs -= wd.column(i) * *ti;
+            }
+        }
+        if !free.is_empty() {
+            let w_free = wd.select_columns(free.iter());
+            let Ok(x) = w_free.svd(true, true).solve(&rhs, 1e-12) else {
+                continue;
+            };
+            if !x.iter().all(|v| *v >= t_min - 1e-9 && *v <= t_max + 1e-9) {
+                continue;
+            }
+            for (k, &i) in free.iter().enumerate() {
+                t[i] = x[k].clamp(t_min, t_max);
+            }
+        }
+        let res = (&wd * DVector::from_column_slice(&t) - &target).norm();
+        if best
+            .as_ref()
+            .is_none_or(|(r, _)| res < *r - 1e-12 * (1.0 + r))
+        {
+            best = Some((res, t));
+        }
+    }
+    let t = best.map_or([t_min; 8], |b| b.1);
+    let r = w * Tensions::from(t) - w_req;
+    (t, [r[0], r[1], r[2], r[3], r[4], r[5]])
+}
+
+/// The exact feasibility test of §5.3: whether any t within the bounds gives W t = w_req
+/// (false at singular poses and for invalid input).
+pub fn is_feasible(w: &WrenchMatrix, w_req: &Vector6<f64>, t_min: f64, t_max: f64) -> bool {
+    let finite = w.iter().chain(w_req.iter()).all(|v| v.is_finite());
+    let s = w.singular_values();
+    finite
+        && t_min < t_max
+        && s.max() > 0.0
+        && s.min() / s.max() >= RANK_TOL
+        && Polygon::new(w, w_req, t_min, t_max).is_some_and(|p| !p.vertices.is_empty())
+}
+
+/// Distributes the required wrench over the eight cables with `method` (CDPM.md §5).
+pub fn distribute(
+    w: &WrenchMatrix,
+    w_req: &Vector6<f64>,
+    t_min: f64,
+    t_max: f64,
+    method: Method,
+) -> TensionResult {
+    let finite = w.iter().chain(w_req.iter()).all(|v| v.is_finite())
+        && t_min.is_finite()
+        && t_max.is_finite();
+    if !finite || t_min >= t_max {
+        return TensionResult::InvalidInput;
+    }
+    let s = w.singular_values();
+    if !(s.max() > 0.0 && s.min() / s.max() >= RANK_TOL) {
+        return TensionResult::Singular;
+    }
+    let Some(polygon) = Polygon::new(w, w_req, t_min, t_max) else {
+        return TensionResult::Singular;
+    };
+    let infeasible = || {
+        let (fallback, residual) = bounded_least_squares(w, w_req, t_min, t_max);
+        TensionResult::Infeasible { fallback, residual }
+    };
+    let decide = |attempt: Result<[f64; 8], [f64; 8]>| match attempt {
+        Ok(t) if within(&t, t_min, t_max) => TensionResult::Ok { t, method },
+        Ok(partial) | Err(partial) if !polygon.vertices.is_empty() => {
+            TensionResult::MethodFailed { partial }
+        }
+        _ => infeasible(),
+    };
+    let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
+    let target = DVector::from_column_slice(w_req.as_slice());
+    match method {
+        Method::ClosedForm => match closed_form(&wd, &target, 0.5 * (t_min + t_max)) {
+            Some(t) => decide(Ok(t.as_slice().try_into().expect("8 tensions"))),
+            None => TensionResult::Singular,
+        },
+        Method::ImprovedClosedForm => decide(improved_closed_form(&wd, &target, t_min, t_max)),
+        Method::MinimumNorm | Method::Barycentric if polygon.vertices.is_empty() => infeasible(),
+        Method::MinimumNorm => TensionResult::Ok {
+            t: polygon.minimum_norm(),
+            method,
+        },
+        Method::Barycentric => TensionResult::Ok {
+            t: polygon.barycentre(),
+            method,
+        },
+    }
+}
