@@ -26,7 +26,8 @@ fn geometry_files_in_toml_and_json_round_trip_and_bad_ones_are_refused() {
     let e = Geometry::read(&dir.join("seven.json")).unwrap_err();
     assert!(e.contains("length 8") || e.contains("8"), "{e}");
 
-    let cases: Vec<(Box<dyn Fn(&mut Geometry)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut Geometry)>;
+    let cases: Vec<(Edit, &str)> = vec![
         (
             Box::new(|g| g.platform[3] = g.platform[2]),
             "platform points 3 and 4 coincide",

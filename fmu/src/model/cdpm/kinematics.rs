@@ -71,7 +71,7 @@ pub fn kinematics(
         let r = r_mat * Vector3::from(g.platform[i]);
         let big_l = a - p - r;
         let l = big_l.norm();
-        if !(l >= MIN_LENGTH) {
+        if l.is_nan() || l < MIN_LENGTH {
             return None;
         }
         let u = big_l / l;
