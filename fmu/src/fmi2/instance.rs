@@ -243,7 +243,7 @@ impl<M: FmuModel> Instance<M> {
     /// `ptr` must be null or readable for 8 bytes.
     pub unsafe fn is_instance(ptr: *const Instance<M>) -> bool {
         !ptr.is_null()
-            && (ptr as usize) % std::mem::align_of::<Instance<M>>() == 0
+            && (ptr as usize).is_multiple_of(std::mem::align_of::<Instance<M>>())
             && (*ptr).magic == MAGIC
     }
 
