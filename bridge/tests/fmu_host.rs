@@ -149,3 +149,32 @@ fn bad_archives_are_refused_with_the_reason() {
     assert!(Fmu::load(&garbage).is_err());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn parameters_stay_readable_when_the_outputs_cannot_be_computed() {
+    let fmu = Fmu::load(&common::packaged_fmu()).unwrap();
+    let mut inst = fmu.instantiate("singular", false).unwrap();
+    // The full model's mass matrix is not positive definite at |δ| = 0.02 (docs/model.md).
+    inst.set_by_name("model", 2.0).unwrap();
+    inst.set_by_name("init.delta", 0.02).unwrap();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    let vr = inst.real_refs(&["init.delta", "airship.x"]).unwrap();
+    let mut v = [0.0];
+    inst.get_real(&vr[..1], &mut v).unwrap();
+    assert_eq!(v[0], 0.02);
+    let e = inst.get_real(&vr[1..], &mut v).unwrap_err();
+    assert!(
+        e.message.contains("mass matrix is not positive definite"),
+        "{e}"
+    );
+    let e = inst.exit_initialization_mode().unwrap_err();
+    assert!(e.message.contains("delta = 0.02"), "{e}");
+    // The error state still reads parameters and can be reset.
+    inst.get_real(&vr[..1], &mut v).unwrap();
+    inst.reset().unwrap();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    inst.do_step(0.0, 0.01).unwrap();
+}

@@ -21,7 +21,8 @@ type Vr = *const fmi2ValueReference;
 
 macro_rules! api {
     ($($field:ident: $symbol:literal => fn($($arg:ty),*) -> $ret:ty;)*) => {
-        /// The resolved functions (every Co-Simulation function a master needs).
+        /// The resolved functions (every Co-Simulation function a master needs). Statuses come back
+/// as plain ints: a foreign FMU may return any value, which a Rust enum must never hold.
         pub struct Api {
             $(pub $field: unsafe extern "C" fn($($arg),*) -> $ret,)*
         }
@@ -51,20 +52,20 @@ macro_rules! api {
 api! {
     instantiate: "fmi2Instantiate" => fn(fmi2String, c_int, fmi2String, fmi2String, *const fmi2CallbackFunctions, fmi2Boolean, fmi2Boolean) -> fmi2Component;
     free_instance: "fmi2FreeInstance" => fn(fmi2Component) -> ();
-    set_debug_logging: "fmi2SetDebugLogging" => fn(fmi2Component, fmi2Boolean, size_t, *const fmi2String) -> fmi2Status;
-    setup_experiment: "fmi2SetupExperiment" => fn(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real) -> fmi2Status;
-    enter_initialization_mode: "fmi2EnterInitializationMode" => fn(fmi2Component) -> fmi2Status;
-    exit_initialization_mode: "fmi2ExitInitializationMode" => fn(fmi2Component) -> fmi2Status;
-    terminate: "fmi2Terminate" => fn(fmi2Component) -> fmi2Status;
-    reset: "fmi2Reset" => fn(fmi2Component) -> fmi2Status;
-    get_real: "fmi2GetReal" => fn(fmi2Component, Vr, size_t, *mut fmi2Real) -> fmi2Status;
-    get_integer: "fmi2GetInteger" => fn(fmi2Component, Vr, size_t, *mut fmi2Integer) -> fmi2Status;
-    get_boolean: "fmi2GetBoolean" => fn(fmi2Component, Vr, size_t, *mut fmi2Boolean) -> fmi2Status;
-    set_real: "fmi2SetReal" => fn(fmi2Component, Vr, size_t, *const fmi2Real) -> fmi2Status;
-    set_integer: "fmi2SetInteger" => fn(fmi2Component, Vr, size_t, *const fmi2Integer) -> fmi2Status;
-    set_boolean: "fmi2SetBoolean" => fn(fmi2Component, Vr, size_t, *const fmi2Boolean) -> fmi2Status;
-    get_fmu_state: "fmi2GetFMUstate" => fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
-    set_fmu_state: "fmi2SetFMUstate" => fn(fmi2Component, fmi2FMUstate) -> fmi2Status;
-    free_fmu_state: "fmi2FreeFMUstate" => fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
-    do_step: "fmi2DoStep" => fn(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean) -> fmi2Status;
+    set_debug_logging: "fmi2SetDebugLogging" => fn(fmi2Component, fmi2Boolean, size_t, *const fmi2String) -> c_int;
+    setup_experiment: "fmi2SetupExperiment" => fn(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real) -> c_int;
+    enter_initialization_mode: "fmi2EnterInitializationMode" => fn(fmi2Component) -> c_int;
+    exit_initialization_mode: "fmi2ExitInitializationMode" => fn(fmi2Component) -> c_int;
+    terminate: "fmi2Terminate" => fn(fmi2Component) -> c_int;
+    reset: "fmi2Reset" => fn(fmi2Component) -> c_int;
+    get_real: "fmi2GetReal" => fn(fmi2Component, Vr, size_t, *mut fmi2Real) -> c_int;
+    get_integer: "fmi2GetInteger" => fn(fmi2Component, Vr, size_t, *mut fmi2Integer) -> c_int;
+    get_boolean: "fmi2GetBoolean" => fn(fmi2Component, Vr, size_t, *mut fmi2Boolean) -> c_int;
+    set_real: "fmi2SetReal" => fn(fmi2Component, Vr, size_t, *const fmi2Real) -> c_int;
+    set_integer: "fmi2SetInteger" => fn(fmi2Component, Vr, size_t, *const fmi2Integer) -> c_int;
+    set_boolean: "fmi2SetBoolean" => fn(fmi2Component, Vr, size_t, *const fmi2Boolean) -> c_int;
+    get_fmu_state: "fmi2GetFMUstate" => fn(fmi2Component, *mut fmi2FMUstate) -> c_int;
+    set_fmu_state: "fmi2SetFMUstate" => fn(fmi2Component, fmi2FMUstate) -> c_int;
+    free_fmu_state: "fmi2FreeFMUstate" => fn(fmi2Component, *mut fmi2FMUstate) -> c_int;
+    do_step: "fmi2DoStep" => fn(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean) -> c_int;
 }

@@ -218,7 +218,7 @@ impl Fmu {
             .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
         let guid = CString::new(self.description.guid.as_str())
             .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
-        let resources = format!("file://{}", self.dir.0.join("resources").display());
+        let resources = file_uri(&self.dir.0.join("resources"));
         let resources = CString::new(resources)
             .map_err(|e| self.error("fmi2Instantiate", None, e.to_string()))?;
         let callbacks = Box::new(callbacks);
@@ -304,12 +304,43 @@ impl Sink {
     }
 }
 
-/// Called by the C shim with the formatted message.
+/// A status from a foreign binary: unknown values count as fatal.
+pub fn status_from(code: libc::c_int) -> fmi2Status {
+    use fmi2Status::*;
+    match code {
+        0 => fmi2OK,
+        1 => fmi2Warning,
+        2 => fmi2Discard,
+        3 => fmi2Error,
+        5 => fmi2Pending,
+        _ => fmi2Fatal,
+    }
+}
+
+/// At most this many messages are kept per instance between two `take_messages` (the oldest
+/// go first); the log facade sees every one.
+const MAX_KEPT_MESSAGES: usize = 1000;
+
+/// A `file://` URI of a path, percent-encoding everything but unreserved characters and '/'.
+fn file_uri(path: &Path) -> String {
+    use std::os::unix::ffi::OsStrExt;
+    let mut uri = String::from("file://");
+    for &b in path.as_os_str().as_bytes() {
+        if b.is_ascii_alphanumeric() || b"/-._~".contains(&b) {
+            uri.push(b as char);
+        } else {
+            uri.push_str(&format!("%{b:02X}"));
+        }
+    }
+    uri
+}
+
+/// Called by the C shim with the formatted message; the status is a plain int from C.
 #[no_mangle]
 extern "C" fn crane_host_log(
     env: *mut c_void,
     instance: *const c_char,
-    status: fmi2Status,
+    status: libc::c_int,
     category: *const c_char,
     message: *const c_char,
 ) {
@@ -322,6 +353,7 @@ extern "C" fn crane_host_log(
                 unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
             }
         };
+        let status = status_from(status);
         let msg = LogMessage {
             status,
             category: text(category),
@@ -338,10 +370,11 @@ extern "C" fn crane_host_log(
             fmi2Status::fmi2Error | fmi2Status::fmi2Fatal => log::Level::Error,
         };
         log::log!(target: "fmu", level, "[{} {}] {}: {}", sink.fmu, text(instance), msg.category, msg.message);
-        sink.messages
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push(msg);
+        let mut kept = sink.messages.lock().unwrap_or_else(|e| e.into_inner());
+        if kept.len() >= MAX_KEPT_MESSAGES {
+            kept.remove(0);
+        }
+        kept.push(msg);
     });
 }
 
@@ -368,7 +401,8 @@ impl Drop for Instance<'_> {
 }
 
 impl Instance<'_> {
-    fn check(&self, function: &str, status: fmi2Status) -> Result<fmi2Status, HostError> {
+    fn check(&self, function: &str, code: libc::c_int) -> Result<fmi2Status, HostError> {
+        let status = status_from(code);
         if status <= fmi2Status::fmi2Warning {
             Ok(status)
         } else {
@@ -431,7 +465,8 @@ impl Instance<'_> {
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
-        let s = unsafe { (self.fmu.api.do_step)(self.c, t, h, FMI2_TRUE) };
+        // noSetFMUStatePriorToCurrentPoint is false: the caller may restore an earlier state.
+        let s = unsafe { (self.fmu.api.do_step)(self.c, t, h, FMI2_FALSE) };
         self.check("fmi2DoStep", s).map(drop)
     }
 

@@ -239,6 +239,12 @@ impl FmuModel for Crane {
             b => return Err(format!("serialized state: bad load.I flag {b}")),
         };
         p.solver.max_steps = r.u64()?;
+        if p.solver.max_steps > i32::MAX as u64 {
+            return Err(format!(
+                "serialized state: solver.maxSteps = {} is out of range",
+                p.solver.max_steps
+            ));
+        }
         p.variant = Crane::from_code(&VARIANTS, i32::from(r.u8()?))?;
         p.cuboid_energy = Crane::from_code(&ENERGIES, i32::from(r.u8()?))?;
         let flag = |b: u8| match b {
@@ -261,7 +267,14 @@ impl FmuModel for Crane {
         let sim = match r.u8()? {
             0 => None,
             1 => {
-                let clock = Clock::from_parts(r.f64()?, r.f64()?);
+                let (hi, lo) = (r.f64()?, r.f64()?);
+                // The compensation term is a rounding error of the sum, never larger than it.
+                if !(hi.is_finite() && lo.is_finite() && lo.abs() <= 1e-12 * hi.abs().max(1.0)) {
+                    return Err(format!(
+                        "serialized state: clock parts {hi}, {lo} are inconsistent"
+                    ));
+                }
+                let clock = Clock::from_parts(hi, lo);
                 let mut y = State::zeros();
                 for k in 0..8 {
                     y[k] = r.f64()?;

@@ -148,6 +148,7 @@ fn build() -> Vec<Variable<Crane>> {
             get: Box::new(|m| i32::try_from(m.params.solver.max_steps).unwrap_or(i32::MAX)),
             set: Some(Box::new(|m, n| {
                 let n = u64::try_from(n).map_err(|_| format!("{n} must be at least 1"))?;
+                // The Integer's own range bounds it above (the getter reports it as an i32).
                 m.change(|p| p.solver.max_steps = n, Tunability::Fixed)
             })),
         },

@@ -189,7 +189,7 @@ pub fn model_description<M: FmuModel>() -> Result<ModelDescription, String> {
         }
     }
 
-    let simple_types = M::enumerations()
+    let simple_types: Vec<SimpleType> = M::enumerations()
         .iter()
         .map(|(name, description, items)| SimpleType {
             name: name.to_string(),
@@ -232,8 +232,9 @@ pub fn model_description<M: FmuModel>() -> Result<ModelDescription, String> {
             can_serialize_fmu_state: Some(true),
             provides_directional_derivative: Some(false),
         }),
-        unit_definitions: Some(UnitDefinitions { units }),
-        type_definitions: Some(TypeDefinitions { simple_types }),
+        // Empty lists are left out: the schema wants at least one child in each.
+        unit_definitions: (!units.is_empty()).then_some(UnitDefinitions { units }),
+        type_definitions: (!simple_types.is_empty()).then_some(TypeDefinitions { simple_types }),
         log_categories: Some(LogCategories {
             categories: LOG_CATEGORIES
                 .iter()
@@ -246,9 +247,9 @@ pub fn model_description<M: FmuModel>() -> Result<ModelDescription, String> {
         default_experiment: Some(M::default_experiment()),
         model_variables: ModelVariables { variables },
         model_structure: ModelStructure {
-            outputs: Some(Unknowns { unknowns: outputs }),
+            outputs: (!outputs.is_empty()).then_some(Unknowns { unknowns: outputs }),
             derivatives: None,
-            initial_unknowns: Some(Unknowns {
+            initial_unknowns: (!initial_unknowns.is_empty()).then_some(Unknowns {
                 unknowns: initial_unknowns,
             }),
         },

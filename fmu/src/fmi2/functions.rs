@@ -53,30 +53,53 @@ fn call(
     }
 }
 
+/// Checks a master's array argument: null, misaligned or impossibly long is refused.
+fn check_array<T>(ptr: *const T, n: size_t, what: &str) -> Result<(), Failure> {
+    if ptr.is_null() {
+        Err(Failure::Refused(format!("{what} is a null pointer")))
+    } else if !ptr.is_aligned() {
+        Err(Failure::Refused(format!("{what} is not aligned")))
+    } else if n
+        .checked_mul(std::mem::size_of::<T>())
+        .is_none_or(|b| b > isize::MAX as usize)
+    {
+        Err(Failure::Refused(format!(
+            "{what} has an impossible length {n}"
+        )))
+    } else {
+        Ok(())
+    }
+}
+
 /// A master's array argument: empty when n = 0, refused when null.
 unsafe fn slice<'a, T>(ptr: *const T, n: size_t, what: &str) -> Result<&'a [T], Failure> {
     if n == 0 {
-        Ok(&[])
-    } else if ptr.is_null() {
-        Err(Failure::Refused(format!("{what} is a null pointer")))
-    } else {
-        Ok(std::slice::from_raw_parts(ptr, n))
+        return Ok(&[]);
     }
+    check_array(ptr, n, what)?;
+    Ok(std::slice::from_raw_parts(ptr, n))
 }
 
+/// A master's output array, written element by element (its contents may be garbage).
 unsafe fn slice_mut<'a, T>(ptr: *mut T, n: size_t, what: &str) -> Result<&'a mut [T], Failure> {
     if n == 0 {
-        Ok(&mut [])
-    } else if ptr.is_null() {
-        Err(Failure::Refused(format!("{what} is a null pointer")))
-    } else {
-        Ok(std::slice::from_raw_parts_mut(ptr, n))
+        return Ok(&mut []);
     }
+    check_array(ptr, n, what)?;
+    Ok(std::slice::from_raw_parts_mut(ptr, n))
 }
 
-unsafe fn out_ptr<'a, T>(ptr: *mut T, what: &str) -> Result<&'a mut T, Failure> {
-    ptr.as_mut()
-        .ok_or_else(|| Failure::Refused(format!("{what} is a null pointer")))
+/// A master's output location for one value of a type valid for any bit pattern.
+unsafe fn out_ptr<'a, T: Copy>(ptr: *mut T, what: &str) -> Result<&'a mut T, Failure> {
+    check_array(ptr, 1, what)?;
+    Ok(&mut *ptr)
+}
+
+/// Writes one value through a master's pointer without reading what is there.
+unsafe fn write_out<T>(ptr: *mut T, value: T, what: &str) -> Result<(), Failure> {
+    check_array(ptr, 1, what)?;
+    ptr.write(value);
+    Ok(())
 }
 
 unsafe fn text<'a>(s: fmi2String) -> Option<&'a str> {
@@ -524,11 +547,11 @@ pub unsafe extern "C" fn fmi2GetStatus(
     value: *mut fmi2Status,
 ) -> fmi2Status {
     call(c, "fmi2GetStatus", allowed::GET_STATUS, |_| {
-        let out = out_ptr(value, "value")?;
         match kind {
-            // doStep is never pending: every step completes before it returns.
+            // doStep is never pending: every step completes before it returns. The status is
+            // written, never read: the master's memory may hold any bit pattern.
             DO_STEP_STATUS => {
-                *out = fmi2OK;
+                write_out(value, fmi2OK, "value")?;
                 Ok(fmi2OK)
             }
             _ => Ok(fmi2Discard),
@@ -592,7 +615,7 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
     value: *mut fmi2String,
 ) -> fmi2Status {
     call(c, "fmi2GetStringStatus", allowed::GET_STATUS, |_| {
-        out_ptr(value, "value")?;
+        check_array(value, 1, "value")?;
         Ok(fmi2Discard)
     })
 }

@@ -422,9 +422,15 @@ impl<M: FmuModel> Instance<M> {
         out: &mut [T],
         read: impl Fn(&Value<M>, &M) -> T,
     ) -> Outcome {
-        self.model.prepare_outputs().map_err(Failure::Refused)?;
+        let mut prepared = false;
         for (vr, slot) in vrs.iter().zip(out.iter_mut()) {
             let v = self.variable(base, *vr)?;
+            // Outputs are computed only when one is asked for, so parameters stay readable
+            // even where the outputs cannot be computed (e.g. a singular initial state).
+            if v.causality == Causality::Output && !prepared {
+                self.model.prepare_outputs().map_err(Failure::Refused)?;
+                prepared = true;
+            }
             *slot = read(&v.value, &self.model);
         }
         Ok(fmi2Status::fmi2OK)

@@ -57,9 +57,12 @@ pub fn decode<'a>(guid: &str, bytes: &'a [u8]) -> Result<(u8, &'a [u8]), String>
     let n = r.u32()? as usize;
     let their_guid = r.take(n)?;
     if their_guid != guid.as_bytes() {
+        let shown: String = String::from_utf8_lossy(their_guid)
+            .chars()
+            .take(40)
+            .collect();
         return Err(format!(
-            "serialized state is for GUID {}, this FMU is {guid}",
-            String::from_utf8_lossy(their_guid)
+            "serialized state is for GUID {shown}, this FMU is {guid}"
         ));
     }
     if u64::from_le_bytes(sum.try_into().unwrap()) != fnv1a64(body, CHECKSUM_SEED) {
