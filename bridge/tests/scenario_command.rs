@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use crane_bridge::scenario::{FIGURES, PLOT_SIZE};
-use crane_fmu::model::{Params, Simulation, Variant, OUTPUTS};
+use crane_fmu::model::{all_outputs, Params, Simulation, Variant};
 
 fn scratch(name: &str) -> PathBuf {
     let dir =
@@ -68,7 +68,7 @@ fn paper_scenario_writes_csv_matching_the_library_and_the_five_figures() {
         assert_eq!(header[0], "time");
         assert_eq!(
             &header[1..],
-            OUTPUTS.iter().map(|o| o.name).collect::<Vec<_>>()
+            all_outputs().map(|o| o.name).collect::<Vec<_>>()
         );
         let want = library_final(
             Params {
@@ -79,7 +79,7 @@ fn paper_scenario_writes_csv_matching_the_library_and_the_five_figures() {
             10_000,
         );
         assert_eq!(last[0], want.time);
-        for (o, got) in OUTPUTS.iter().zip(&last[1..]) {
+        for (o, got) in all_outputs().zip(&last[1..]) {
             // Shortest round-trip formatting: the values read back bit for bit.
             assert_eq!(*got, (o.get)(&want), "{} {}", variant.name(), o.name);
         }
@@ -149,7 +149,7 @@ fn scenario_files_and_options_set_parameters() {
         assert_eq!(rows, 101);
         assert_eq!(last[1], expected.y[0]);
         assert_eq!(
-            last[OUTPUTS.iter().position(|o| o.name == "force.FC").unwrap() + 1],
+            last[all_outputs().position(|o| o.name == "force.FC").unwrap() + 1],
             0.0
         );
         assert!(!dir.join(FIGURES[0].file).exists());

@@ -70,7 +70,7 @@ fn the_guid_changes_exactly_when_the_interface_does() {
 /// same instant, exactly the outputs that list it.
 #[test]
 fn declared_feedthrough_matches_a_numerical_probe() {
-    use crane_fmu::model::{Inputs, Params, Simulation, OUTPUTS};
+    use crane_fmu::model::{all_outputs, Inputs, Params, Simulation};
     let md = model_description::<Crane>().unwrap();
     let mut p = Params::default();
     p.control.airship_internal = false;
@@ -90,7 +90,7 @@ fn declared_feedthrough_matches_a_numerical_probe() {
         s.set_inputs(i).unwrap();
         let o = s.outputs().unwrap();
         let (input_index, _) = md.variable(input).unwrap();
-        for spec in OUTPUTS {
+        for spec in all_outputs() {
             let changed = (spec.get)(&o) != (spec.get)(&base);
             let (index, _) = md.variable(spec.name).unwrap();
             let unknown = md
@@ -107,7 +107,12 @@ fn declared_feedthrough_matches_a_numerical_probe() {
                 .as_ref()
                 .unwrap()
                 .contains(&input_index);
-            assert_eq!(changed, declared, "{} on {input}", spec.name);
+            if spec.integer {
+                // A status code need not change for a small perturbation.
+                assert!(declared || !changed, "{} on {input}", spec.name);
+            } else {
+                assert_eq!(changed, declared, "{} on {input}", spec.name);
+            }
         }
     }
 }

@@ -64,8 +64,19 @@ def test_archive_layout_and_description(fmu_path):
         assert (variables[name].causality, variables[name].variability) == ("parameter", "tunable"), name
     assert variables["load.I"].causality == "calculatedParameter"
     assert variables["cable.theta"].unit == "rad" and variables["cable.theta"].displayUnit == "deg"
-    assert all(v.unit for v in md.modelVariables if v.type == "Real" and v.name != "ctrl.sign"
-               and v.name != "solver.tolerance"), "every Real has a unit"
+    dimensionless = {"ctrl.sign", "solver.tolerance", "cdpm.residual"}
+    no_unit = [v.name for v in md.modelVariables if v.type == "Real" and not v.unit and v.name not in dimensionless]
+    assert not no_unit, f"every Real has a unit: {no_unit}"
+    # The crane's outputs, FMI array-style names.
+    for i in range(1, 9):
+        for q, unit in [("l", "m"), ("qDot", "rad/s"), ("qDdot", "rad/s2"), ("tension", "N")]:
+            v = variables[f"winch[{i}].{q}"]
+            assert (v.causality, v.unit) == ("output", unit), v.name
+    assert variables["cdpm.status"].type == "Integer" and variables["cdpm.status"].causality == "output"
+    assert variables["cdpm.minTensionMargin"].unit == "N" and variables["cable.tension"].unit == "N"
+    assert variables["cdpm.method"].type == "Enumeration"
+    for name in ["cdpm.tMin", "cdpm.tMax", "cdpm.drumRadius"]:
+        assert variables[name].causality == "parameter", name
     # Direct feedthrough: the accelerations and forces depend on the inputs.
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     assert outputs["airship.a"] == {"in.FA", "in.FC", "in.Fgust"}

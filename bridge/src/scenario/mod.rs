@@ -8,9 +8,11 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crane_fmu::crane::{ENERGIES, VARIANTS};
-use crane_fmu::model::params::{AIRSHIP_INTERNAL, CRANE_INTERNAL, CUBOID_ENERGY, MAX_STEPS, MODEL};
-use crane_fmu::model::{Outputs, Params, Simulation, Variant, OUTPUTS, REAL_PARAMS};
+use crane_fmu::crane::{ENERGIES, METHODS, VARIANTS};
+use crane_fmu::model::params::{
+    AIRSHIP_INTERNAL, CRANE_INTERNAL, CUBOID_ENERGY, MAX_STEPS, MODEL, TENSION_METHOD,
+};
+use crane_fmu::model::{all_outputs, Outputs, Params, Simulation, Variant, REAL_PARAMS};
 use serde::Deserialize;
 
 use crate::fmu_host::{Fmu, HostError};
@@ -146,7 +148,7 @@ impl Run {
         Run {
             variant,
             columns: std::iter::once("time")
-                .chain(OUTPUTS.iter().map(|o| o.name))
+                .chain(all_outputs().map(|o| o.name))
                 .collect(),
             rows: Vec::with_capacity(capacity),
         }
@@ -235,7 +237,7 @@ impl Scenario {
         .map_err(|e| e.to_string())?;
         let row = |o: &Outputs| {
             std::iter::once(o.time)
-                .chain(OUTPUTS.iter().map(|s| (s.get)(o)))
+                .chain(all_outputs().map(|s| (s.get)(o)))
                 .collect()
         };
         run.rows
@@ -287,22 +289,42 @@ impl Scenario {
             f64::from(u8::from(p.control.crane_internal)),
         )?;
         inst.set_by_name(MAX_STEPS, p.solver.max_steps as f64)?;
+        let method = METHODS
+            .iter()
+            .find(|e| e.0 == p.crane.method)
+            .map_or(0, |e| e.1);
+        inst.set_by_name(TENSION_METHOD, f64::from(method))?;
         inst.setup_experiment(0.0, Some(self.horizon))?;
         inst.enter_initialization_mode()?;
         inst.exit_initialization_mode()?;
 
         let mut run = Run::new(variant, steps + 1);
-        let vrs = inst.real_refs(&run.columns[1..])?;
-        let mut values = vec![0.0; vrs.len()];
+        // Status codes are Integer outputs, everything else Real.
+        let (ints, reals): (Vec<usize>, Vec<usize>) = (0..run.columns.len() - 1)
+            .partition(|&j| all_outputs().nth(j).is_some_and(|o| o.integer));
+        let names = |idx: &[usize]| idx.iter().map(|&j| run.columns[j + 1]).collect::<Vec<_>>();
+        let real_vrs = inst.real_refs(&names(&reals))?;
+        let int_vrs: Vec<u32> = names(&ints)
+            .iter()
+            .map(|n| fmu.variable(n).map(|v| v.0))
+            .collect::<Result<_, _>>()?;
+        let (mut rv, mut iv) = (vec![0.0; real_vrs.len()], vec![0; int_vrs.len()]);
         for k in 0..=steps {
             let t = k as f64 * self.output_step;
             if k > 0 {
                 inst.do_step((k - 1) as f64 * self.output_step, self.output_step)?;
                 progress();
             }
-            inst.get_real(&vrs, &mut values)?;
-            run.rows
-                .push(std::iter::once(t).chain(values.iter().copied()).collect());
+            inst.get_real(&real_vrs, &mut rv)?;
+            inst.get_integer(&int_vrs, &mut iv)?;
+            let mut row = vec![t; run.columns.len()];
+            for (&j, v) in reals.iter().zip(&rv) {
+                row[j + 1] = *v;
+            }
+            for (&j, v) in ints.iter().zip(&iv) {
+                row[j + 1] = f64::from(*v);
+            }
+            run.rows.push(row);
         }
         inst.terminate()?;
         Ok(run)

@@ -9,6 +9,7 @@ use model_description::DefaultExperiment;
 
 use crate::fmi2::state::ByteWriter;
 use crate::fmi2::{ByteReader, EnumerationType, FmuModel, Variable};
+use crate::model::cdpm::{Geometry, Method};
 use crate::model::params::{Tunability, REAL_PARAMS};
 use crate::model::{Clock, CuboidEnergy, Inputs, Outputs, Params, Simulation, State, Variant};
 
@@ -31,6 +32,15 @@ pub const VARIANTS: [(Variant, i32); 3] = [
 ];
 pub const ENERGIES: [(CuboidEnergy, i32); 2] =
     [(CuboidEnergy::Paper, 1), (CuboidEnergy::Consistent, 2)];
+pub const METHODS: [(Method, i32); 4] = [
+    (Method::ClosedForm, 1),
+    (Method::ImprovedClosedForm, 2),
+    (Method::MinimumNorm, 3),
+    (Method::Barycentric, 4),
+];
+
+/// A crane geometry in the FMU's resources replaces the built-in G1 (CDPM.md §2).
+pub const GEOMETRY_FILES: [&str; 2] = ["geometry.toml", "geometry.json"];
 
 impl Crane {
     fn code<T: PartialEq + Copy>(table: &[(T, i32)], v: T) -> i32 {
@@ -115,6 +125,24 @@ const ENUMERATIONS: &[EnumerationType] = &[
         ],
     ),
     (
+        "TensionMethod",
+        "Crane cable tension distribution (CDPM.md 5)",
+        &[
+            ("closed_form", 1, "Closed form (Pott et al. 2009)"),
+            (
+                "improved_closed_form",
+                2,
+                "Improved closed form (Pott 2013)",
+            ),
+            ("minimum_norm", 3, "Minimum 2-norm tensions (exact)"),
+            (
+                "barycentric",
+                4,
+                "Centroid of the feasible polygon, smooth along a trajectory",
+            ),
+        ],
+    ),
+    (
         "CuboidEnergy",
         "Cuboid kinetic-energy convention (MODEL.md 9)",
         &[
@@ -151,9 +179,19 @@ impl FmuModel for Crane {
         }
     }
 
-    fn instantiate(_resources: Option<PathBuf>) -> Result<Crane, String> {
+    fn instantiate(resources: Option<PathBuf>) -> Result<Crane, String> {
+        let mut params = Params::default();
+        if let Some(dir) = resources {
+            if let Some(file) = GEOMETRY_FILES
+                .iter()
+                .map(|f| dir.join(f))
+                .find(|p| p.is_file())
+            {
+                params.crane.geometry = Geometry::read(&file)?;
+            }
+        }
         Ok(Crane {
-            params: Params::default(),
+            params,
             inputs: Inputs::default(),
             start_time: 0.0,
             sim: None,
@@ -203,6 +241,7 @@ impl FmuModel for Crane {
         out.put_u8(Crane::code(&ENERGIES, p.cuboid_energy) as u8);
         out.put_u8(p.control.airship_internal as u8);
         out.put_u8(p.control.crane_internal as u8);
+        out.put_u8(Crane::code(&METHODS, p.crane.method) as u8);
         for v in [
             self.inputs.fa,
             self.inputs.fc,
@@ -227,7 +266,11 @@ impl FmuModel for Crane {
     }
 
     fn load(&mut self, r: &mut ByteReader) -> Result<(), String> {
-        let mut p = Params::default();
+        // The geometry's points come from this instance's resources, the rest from the state.
+        let mut p = Params {
+            crane: self.params.crane,
+            ..Params::default()
+        };
         for row in REAL_PARAMS {
             (row.set)(&mut p, r.f64()?);
         }
@@ -254,6 +297,7 @@ impl FmuModel for Crane {
         };
         p.control.airship_internal = flag(r.u8()?)?;
         p.control.crane_internal = flag(r.u8()?)?;
+        p.crane.method = Crane::from_code(&METHODS, i32::from(r.u8()?))?;
         p.validate().map_err(|e| format!("serialized state: {e}"))?;
         let inputs = Inputs {
             fa: r.f64()?,

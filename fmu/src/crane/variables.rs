@@ -5,13 +5,13 @@ use std::sync::OnceLock;
 
 use model_description::{Causality, Initial, Variability};
 
-use super::{Crane, ENERGIES, VARIANTS};
+use super::{Crane, ENERGIES, METHODS, VARIANTS};
 use crate::fmi2::{Value, Variable};
 use crate::model::params::{
     Domain, Tunability, AIRSHIP_INTERNAL, CRANE_INTERNAL, CUBOID_ENERGY, LOAD_INERTIA, MAX_STEPS,
-    MODEL, OTHER_PARAMS,
+    MODEL, OTHER_PARAMS, TENSION_METHOD,
 };
-use crate::model::{OUTPUTS, REAL_PARAMS};
+use crate::model::{all_outputs, REAL_PARAMS};
 
 /// The table, built on first use and shared, immutable, by every instance.
 pub fn table() -> &'static [Variable<Crane>] {
@@ -22,14 +22,18 @@ pub fn table() -> &'static [Variable<Crane>] {
 const INPUTS: [&str; 3] = ["in.FA", "in.FC", "in.Fgust"];
 
 /// The inputs an output depends on directly, within one communication point: the
-/// accelerations solve M Ẍ = τ − …, and τ holds all three forces; each force output is its
-/// input when the matching source is external (the gust always adds its input).
+/// accelerations solve M Ẍ = τ − …, and τ holds all three forces, so do the hoisting-cable
+/// tension (pivot acceleration) and the winch accelerations (ẍ_C); each force output is its
+/// input when the matching source is external (the gust always adds its input); the crane's
+/// cable tensions balance w_req = (F_C, 0, weight), so they follow in.FC.
 fn feedthrough(output: &str) -> &'static [&'static str] {
     match output {
-        "airship.a" | "cuboid.a" | "cable.alpha" | "cable.deltaDdot" => &INPUTS,
+        "airship.a" | "cuboid.a" | "cable.alpha" | "cable.deltaDdot" | "cable.tension" => &INPUTS,
         "force.FA" => &INPUTS[0..1],
-        "force.FC" => &INPUTS[1..2],
+        "force.FC" | "cdpm.status" | "cdpm.minTensionMargin" | "cdpm.residual" => &INPUTS[1..2],
         "force.gust" => &INPUTS[2..3],
+        o if o.ends_with(".qDdot") => &INPUTS,
+        o if o.ends_with(".tension") => &INPUTS[1..2],
         _ => &[],
     }
 }
@@ -117,6 +121,19 @@ fn build() -> Vec<Variable<Crane>> {
         },
     ));
     t.push(parameter(
+        TENSION_METHOD,
+        other_description(TENSION_METHOD),
+        Tunability::Tunable,
+        Value::Enumeration {
+            type_name: "TensionMethod",
+            get: Box::new(|m| Crane::code(&METHODS, m.params.crane.method)),
+            set: Some(Box::new(|m, code| {
+                let v = Crane::from_code(&METHODS, code)?;
+                m.change(|p| p.crane.method = v, Tunability::Tunable)
+            })),
+        },
+    ));
+    t.push(parameter(
         AIRSHIP_INTERNAL,
         other_description(AIRSHIP_INTERNAL),
         Tunability::Tunable,
@@ -198,22 +215,40 @@ fn build() -> Vec<Variable<Crane>> {
             },
         });
     }
-    for o in OUTPUTS {
+    for o in all_outputs() {
+        let (variability, value) = if o.integer {
+            let get = move |m: &Crane| (o.get)(&m.out()) as i32;
+            (
+                Variability::Discrete,
+                Value::Integer {
+                    min: None,
+                    max: None,
+                    get: Box::new(get),
+                    set: None,
+                },
+            )
+        } else {
+            let get = move |m: &Crane| (o.get)(&m.out());
+            (
+                Variability::Continuous,
+                Value::Real {
+                    unit: o.unit,
+                    min: None,
+                    max: None,
+                    get: Box::new(get),
+                    set: None,
+                },
+            )
+        };
         t.push(Variable {
             name: o.name,
             value_reference: 0,
             description: o.description,
             causality: Causality::Output,
-            variability: Variability::Continuous,
+            variability,
             initial: Some(Initial::Calculated),
             depends_on: feedthrough(o.name),
-            value: Value::Real {
-                unit: o.unit,
-                min: None,
-                max: None,
-                get: Box::new(move |m| (o.get)(&m.out())),
-                set: None,
-            },
+            value,
         });
     }
     for (vr, v) in t.iter_mut().enumerate() {

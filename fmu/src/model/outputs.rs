@@ -2,6 +2,7 @@
 //! units and descriptions that CSV files, plots and the FMU use.
 
 use super::actuation::Forces;
+use super::cdpm::CraneState;
 use super::dynamics::{Model, Vec4};
 use super::simulation::State;
 
@@ -20,6 +21,10 @@ pub struct Outputs {
     pub load_x: f64,
     pub load_z: f64,
     pub tip: f64,
+    /// Axial force at the top of the hoisting cable, N.
+    pub cable_tension: f64,
+    /// The eight crane cables.
+    pub crane: CraneState,
 }
 
 impl Outputs {
@@ -28,7 +33,20 @@ impl Outputs {
         let v = Vec4::new(y[4], y[5], y[6], y[7]);
         let p = model.momenta(&x, &v);
         let (load_x, load_z) = model.load_position(&x);
-        let l = model.params().cable_length;
+        let params = model.params();
+        let l = params.cable_length;
+        let (m_l, rho, g) = (params.load_mass, params.cable_rho, params.g);
+        let hanging = m_l + rho * l;
+        // Hoisting-cable tension at the pivot, treating load and cable as a pendulum on the
+        // accelerating pivot (δ neglected): the weight and the pivot's inertial force along the
+        // cable, plus the centripetal force of the swinging load (at l + r_L) and cable (its
+        // first moment ρ l²/2): T = (m_L + ρl)(g cos θ − a_p sin θ) + (m_L (l + r_L) + ρ l²/2) θ̇².
+        let (s, c) = y[2].sin_cos();
+        let a_pivot = dy[4] + dy[5];
+        let cable_tension = hanging * (g * c - a_pivot * s)
+            + (m_l * (l + params.load_radius) + 0.5 * rho * l * l) * y[6] * y[6];
+        let weight = (params.cuboid_mass + hanging) * g;
+        let crane = params.crane.state(y[1], y[5], dy[5], forces.fc, weight);
         Outputs {
             time: t,
             y: (*y).into(),
@@ -41,6 +59,8 @@ impl Outputs {
             load_x,
             load_z,
             tip: l * l * y[3],
+            cable_tension,
+            crane,
         }
     }
 }
@@ -51,16 +71,31 @@ pub struct OutputSpec {
     pub unit: &'static str,
     pub description: &'static str,
     pub get: fn(&Outputs) -> f64,
+    /// A whole number (a status code), an Integer in the FMU.
+    pub integer: bool,
 }
 
 macro_rules! out {
-    ($name:literal, $unit:literal, $desc:literal, $o:ident => $e:expr) => {
+    ($name:expr, $unit:literal, $desc:expr, $o:ident => $e:expr) => {
         OutputSpec {
             name: $name,
             unit: $unit,
             description: $desc,
             get: |$o| $e,
+            integer: false,
         }
+    };
+}
+
+/// The four outputs of winch i (1-based in names, as FMI array-style names are).
+macro_rules! winch {
+    ($i:literal) => {
+        [
+            out!(concat!("winch[", $i, "].l"), "m", concat!("Length of crane cable ", $i), o => o.crane.length[$i - 1]),
+            out!(concat!("winch[", $i, "].qDot"), "rad/s", concat!("Drum speed of winch ", $i, " (positive: paying out)"), o => o.crane.q_dot[$i - 1]),
+            out!(concat!("winch[", $i, "].qDdot"), "rad/s2", concat!("Drum acceleration of winch ", $i, " (paper eq. 30)"), o => o.crane.q_ddot[$i - 1]),
+            out!(concat!("winch[", $i, "].tension"), "N", concat!("Tension of crane cable ", $i, " (NaN without a feasible distribution)"), o => o.crane.tension[$i - 1]),
+        ]
     };
 }
 
@@ -88,9 +123,36 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("energy.V", "J", "Potential energy (bending and gravity)", o => o.potential),
     out!("momentum.pA", "N.s", "Generalised momentum (M X')_1", o => o.p_a),
     out!("momentum.pC", "N.s", "Generalised momentum (M X')_2", o => o.p_c),
+    out!("cable.tension", "N", "Axial tension at the top of the hoisting cable (the winch tension)", o => o.cable_tension),
+    OutputSpec {
+        name: "cdpm.status",
+        unit: "1",
+        description: "Crane tension distribution: 0 ok, 1 infeasible, 2 method failed, 3 singular",
+        get: |o| f64::from(o.crane.status),
+        integer: true,
+    },
+    out!("cdpm.minTensionMargin", "N", "Distance of the closest crane cable tension to a limit", o => o.crane.margin),
+    out!("cdpm.residual", "1", "Relative wrench residual |W t - w_req| / |w_req| of the reported tensions", o => o.crane.residual),
 ];
+
+/// The eight winches' outputs, in cable order.
+pub const WINCH_OUTPUTS: [[OutputSpec; 4]; 8] = [
+    winch!(1),
+    winch!(2),
+    winch!(3),
+    winch!(4),
+    winch!(5),
+    winch!(6),
+    winch!(7),
+    winch!(8),
+];
+
+/// Every output: the planar model's, then the winches'.
+pub fn all_outputs() -> impl Iterator<Item = &'static OutputSpec> {
+    OUTPUTS.iter().chain(WINCH_OUTPUTS.iter().flatten())
+}
 
 /// The output of that name, if any.
 pub fn output(name: &str) -> Option<&'static OutputSpec> {
-    OUTPUTS.iter().find(|o| o.name == name)
+    all_outputs().find(|o| o.name == name)
 }

@@ -6,6 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::cdpm::{Crane, Method};
 use super::error::ModelError;
 
 /// Which mass matrix and Coriolis vector the model uses (MODEL.md §5.1–5.2).
@@ -137,6 +138,8 @@ pub struct Params {
     pub solver: Solver,
     /// y(0) in the order of [`ix`].
     pub initial: [f64; 8],
+    /// The eight-cable crane that carries the cuboid (CDPM.md): geometry and tension method.
+    pub crane: Crane,
 }
 
 impl Default for Params {
@@ -182,6 +185,7 @@ impl Default for Params {
                 max_steps: 1_000_000,
             },
             initial: [0.0; 8],
+            crane: Crane::default(),
         }
     }
 }
@@ -577,6 +581,34 @@ pub const REAL_PARAMS: &[RealParam] = &[
         "Initial cable deformation rate",
         initial[7]
     ),
+    real!(
+        "cdpm.tMin",
+        "t_min",
+        "N",
+        NonNegative,
+        Fixed,
+        "Lowest admissible tension of the crane's eight cables",
+        crane.geometry.t_min
+    ),
+    real!(
+        "cdpm.tMax",
+        "t_max",
+        "N",
+        Positive,
+        Fixed,
+        "Highest admissible tension of the crane's eight cables",
+        crane.geometry.t_max
+    ),
+    RealParam {
+        name: "cdpm.drumRadius",
+        symbol: "r",
+        unit: "m",
+        description: "Winch drum radius of the eight cables (q = l / r)",
+        domain: Positive,
+        tunability: Tunability::Fixed,
+        get: |p| p.crane.geometry.drum_radius[0],
+        set: |p, v| p.crane.geometry.drum_radius = [v; 8],
+    },
 ];
 
 /// The parameter of that name, if any.
@@ -592,6 +624,7 @@ pub const MODEL: &str = "model";
 pub const CUBOID_ENERGY: &str = "cuboidEnergy";
 pub const AIRSHIP_INTERNAL: &str = "ctrl.airshipInternal";
 pub const CRANE_INTERNAL: &str = "ctrl.craneInternal";
+pub const TENSION_METHOD: &str = "cdpm.method";
 
 /// The parameters that are not reals: (name, accepted values, description).
 pub const OTHER_PARAMS: &[(&str, &str, &str)] = &[
@@ -674,6 +707,11 @@ impl Params {
             AIRSHIP_INTERNAL => self.control.airship_internal = boolean()?,
             CRANE_INTERNAL => self.control.crane_internal = boolean()?,
             MAX_STEPS => self.solver.max_steps = text.parse().map_err(|_| bad("a whole number"))?,
+            TENSION_METHOD => {
+                self.crane.method = Method::from_name(text).ok_or_else(|| {
+                    bad("closed_form, improved_closed_form, minimum_norm or barycentric")
+                })?
+            }
             _ => {
                 let value: f64 = text.parse().map_err(|_| bad("a number"))?;
                 self.set(name, value)?;
@@ -711,6 +749,13 @@ impl Params {
                     value,
                     reason,
                 })?;
+        }
+        if let Err(reason) = self.crane.geometry.validate() {
+            return Err(ModelError::Parameter {
+                name: "cdpm.geometry",
+                value: f64::NAN,
+                reason,
+            });
         }
         if self.solver.max_steps == 0 {
             return Err(ModelError::Parameter {

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A geometry of the 8-cable robot. Cable i joins `frame[i]` to `platform[i]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Geometry {
     /// Exit points a_i on the frame, in F0 (m).

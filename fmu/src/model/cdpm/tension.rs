@@ -24,6 +24,19 @@ pub enum Method {
 }
 
 impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::ClosedForm => "closed_form",
+            Method::ImprovedClosedForm => "improved_closed_form",
+            Method::MinimumNorm => "minimum_norm",
+            Method::Barycentric => "barycentric",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Method> {
+        Method::ALL.into_iter().find(|m| m.name() == name)
+    }
+
     pub const ALL: [Method; 4] = [
         Method::ClosedForm,
         Method::ImprovedClosedForm,
