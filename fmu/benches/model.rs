@@ -44,9 +44,28 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+/// The crane per step: kinematics and tension distribution at a state of the gust response.
+fn crane(c: &mut Criterion) {
+    use crane_fmu::model::cdpm::Method;
+    let mut sim = Simulation::new(Params::default()).unwrap();
+    for _ in 0..2500 {
+        sim.advance(0.01).unwrap();
+    }
+    let o = sim.outputs().unwrap();
+    let p = *sim.params();
+    let weight = (p.cuboid_mass + p.load_mass + p.cable_rho * p.cable_length) * p.g;
+    for method in Method::ALL {
+        let crane = crane_fmu::model::cdpm::Crane { method, ..p.crane };
+        c.bench_function(&format!("crane_step/{}", method.name()), |b| {
+            b.iter(|| crane.state(black_box(o.y[1]), o.y[5], o.acc[1], o.forces.fc, weight))
+        });
+    }
+    c.bench_function("outputs/all", |b| b.iter(|| sim.outputs().unwrap()));
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
-    targets = bench
+    targets = bench, crane
 }
 criterion_main!(benches);

@@ -20,7 +20,7 @@ fn geometry_files_in_toml_and_json_round_trip_and_bad_ones_are_refused() {
     std::fs::write(&json_path, serde_json::to_string(&g2).unwrap()).unwrap();
     assert_eq!(Geometry::read(&json_path).unwrap(), g2);
 
-    let mut value: serde_json::Value = serde_json::to_value(&g2).unwrap();
+    let mut value: serde_json::Value = serde_json::to_value(g2).unwrap();
     value["frame"].as_array_mut().unwrap().pop();
     std::fs::write(dir.join("seven.json"), value.to_string()).unwrap();
     let e = Geometry::read(&dir.join("seven.json")).unwrap_err();

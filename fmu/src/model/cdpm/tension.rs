@@ -118,24 +118,52 @@ struct Polygon {
     vertices: Vec<Vector2<f64>>,
 }
 
-impl Polygon {
-    fn new(w: &WrenchMatrix, w_req: &Vector6<f64>, t_min: f64, t_max: f64) -> Option<Polygon> {
-        let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
-        let t_p = pinv_apply(&wd, &DVector::from_column_slice(w_req.as_slice()))?;
-        let t_p = Tensions::from_column_slice(t_p.as_slice());
-        // ker W: the right-singular vectors of the two zero singular values of W padded to 8×8.
+/// The SVD of W padded to 8×8 (two zero rows), whose right-singular vectors include a basis
+/// of ker W; computed once per distribution and shared by the rank test, t_p and N.
+struct Decomposition {
+    /// Singular values, largest first (the last two are the padding's zeros).
+    sigma: [f64; 8],
+    /// Right-singular vectors in the same order, as columns.
+    v: SMatrix<f64, 8, 8>,
+    /// Left-singular vectors in the same order, as columns.
+    u: SMatrix<f64, 8, 8>,
+}
+
+impl Decomposition {
+    fn new(w: &WrenchMatrix) -> Option<Decomposition> {
         let mut padded = SMatrix::<f64, 8, 8>::zeros();
         padded.fixed_view_mut::<6, 8>(0, 0).copy_from(w);
-        let svd = padded.svd(false, true);
-        let v_t = svd.v_t?;
-        let mut order: Vec<usize> = (0..8).collect();
-        order.sort_by(|a, b| svd.singular_values[*a].total_cmp(&svd.singular_values[*b]));
-        let mut n = SMatrix::<f64, 8, 2>::zeros();
-        for (c, &k) in order[..2].iter().enumerate() {
-            for r in 0..8 {
-                n[(r, c)] = v_t[(k, r)];
-            }
+        let svd = padded.svd(true, true);
+        let (u, v_t) = (svd.u?, svd.v_t?);
+        let mut order: [usize; 8] = std::array::from_fn(|i| i);
+        order.sort_by(|a, b| svd.singular_values[*b].total_cmp(&svd.singular_values[*a]));
+        Some(Decomposition {
+            sigma: order.map(|k| svd.singular_values[k]),
+            v: SMatrix::from_fn(|r, c| v_t[(order[c], r)]),
+            u: SMatrix::from_fn(|r, c| u[(r, order[c])]),
+        })
+    }
+
+    /// σ6/σ1 ≥ 1e-12 (§5 step 1).
+    fn regular(&self) -> bool {
+        self.sigma[0] > 0.0 && self.sigma[5] / self.sigma[0] >= RANK_TOL
+    }
+
+    /// The minimum-norm solution W⁺ w = V Σ⁺ Uᵀ (w, 0, 0).
+    fn pseudo_solve(&self, w: &Vector6<f64>) -> Tensions {
+        let mut t = Tensions::zeros();
+        for k in 0..6 {
+            let coef: f64 = (0..6).map(|r| self.u[(r, k)] * w[r]).sum::<f64>() / self.sigma[k];
+            t += self.v.column(k) * coef;
         }
+        t
+    }
+}
+
+impl Polygon {
+    fn new(d: &Decomposition, w_req: &Vector6<f64>, t_min: f64, t_max: f64) -> Polygon {
+        let t_p = d.pseudo_solve(w_req);
+        let n: SMatrix<f64, 8, 2> = d.v.fixed_view::<8, 2>(0, 6).into_owned();
         let mut g = [Vector2::zeros(); 16];
         let mut h = [0.0; 16];
         for k in 0..8 {
@@ -153,7 +181,7 @@ impl Polygon {
             vertices: Vec::new(),
         };
         p.vertices = p.find_vertices();
-        Some(p)
+        p
     }
 
     fn inside(&self, l: &Vector2<f64>) -> bool {
@@ -359,12 +387,11 @@ pub fn bounded_least_squares(
 /// (false at singular poses and for invalid input).
 pub fn is_feasible(w: &WrenchMatrix, w_req: &Vector6<f64>, t_min: f64, t_max: f64) -> bool {
     let finite = w.iter().chain(w_req.iter()).all(|v| v.is_finite());
-    let s = w.singular_values();
     finite
         && t_min < t_max
-        && s.max() > 0.0
-        && s.min() / s.max() >= RANK_TOL
-        && Polygon::new(w, w_req, t_min, t_max).is_some_and(|p| !p.vertices.is_empty())
+        && Decomposition::new(w)
+            .filter(Decomposition::regular)
+            .is_some_and(|d| !Polygon::new(&d, w_req, t_min, t_max).vertices.is_empty())
 }
 
 /// Distributes the required wrench over the eight cables with `method` (CDPM.md §5).
@@ -381,13 +408,10 @@ pub fn distribute(
     if !finite || t_min >= t_max {
         return TensionResult::InvalidInput;
     }
-    let s = w.singular_values();
-    if !(s.max() > 0.0 && s.min() / s.max() >= RANK_TOL) {
-        return TensionResult::Singular;
-    }
-    let Some(polygon) = Polygon::new(w, w_req, t_min, t_max) else {
+    let Some(d) = Decomposition::new(w).filter(Decomposition::regular) else {
         return TensionResult::Singular;
     };
+    let polygon = Polygon::new(&d, w_req, t_min, t_max);
     let infeasible = || {
         let (fallback, residual) = bounded_least_squares(w, w_req, t_min, t_max);
         TensionResult::Infeasible { fallback, residual }

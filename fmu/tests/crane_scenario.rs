@@ -1,0 +1,78 @@
+//! The crane's cables during the paper's gust scenario (issue 4): the tension distribution
+//! stays ok, the tensions produce the required wrench, and the winch accelerations follow the
+//! sign pattern of CDPM.md §7.
+
+use crane_fmu::model::cdpm::kinematics;
+use crane_fmu::model::{Params, Simulation, Variant};
+use nalgebra::{SVector, Vector3, Vector6};
+
+#[test]
+fn during_the_gust_scenario_the_cables_hold_and_the_winches_follow_the_cuboid() {
+    for variant in [Variant::Reduced, Variant::Full] {
+        let p = Params {
+            variant,
+            ..Params::default()
+        };
+        let g = p.crane.geometry;
+        let weight = (p.cuboid_mass + p.load_mass + p.cable_rho * p.cable_length) * p.g;
+        let mut sim = Simulation::new(p).unwrap();
+        let mut checked_signs = 0;
+        for _ in 0..10_000 {
+            sim.advance(0.01).unwrap();
+            let o = sim.outputs().unwrap();
+            let c = &o.crane;
+            assert_eq!(c.status, 0, "t = {}", o.time);
+            assert!(c.margin > 0.0);
+            // W t = w_req, with W rebuilt independently from the pose.
+            let pose = Vector3::from(g.home) + Vector3::new(o.y[1], 0.0, 0.0);
+            let k = kinematics(
+                &g,
+                &pose,
+                &Vector3::zeros(),
+                &Vector6::zeros(),
+                &Vector6::zeros(),
+            )
+            .unwrap();
+            let w_req = Vector6::new(o.forces.fc, 0.0, weight, 0.0, 0.0, 0.0);
+            let res = k.wrench * SVector::<f64, 8>::from(c.tension) - w_req;
+            assert!(
+                res.norm() <= 1e-9 * w_req.norm(),
+                "t = {}: residual {}",
+                o.time,
+                res.norm()
+            );
+            assert!(c.residual <= 1e-9);
+            // Cuboid accelerating forward: the rear winches (1–4) pay out, the front ones
+            // (5–8) reel in, and backwards the other way round (CDPM.md §7; the J̇u term has one
+            // sign on every winch, hence the threshold).
+            let a = o.acc[1];
+            if a.abs() > 0.05 {
+                checked_signs += 1;
+                for i in 0..8 {
+                    let rear = i < 4;
+                    let expect_positive = (a > 0.0) == rear;
+                    assert_eq!(
+                        c.q_ddot[i] > 0.0,
+                        expect_positive,
+                        "t = {} winch {}: {}",
+                        o.time,
+                        i + 1,
+                        c.q_ddot[i]
+                    );
+                }
+            }
+            // The hoisting cable carries about the hanging weight.
+            let hanging = (p.load_mass + p.cable_rho * p.cable_length) * p.g;
+            assert!(
+                (o.cable_tension - hanging).abs() < 0.05 * hanging,
+                "t = {}: {}",
+                o.time,
+                o.cable_tension
+            );
+        }
+        assert!(
+            checked_signs > 50,
+            "{checked_signs} instants with |x_C''| > 0.05"
+        );
+    }
+}
