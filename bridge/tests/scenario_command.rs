@@ -51,7 +51,7 @@ fn library_final(params: Params, h: f64, steps: usize) -> crane_fmu::model::Outp
 }
 
 #[test]
-fn paper_scenario_writes_csv_matching_the_library_and_the_five_figures() {
+fn paper_scenario_writes_csv_matching_the_library_and_its_figures() {
     let out = scratch("paper");
     let run = crane_scenario(&["--model", "both", "--out", out.to_str().unwrap()]);
     assert!(

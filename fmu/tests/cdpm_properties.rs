@@ -138,35 +138,30 @@ fn every_method_that_reports_ok_solves_the_wrench_within_bounds() {
     );
 }
 
-/// The share of the §6 base grid (x −6.5…6.5, y −4.5…4.5, z 0.5…4.5, step 0.5) where a static
-/// distribution exists at R = I with m_T = 90 kg.
+/// (feasible, total) on the §6 base grid at R = I with m_T = 90 kg.
 fn workspace(g: &Geometry) -> (usize, usize) {
-    let mut feasible = 0;
-    let mut total = 0;
-    for ix in 0..=26 {
-        for iy in 0..=18 {
-            for iz in 0..=8 {
-                let p = Vector3::new(
-                    -6.5 + 0.5 * ix as f64,
-                    -4.5 + 0.5 * iy as f64,
-                    0.5 + 0.5 * iz as f64,
-                );
-                let z = Vector6::zeros();
-                let k = kinematics(g, &p, &Vector3::zeros(), &z, &z).unwrap();
-                let w_req = -external_wrench(g, 90.0, 9.81, &k.rotation, &z, &z, &Vector3::zeros());
-                total += 1;
-                if is_feasible(&k.wrench, &w_req, g.t_min, g.t_max) {
-                    feasible += 1;
-                }
-            }
-        }
-    }
-    (feasible, total)
+    let points = crane_fmu::model::cdpm::workspace::workspace(g, &Default::default(), 90.0, 9.81);
+    (points.iter().filter(|p| p.feasible).count(), points.len())
 }
 
 #[test]
 fn wrench_feasible_workspace_of_g1_and_of_table_2_as_printed() {
     assert_eq!(workspace(&Geometry::default()), (4614, 4617));
+    let points = crane_fmu::model::cdpm::workspace::workspace(
+        &Geometry::default(),
+        &Default::default(),
+        90.0,
+        9.81,
+    );
+    let infeasible: Vec<[f64; 3]> = points.iter().filter(|p| !p.feasible).map(|p| p.p).collect();
+    assert_eq!(
+        infeasible,
+        vec![[6.5, 4.5, 0.5], [6.5, 4.5, 1.0], [6.5, 4.5, 1.5]]
+    );
+    assert!(points
+        .iter()
+        .filter(|p| p.feasible)
+        .all(|p| p.margin >= 0.0));
     assert_eq!(workspace(&Geometry::g2()), (4617, 4617));
     // Table 2 as printed: a_1,z negative (T1) and b_8 = b_7 (T2).
     let mut printed = Geometry::default();

@@ -18,7 +18,7 @@ use serde::Deserialize;
 use crate::fmu_host::{Fmu, HostError};
 
 pub use csv::write_csv;
-pub use plot::{write_plots, FIGURES, PLOT_SIZE};
+pub use plot::{write_heatmap, write_plots, FIGURES, PLOT_SIZE};
 
 /// Everything that defines one scenario run.
 #[derive(Clone, Debug, PartialEq)]

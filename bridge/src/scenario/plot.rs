@@ -1,4 +1,6 @@
-//! The paper's Figs 10–14 as PNG files: one figure per quantity, every run on the same axes.
+//! The paper's Figs 10–16 as PNG files, and the crane's cable tensions: Figs 10–14 one
+//! quantity with every run on the same axes; Figs 15–16 and the tensions the eight winches of
+//! the first run, rear (1–4) and front (5–8) in two colours as in the paper.
 
 use std::path::{Path, PathBuf};
 use std::sync::Once;
@@ -12,47 +14,153 @@ use super::Run;
 /// Width and height of every figure, pixels.
 pub const PLOT_SIZE: (u32, u32) = (1200, 700);
 
-/// One figure: file name, title, y-axis label, and the plotted output (by name).
+/// What a figure draws.
+pub enum Lines {
+    /// One output (by name), one line per run.
+    PerRun(&'static str),
+    /// `winch[i].<suffix>` for i = 1..8, of the first run.
+    Winches(&'static str),
+}
+
+/// One figure: file name, title, y-axis label and its lines.
 pub struct Figure {
     pub file: &'static str,
     pub title: &'static str,
     pub y_label: &'static str,
-    pub output: &'static str,
+    pub lines: Lines,
 }
 
-/// The paper's Figs 10–14 (Section 4).
-pub const FIGURES: [Figure; 5] = [
+const fn per_run(
+    file: &'static str,
+    title: &'static str,
+    y_label: &'static str,
+    output: &'static str,
+) -> Figure {
     Figure {
-        file: "fig10_gust.png",
-        title: "Fig. 10 — Gust force on the airship (Ricker wavelet)",
-        y_label: "F_gust [N]",
-        output: "force.gust",
-    },
+        file,
+        title,
+        y_label,
+        lines: Lines::PerRun(output),
+    }
+}
+
+const fn winches(
+    file: &'static str,
+    title: &'static str,
+    y_label: &'static str,
+    suffix: &'static str,
+) -> Figure {
     Figure {
-        file: "fig11_airship_position.png",
-        title: "Fig. 11 — Position of the airship",
-        y_label: "x_A [m]",
-        output: "airship.x",
-    },
-    Figure {
-        file: "fig12_cuboid_position.png",
-        title: "Fig. 12 — Position of the cuboid (relative to the airship)",
-        y_label: "x_C [m]",
-        output: "cuboid.x",
-    },
-    Figure {
-        file: "fig13_theta.png",
-        title: "Fig. 13 — Oscillation angle θ",
-        y_label: "θ [rad]",
-        output: "cable.theta",
-    },
-    Figure {
-        file: "fig14_delta.png",
-        title: "Fig. 14 — Deformation of the cable δ",
-        y_label: "δ [1/m]",
-        output: "cable.delta",
-    },
+        file,
+        title,
+        y_label,
+        lines: Lines::Winches(suffix),
+    }
+}
+
+/// The paper's Figs 10–16 (Section 4) and the cable tensions.
+pub const FIGURES: [Figure; 8] = [
+    per_run(
+        "fig10_gust.png",
+        "Fig. 10 — Gust force on the airship (Ricker wavelet)",
+        "F_gust [N]",
+        "force.gust",
+    ),
+    per_run(
+        "fig11_airship_position.png",
+        "Fig. 11 — Position of the airship",
+        "x_A [m]",
+        "airship.x",
+    ),
+    per_run(
+        "fig12_cuboid_position.png",
+        "Fig. 12 — Position of the cuboid (relative to the airship)",
+        "x_C [m]",
+        "cuboid.x",
+    ),
+    per_run(
+        "fig13_theta.png",
+        "Fig. 13 — Oscillation angle θ",
+        "θ [rad]",
+        "cable.theta",
+    ),
+    per_run(
+        "fig14_delta.png",
+        "Fig. 14 — Deformation of the cable δ",
+        "δ [1/m]",
+        "cable.delta",
+    ),
+    winches(
+        "fig15_winch_accelerations.png",
+        "Fig. 15 — Angular accelerations of the winches",
+        "q̈ [rad/s²]",
+        "qDdot",
+    ),
+    winches(
+        "fig16_winch_speeds.png",
+        "Fig. 16 — Angular speeds of the winches",
+        "q̇ [rad/s]",
+        "qDot",
+    ),
+    winches(
+        "crane_tensions.png",
+        "Tensions of the eight crane cables (distribution of CDPM.md §5)",
+        "tension [N]",
+        "tension",
+    ),
 ];
+
+/// One drawn line.
+struct Line {
+    label: Option<String>,
+    colour: RGBColor,
+    width: u32,
+    points: Vec<(f64, f64)>,
+}
+
+fn lines(fig: &Figure, runs: &[Run]) -> Vec<Line> {
+    match fig.lines {
+        // Later runs are drawn thinner on top, so that coinciding curves stay visible.
+        Lines::PerRun(output) => runs
+            .iter()
+            .enumerate()
+            .map(|(k, run)| Line {
+                label: Some(label(run.variant).to_string()),
+                colour: colour(run.variant),
+                width: 3u32.saturating_sub(k as u32).max(1),
+                points: run.values("time").zip(run.values(output)).collect(),
+            })
+            .collect(),
+        Lines::Winches(suffix) => {
+            let Some(run) = runs.first() else {
+                return Vec::new();
+            };
+            (1..=8)
+                .map(|i| {
+                    let rear = i <= 4;
+                    let name = format!("winch[{i}].{suffix}");
+                    Line {
+                        label: (i == 1 || i == 5).then(|| {
+                            let group = if rear {
+                                "rear winches 1–4"
+                            } else {
+                                "front winches 5–8"
+                            };
+                            format!("{group} ({})", run.variant.name())
+                        }),
+                        colour: if rear {
+                            RGBColor(0, 90, 181)
+                        } else {
+                            RGBColor(220, 50, 32)
+                        },
+                        width: 2,
+                        points: run.values("time").zip(run.values(&name)).collect(),
+                    }
+                })
+                .collect()
+        }
+    }
+}
 
 fn label(v: Variant) -> &'static str {
     match v {
@@ -91,10 +199,15 @@ fn tick(v: &f64, span: f64) -> String {
 }
 
 fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::error::Error>> {
-    let values = runs.iter().flat_map(|r| r.values(fig.output));
+    let lines = lines(fig, runs);
+    let values = lines
+        .iter()
+        .flat_map(|l| l.points.iter().map(|p| p.1))
+        .filter(|v| v.is_finite());
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
     });
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 0.0) };
     let pad = if hi > lo {
         0.06 * (hi - lo)
     } else {
@@ -125,17 +238,16 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
         .label_style(("sans-serif", 18))
         .y_label_formatter(&|v| tick(v, span))
         .draw()?;
-    // Later runs are drawn thinner on top, so that coinciding curves stay visible.
-    for (k, run) in runs.iter().enumerate() {
-        let c = colour(run.variant);
-        let width = 3u32.saturating_sub(k as u32).max(1);
-        chart
-            .draw_series(LineSeries::new(
-                run.values("time").zip(run.values(fig.output)),
-                c.stroke_width(width),
-            ))?
-            .label(label(run.variant))
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3)));
+    for line in lines {
+        let c = line.colour;
+        // Gaps (NaN: no feasible distribution) break a line rather than spoil the axes.
+        let points = line.points.into_iter().filter(|p| p.1.is_finite());
+        let series = chart.draw_series(LineSeries::new(points, c.stroke_width(line.width)))?;
+        if let Some(label) = line.label {
+            series.label(label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3))
+            });
+        }
     }
     chart
         .configure_series_labels()
@@ -160,4 +272,70 @@ pub fn write_plots(dir: &Path, runs: &[Run]) -> Result<Vec<PathBuf>, String> {
             Ok(path)
         })
         .collect()
+}
+
+/// A heat map of the crane's workspace on one horizontal slice: feasible cells coloured by
+/// the barycentric distribution's tension margin, infeasible ones grey.
+pub fn write_heatmap(
+    path: &Path,
+    title: &str,
+    points: &[crane_fmu::model::cdpm::workspace::Point],
+    step: f64,
+) -> Result<(), String> {
+    register_embedded_font();
+    let draw = || -> Result<(), Box<dyn std::error::Error>> {
+        let (mut x0, mut x1, mut y0, mut y1) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
+        for p in points {
+            x0 = x0.min(p.p[0]);
+            x1 = x1.max(p.p[0]);
+            y0 = y0.min(p.p[1]);
+            y1 = y1.max(p.p[1]);
+        }
+        let h = 0.5 * step;
+        let max_margin = points
+            .iter()
+            .map(|p| p.margin)
+            .filter(|m| m.is_finite())
+            .fold(1e-9, f64::max);
+        let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 26))
+            .margin(25)
+            .x_label_area_size(60)
+            .y_label_area_size(80)
+            .build_cartesian_2d((x0 - h)..(x1 + h), (y0 - h)..(y1 + h))?;
+        chart
+            .configure_mesh()
+            .x_desc("x [m] (airship axis, front +)")
+            .y_desc("y [m]")
+            .axis_desc_style(("sans-serif", 22))
+            .label_style(("sans-serif", 18))
+            .draw()?;
+        chart.draw_series(points.iter().map(|p| {
+            let colour = if p.feasible {
+                // Dark (small margin) to bright green (large margin).
+                let f = (p.margin / max_margin).clamp(0.0, 1.0);
+                RGBColor(
+                    (20.0 + 30.0 * f) as u8,
+                    (60.0 + 170.0 * f) as u8,
+                    (90.0 - 40.0 * f) as u8,
+                )
+            } else {
+                RGBColor(170, 170, 170)
+            };
+            Rectangle::new(
+                [(p.p[0] - h, p.p[1] - h), (p.p[0] + h, p.p[1] + h)],
+                colour.filled(),
+            )
+        }))?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -6,6 +6,7 @@ pub mod coupling;
 pub mod geometry;
 pub mod kinematics;
 pub mod tension;
+pub mod workspace;
 
 pub use coupling::{Crane, CraneState};
 pub use geometry::Geometry;

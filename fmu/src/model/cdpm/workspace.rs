@@ -1,0 +1,96 @@
+//! The wrench-feasible workspace (CDPM.md §6): grid positions at R = I under the static load of
+//! a platform of mass m_T, feasible where the exact test of §5.3 finds a distribution.
+
+use nalgebra::{Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+use super::geometry::Geometry;
+use super::kinematics::{external_wrench, kinematics};
+use super::tension::{distribute, is_feasible, Method, TensionResult};
+
+/// A box grid: `min` to `max` inclusive in steps of `step` along each axis (m).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Grid {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+    pub step: f64,
+}
+
+impl Default for Grid {
+    /// The base grid of §6: x −6.5…6.5, y −4.5…4.5, z 0.5…4.5, step 0.5 m (4617 points).
+    fn default() -> Self {
+        Grid {
+            min: [-6.5, -4.5, 0.5],
+            max: [6.5, 4.5, 4.5],
+            step: 0.5,
+        }
+    }
+}
+
+impl Grid {
+    /// The coordinates along one axis.
+    pub fn axis(&self, k: usize) -> Vec<f64> {
+        let n = ((self.max[k] - self.min[k]) / self.step).round() as usize;
+        (0..=n)
+            .map(|i| self.min[k] + i as f64 * self.step)
+            .collect()
+    }
+}
+
+/// One grid point: position, feasibility, and the barycentric distribution's margin to the
+/// nearest tension limit (NaN where infeasible).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Point {
+    pub p: [f64; 3],
+    pub feasible: bool,
+    pub margin: f64,
+}
+
+/// Every grid point, x fastest, then y, then z.
+pub fn workspace(g: &Geometry, grid: &Grid, mass: f64, gravity: f64) -> Vec<Point> {
+    let (xs, ys, zs) = (grid.axis(0), grid.axis(1), grid.axis(2));
+    let mut out = Vec::with_capacity(xs.len() * ys.len() * zs.len());
+    let z6 = Vector6::zeros();
+    for &z in &zs {
+        for &y in &ys {
+            for &x in &xs {
+                let p = Vector3::new(x, y, z);
+                let point = match kinematics(g, &p, &Vector3::zeros(), &z6, &z6) {
+                    None => Point {
+                        p: [x, y, z],
+                        feasible: false,
+                        margin: f64::NAN,
+                    },
+                    Some(k) => {
+                        let w_req = -external_wrench(
+                            g,
+                            mass,
+                            gravity,
+                            &k.rotation,
+                            &z6,
+                            &z6,
+                            &Vector3::zeros(),
+                        );
+                        let feasible = is_feasible(&k.wrench, &w_req, g.t_min, g.t_max);
+                        let margin = match feasible.then(|| {
+                            distribute(&k.wrench, &w_req, g.t_min, g.t_max, Method::Barycentric)
+                        }) {
+                            Some(TensionResult::Ok { t, .. }) => t
+                                .iter()
+                                .map(|v| (v - g.t_min).min(g.t_max - v))
+                                .fold(f64::INFINITY, f64::min),
+                            _ => f64::NAN,
+                        };
+                        Point {
+                            p: [x, y, z],
+                            feasible,
+                            margin,
+                        }
+                    }
+                };
+                out.push(point);
+            }
+        }
+    }
+    out
+}
