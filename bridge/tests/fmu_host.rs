@@ -178,3 +178,56 @@ fn parameters_stay_readable_when_the_outputs_cannot_be_computed() {
     inst.exit_initialization_mode().unwrap();
     inst.do_step(0.0, 0.01).unwrap();
 }
+
+/// A copy of the packaged FMU with extra files in `resources/`.
+fn with_resources(name: &str, files: &[(&str, &[u8])]) -> std::path::PathBuf {
+    let src = std::fs::File::open(common::packaged_fmu()).unwrap();
+    let mut zin = zip::ZipArchive::new(src).unwrap();
+    let path = std::env::temp_dir().join(format!("{name}-{}.fmu", std::process::id()));
+    let mut zout = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+    for i in 0..zin.len() {
+        zout.raw_copy_file(zin.by_index(i).unwrap()).unwrap();
+    }
+    for (n, data) in files {
+        zout.start_file(
+            format!("resources/{n}"),
+            zip::write::SimpleFileOptions::default(),
+        )
+        .unwrap();
+        zout.write_all(data).unwrap();
+    }
+    zout.finish().unwrap();
+    path
+}
+
+#[test]
+fn a_geometry_file_in_the_resources_replaces_g1_and_a_bad_one_is_refused() {
+    let tensions = |fmu: &Fmu| {
+        let mut inst = fmu.instantiate("geometry", false).unwrap();
+        inst.setup_experiment(0.0, None).unwrap();
+        inst.enter_initialization_mode().unwrap();
+        inst.exit_initialization_mode().unwrap();
+        let vrs = inst
+            .real_refs(&["winch[1].tension", "winch[2].tension"])
+            .unwrap();
+        let mut t = [0.0; 2];
+        inst.get_real(&vrs, &mut t).unwrap();
+        t
+    };
+    let g1 = tensions(&Fmu::load(&common::packaged_fmu()).unwrap());
+    let g2_json = serde_json::to_vec(&crane_fmu::model::cdpm::Geometry::g2()).unwrap();
+    let g2_path = with_resources("g2", &[("geometry.json", &g2_json)]);
+    let g2 = tensions(&Fmu::load(&g2_path).unwrap());
+    assert!(
+        g1.iter()
+            .zip(&g2)
+            .all(|(a, b)| a.is_finite() && b.is_finite() && a != b),
+        "{g1:?} {g2:?}"
+    );
+    let bad_path = with_resources("badgeom", &[("geometry.toml", b"t_min = 1\n")]);
+    let bad = Fmu::load(&bad_path).unwrap();
+    let e = bad.instantiate("bad", false).err().unwrap();
+    assert!(e.message.contains("geometry.toml"), "{e}");
+    let _ = std::fs::remove_file(g2_path);
+    let _ = std::fs::remove_file(bad_path);
+}
