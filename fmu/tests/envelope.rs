@@ -34,18 +34,7 @@ fn point(name: &'static str, l: f64, m_l: f64, m_c: f64, m_a: f64, amp: f64, f: 
 }
 
 fn open_loop(mut p: Point, theta0: f64) -> Point {
-    for n in [
-        "ctrl.kpA",
-        "ctrl.kvA",
-        "ctrl.kpTheta",
-        "ctrl.kvTheta",
-        "ctrl.kpDelta",
-        "ctrl.kvDelta",
-        "ctrl.kpC",
-        "ctrl.kvC",
-    ] {
-        p.params.set(n, 0.0).unwrap();
-    }
+    p.params = p.params.open_loop();
     p.params.initial[2] = theta0;
     p
 }

@@ -15,18 +15,7 @@ fn energy_run(variant: Variant, tolerance: f64) -> Params {
         ..Params::default()
     };
     p.gust.amplitude = 0.0;
-    for name in [
-        "ctrl.kpA",
-        "ctrl.kvA",
-        "ctrl.kpTheta",
-        "ctrl.kvTheta",
-        "ctrl.kpDelta",
-        "ctrl.kvDelta",
-        "ctrl.kpC",
-        "ctrl.kvC",
-    ] {
-        p.set(name, 0.0).unwrap();
-    }
+    let mut p = p.open_loop();
     p.solver.tolerance = tolerance;
     p
 }

@@ -35,16 +35,6 @@ const SWING: [&str; 4] = [
     "ctrl.kpDelta",
     "ctrl.kvDelta",
 ];
-const ALL_GAINS: [&str; 8] = [
-    "ctrl.kpA",
-    "ctrl.kvA",
-    "ctrl.kpTheta",
-    "ctrl.kvTheta",
-    "ctrl.kpDelta",
-    "ctrl.kvDelta",
-    "ctrl.kpC",
-    "ctrl.kvC",
-];
 
 #[test]
 fn numerical_jacobian_equals_analytic_a() {
@@ -122,7 +112,7 @@ fn eigenvalues_match_the_spec_table() {
             "paper" => d,
             "flipped" => flipped(d),
             "no swing feedback" => without(d, &SWING),
-            "open loop" => without(d, &ALL_GAINS),
+            "open loop" => d.open_loop(),
             "consistent" => Params {
                 cuboid_energy: CuboidEnergy::Consistent,
                 ..d

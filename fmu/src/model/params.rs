@@ -685,6 +685,24 @@ impl Params {
         }
     }
 
+    /// The same parameters with every PD gain zero: the open loop (MODEL.md §6, §7).
+    pub fn open_loop(mut self) -> Params {
+        let c = &mut self.control;
+        for gain in [
+            &mut c.kp_a,
+            &mut c.kv_a,
+            &mut c.kp_theta,
+            &mut c.kv_theta,
+            &mut c.kp_delta,
+            &mut c.kv_delta,
+            &mut c.kp_c,
+            &mut c.kv_c,
+        ] {
+            *gain = 0.0;
+        }
+        self
+    }
+
     /// Sets any parameter by its public name from text, as command lines and scenario files
     /// give them. Domains are checked later, by [`Params::validate`].
     pub fn set_text(&mut self, name: &str, text: &str) -> Result<(), String> {
