@@ -1,7 +1,5 @@
 """Driving the FMU with fmpy's low-level API (a real master), shared by the tests."""
 
-import ctypes
-
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
@@ -61,9 +59,3 @@ class Crane:
     def free(self):
         self.fmu.terminate()
         self.fmu.freeInstance()
-
-
-def raw_library(unzipdir):
-    """The FMU binary through ctypes, for calls no master would make (null pointers)."""
-    lib = ctypes.CDLL(f"{unzipdir}/binaries/linux64/CraneAirship.so")
-    return lib

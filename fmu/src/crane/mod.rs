@@ -78,13 +78,9 @@ impl Crane {
     fn set_input(&mut self, edit: impl FnOnce(&mut Inputs)) -> Result<(), String> {
         let mut i = self.inputs;
         edit(&mut i);
+        i.check().map_err(|e| e.to_string())?;
         if let Some(sim) = &mut self.sim {
             sim.set_inputs(i).map_err(|e| e.to_string())?;
-        } else {
-            // Checked the same way before the simulation exists.
-            Simulation::new(Params::default())
-                .and_then(|mut s| s.set_inputs(i))
-                .map_err(|e| e.to_string())?;
         }
         self.inputs = i;
         self.outputs = None;

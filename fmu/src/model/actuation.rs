@@ -16,6 +16,22 @@ pub struct Inputs {
     pub fgust: f64,
 }
 
+impl Inputs {
+    /// Every input must be finite; the error names the first that is not.
+    pub fn check(&self) -> Result<(), super::error::ModelError> {
+        for (name, value) in [
+            ("in.FA", self.fa),
+            ("in.FC", self.fc),
+            ("in.Fgust", self.fgust),
+        ] {
+            if !value.is_finite() {
+                return Err(super::error::ModelError::Input { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The three horizontal forces acting at one instant, N.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Forces {

@@ -170,15 +170,7 @@ impl Simulation {
 
     /// Sets the held external forces; a non-finite one is refused and nothing changes.
     pub fn set_inputs(&mut self, inputs: Inputs) -> Result<(), ModelError> {
-        for (name, value) in [
-            ("in.FA", inputs.fa),
-            ("in.FC", inputs.fc),
-            ("in.Fgust", inputs.fgust),
-        ] {
-            if !value.is_finite() {
-                return Err(ModelError::Input { name, value });
-            }
-        }
+        inputs.check()?;
         self.inputs = inputs;
         Ok(())
     }
