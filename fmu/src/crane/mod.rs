@@ -329,11 +329,9 @@ impl FmuModel for Crane {
             }
             b => return Err(format!("serialized state: bad simulation flag {b}")),
         };
-        if sim.is_none()
-            && !(inputs.fa.is_finite() && inputs.fc.is_finite() && inputs.fgust.is_finite())
-        {
-            return Err("serialized state: inputs are not finite".into());
-        }
+        inputs
+            .check()
+            .map_err(|e| format!("serialized state: {e}"))?;
         *self = Crane {
             params: p,
             inputs,
