@@ -231,3 +231,45 @@ fn a_geometry_file_in_the_resources_replaces_g1_and_a_bad_one_is_refused() {
     let _ = std::fs::remove_file(g2_path);
     let _ = std::fs::remove_file(bad_path);
 }
+
+#[test]
+fn wrong_platform_folder_and_a_library_without_fmi2_functions_are_refused() {
+    let src = std::fs::File::open(common::packaged_fmu()).unwrap();
+    let mut zin = zip::ZipArchive::new(src).unwrap();
+    let xml = {
+        let mut s = String::new();
+        std::io::Read::read_to_string(&mut zin.by_name("modelDescription.xml").unwrap(), &mut s)
+            .unwrap();
+        s
+    };
+    let build = |name: &str, so_path: &str, so: &[u8]| {
+        let path = std::env::temp_dir().join(format!("{name}-{}.fmu", std::process::id()));
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        z.start_file(
+            "modelDescription.xml",
+            zip::write::SimpleFileOptions::default(),
+        )
+        .unwrap();
+        z.write_all(xml.as_bytes()).unwrap();
+        z.start_file(so_path, zip::write::SimpleFileOptions::default())
+            .unwrap();
+        z.write_all(so).unwrap();
+        z.finish().unwrap();
+        path
+    };
+    let windows = build("win64", "binaries/win64/CraneAirship.dll", b"MZ");
+    let e = Fmu::load(&windows).err().unwrap();
+    assert_eq!(e.function, "dlopen", "{e}");
+    assert!(
+        e.message.contains("binaries/linux64/CraneAirship.so"),
+        "{e}"
+    );
+    // A real shared library, but not an FMU: libm has no fmi2 functions.
+    let libm = std::fs::read("/lib/x86_64-linux-gnu/libm.so.6").unwrap();
+    let not_fmu = build("libm", "binaries/linux64/CraneAirship.so", &libm);
+    let e = Fmu::load(&not_fmu).err().unwrap();
+    assert_eq!(e.function, "dlsym", "{e}");
+    assert!(e.message.contains("missing function fmi2"), "{e}");
+    let _ = std::fs::remove_file(windows);
+    let _ = std::fs::remove_file(not_fmu);
+}

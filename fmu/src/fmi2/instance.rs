@@ -566,3 +566,31 @@ impl<M: FmuModel> Instance<M> {
         Ok(fmi2Status::fmi2OK)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::file_uri_to_path;
+    use std::path::PathBuf;
+
+    #[test]
+    fn resource_locations_are_file_uris() {
+        let p = |s: &str| file_uri_to_path(s);
+        assert_eq!(
+            p("file:///tmp/fmu/resources"),
+            Some(PathBuf::from("/tmp/fmu/resources"))
+        );
+        assert_eq!(
+            p("file:/tmp/fmu/resources/"),
+            Some(PathBuf::from("/tmp/fmu/resources/"))
+        );
+        assert_eq!(
+            p("file://localhost/a%20b/c%25d"),
+            Some(PathBuf::from("/a b/c%d"))
+        );
+        assert_eq!(p("file://otherhost/x"), None);
+        assert_eq!(p("http://x/y"), None);
+        assert_eq!(p("file:relative/path"), None);
+        assert_eq!(p("file:///bad%2"), None);
+        assert_eq!(p("file:///bad%zz"), None);
+    }
+}
