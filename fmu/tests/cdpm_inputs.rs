@@ -24,7 +24,7 @@ fn geometry_files_in_toml_and_json_round_trip_and_bad_ones_are_refused() {
     value["frame"].as_array_mut().unwrap().pop();
     std::fs::write(dir.join("seven.json"), value.to_string()).unwrap();
     let e = Geometry::read(&dir.join("seven.json")).unwrap_err();
-    assert!(e.contains("length 8") || e.contains("8"), "{e}");
+    assert!(e.contains("length 8"), "{e}");
 
     type Edit = Box<dyn Fn(&mut Geometry)>;
     let cases: Vec<(Edit, &str)> = vec![

@@ -74,7 +74,26 @@ fn finite_differences_of_length_and_jacobian_agree_along_a_smooth_trajectory() {
         let kd = kinematics(&g, &p, &rpy, &twist_at(t, 1e-6), &Vector6::zeros()).unwrap();
         let dj = (kp.jacobian - km.jacobian) / (2.0 * h);
         let err = (dj - kd.jacobian_dot).abs().max();
-        assert!(err < 1e-5, "t={t}: |dJ/dt - Jdot| = {err}");
+        assert!(err < 1e-8, "t={t}: |dJ/dt - Jdot| = {err}");
+        // q̈ = J u̇ + J̇ u (drum radius 1) against the second difference of l(t).
+        let acc = (twist_at(t + 1e-4, 1e-6) - twist_at(t - 1e-4, 1e-6)) / 2e-4;
+        let ka = kinematics(&g, &p, &rpy, &twist_at(t, 1e-6), &acc).unwrap();
+        let hh = 1e-3;
+        let l = |s: f64| {
+            let (p, rpy) = pose(s);
+            kinematics(&g, &p, &rpy, &u, &Vector6::zeros())
+                .unwrap()
+                .length
+        };
+        let (lp, l0, lm) = (l(t + hh), l(t), l(t - hh));
+        for i in 0..8 {
+            let l_ddot = (lp[i] - 2.0 * l0[i] + lm[i]) / (hh * hh);
+            assert!(
+                (l_ddot - ka.q_ddot[i]).abs() < 1e-5,
+                "t={t} cable {i}: {l_ddot} vs {}",
+                ka.q_ddot[i]
+            );
+        }
     }
 }
 
@@ -169,4 +188,187 @@ fn wrench_feasible_workspace_of_g1_and_of_table_2_as_printed() {
     printed.platform[7] = [0.499, 0.260, 0.549];
     let (f, t) = workspace(&printed);
     assert!(((f as f64 / t as f64) - 0.1980).abs() < 5e-5, "{f}/{t}");
+}
+
+/// Optimality of the bounded least-squares fallback (KKT): with r = W t − w_req and g = Wᵀ r,
+/// g_i ≥ 0 where t_i = t_min, g_i ≤ 0 where t_i = t_max, g_i = 0 where t_i is free.
+fn assert_kkt(
+    w: &crane_fmu::model::cdpm::kinematics::WrenchMatrix,
+    t: &[f64; 8],
+    residual: &[f64; 6],
+    t_min: f64,
+    t_max: f64,
+) {
+    let r = Vector6::from_column_slice(residual);
+    let g = w.transpose() * r;
+    let scale = r.norm() * w.norm();
+    for i in 0..8 {
+        let tol = 1e-9 * scale.max(1.0);
+        if (t[i] - t_min).abs() < 1e-9 {
+            assert!(g[i] >= -tol, "cable {i} at t_min: gradient {}", g[i]);
+        } else if (t[i] - t_max).abs() < 1e-9 {
+            assert!(g[i] <= tol, "cable {i} at t_max: gradient {}", g[i]);
+        } else {
+            assert!(g[i].abs() <= tol, "free cable {i}: gradient {}", g[i]);
+        }
+    }
+}
+
+#[test]
+fn hard_poses_fail_the_closed_forms_or_are_infeasible_and_get_an_optimal_fallback() {
+    let g = Geometry::default();
+    let mut seed = 5;
+    let (mut infeasible, mut failed) = (0, 0);
+    for _ in 0..120 {
+        let p = Vector3::new(
+            6.5 * lcg(&mut seed),
+            4.5 * lcg(&mut seed),
+            2.5 + 2.0 * lcg(&mut seed),
+        );
+        let rpy = Vector3::new(
+            0.2 * lcg(&mut seed),
+            0.2 * lcg(&mut seed),
+            0.5 * lcg(&mut seed),
+        );
+        let acc = Vector6::new(
+            4.0 * lcg(&mut seed),
+            4.0 * lcg(&mut seed),
+            2.0 * lcg(&mut seed),
+            0.0,
+            0.0,
+            0.0,
+        );
+        let k = kinematics(&g, &p, &rpy, &Vector6::zeros(), &acc).unwrap();
+        let w_req = -external_wrench(
+            &g,
+            90.0,
+            9.81,
+            &k.rotation,
+            &Vector6::zeros(),
+            &acc,
+            &Vector3::zeros(),
+        );
+        for method in Method::ALL {
+            match distribute(&k.wrench, &w_req, g.t_min, g.t_max, method) {
+                TensionResult::Infeasible { fallback, residual } => {
+                    infeasible += 1;
+                    assert!(!is_feasible(&k.wrench, &w_req, g.t_min, g.t_max));
+                    assert!(fallback.iter().all(|t| *t >= g.t_min && *t <= g.t_max));
+                    let r = k.wrench * nalgebra::SVector::<f64, 8>::from(fallback) - w_req;
+                    assert!((0..6).all(|i| (r[i] - residual[i]).abs() <= 1e-9 * (1.0 + r.norm())));
+                    assert!(r.norm() > 1e-6, "an infeasible pose has a residual");
+                    assert_kkt(&k.wrench, &fallback, &residual, g.t_min, g.t_max);
+                }
+                TensionResult::MethodFailed { .. } => {
+                    failed += 1;
+                    assert!(matches!(
+                        method,
+                        Method::ClosedForm | Method::ImprovedClosedForm
+                    ));
+                    assert!(is_feasible(&k.wrench, &w_req, g.t_min, g.t_max));
+                }
+                TensionResult::Ok { t, .. } => {
+                    assert!(
+                        t.iter()
+                            .all(|x| *x >= g.t_min - 1e-6 && *x <= g.t_max + 1e-6),
+                        "{method:?}"
+                    );
+                }
+                other => panic!("{other:?}"),
+            }
+        }
+    }
+    assert!(
+        infeasible > 20 && failed > 20,
+        "infeasible {infeasible}, method failed {failed}"
+    );
+}
+
+/// Near the edge of the feasible set Λ is a thin sliver: the exact methods must still return
+/// tensions within the bounds (a centroid computed from raw coordinates once did not).
+#[test]
+fn at_the_feasibility_edge_the_exact_methods_stay_within_bounds() {
+    let g = Geometry::default();
+    let z = Vector6::zeros();
+    for p in [
+        [0.0, 0.0, 2.5],
+        [4.0, 2.0, 1.0],
+        [-5.0, -3.0, 3.5],
+        [2.0, -3.5, 0.8],
+    ] {
+        let k = kinematics(&g, &Vector3::from(p), &Vector3::zeros(), &z, &z).unwrap();
+        let w = |fx: f64| Vector6::new(fx, 0.0, 882.9, 0.0, 0.0, 0.0);
+        // Bisect the horizontal force at which the static distribution stops existing.
+        let (mut lo, mut hi) = (0.0, 5000.0);
+        assert!(
+            is_feasible(&k.wrench, &w(lo), g.t_min, g.t_max)
+                && !is_feasible(&k.wrench, &w(hi), g.t_min, g.t_max)
+        );
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if is_feasible(&k.wrench, &w(mid), g.t_min, g.t_max) {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        for fx in [lo, lo * (1.0 - 1e-12), lo * (1.0 - 1e-9), lo * (1.0 - 1e-6)] {
+            for method in [Method::MinimumNorm, Method::Barycentric] {
+                if let TensionResult::Ok { t, .. } =
+                    distribute(&k.wrench, &w(fx), g.t_min, g.t_max, method)
+                {
+                    let worst = t
+                        .iter()
+                        .map(|x| (g.t_min - x).max(x - g.t_max))
+                        .fold(f64::MIN, f64::max);
+                    assert!(
+                        worst <= 1e-6,
+                        "{p:?} F_x {fx} {method:?}: bound violated by {worst}"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn closed_form_success_counts_on_the_grid_match_the_spec() {
+    for (g, cf, icf) in [
+        (Geometry::default(), 3038, 4608),
+        (Geometry::g2(), 2461, 4617),
+    ] {
+        let grid = crane_fmu::model::cdpm::workspace::Grid::default();
+        let (mut n_cf, mut n_icf) = (0, 0);
+        for z in grid.axis(2) {
+            for y in grid.axis(1) {
+                for x in grid.axis(0) {
+                    let zero = Vector6::zeros();
+                    let k = kinematics(&g, &Vector3::new(x, y, z), &Vector3::zeros(), &zero, &zero)
+                        .unwrap();
+                    let w_req = -external_wrench(
+                        &g,
+                        90.0,
+                        9.81,
+                        &k.rotation,
+                        &zero,
+                        &zero,
+                        &Vector3::zeros(),
+                    );
+                    n_cf += (distribute(&k.wrench, &w_req, g.t_min, g.t_max, Method::ClosedForm)
+                        .status()
+                        == 0) as usize;
+                    n_icf += (distribute(
+                        &k.wrench,
+                        &w_req,
+                        g.t_min,
+                        g.t_max,
+                        Method::ImprovedClosedForm,
+                    )
+                    .status()
+                        == 0) as usize;
+                }
+            }
+        }
+        assert_eq!((n_cf, n_icf), (cf, icf), "CDPM.md §6 table");
+    }
 }

@@ -76,3 +76,30 @@ fn during_the_gust_scenario_the_cables_hold_and_the_winches_follow_the_cuboid() 
         );
     }
 }
+
+/// Every term of the hoisting-cable tension (docs/crane.md) at a state where each matters:
+/// T = (m_L + ρl)(g cos θ − a_p sin θ) + (m_L (l + r_L) + ρ l²/2) θ̇².
+#[test]
+fn hoisting_cable_tension_has_weight_pivot_and_centripetal_terms() {
+    let mut p = Params::default();
+    p.initial = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.0];
+    p.control.airship_internal = false;
+    let mut sim = Simulation::new(p).unwrap();
+    let mut i = sim.inputs();
+    i.fa = 2000.0; // a strong push, so that the pivot accelerates
+    sim.set_inputs(i).unwrap();
+    let o = sim.outputs().unwrap();
+    let (m, l, r, rho, g) = (40.0, 15.0, 0.5, 1.5, 9.81);
+    let a_p = o.acc[0] + o.acc[1];
+    assert!(a_p.abs() > 0.5, "the pivot accelerates: {a_p}");
+    let weight = (m + rho * l) * g * 0.3f64.cos();
+    let pivot = -(m + rho * l) * a_p * 0.3f64.sin();
+    let centripetal = (m * (l + r) + 0.5 * rho * l * l) * 0.8 * 0.8;
+    assert!(pivot.abs() > 10.0 && centripetal > 100.0);
+    let expected = weight + pivot + centripetal;
+    assert!(
+        (o.cable_tension - expected).abs() <= 1e-9 * expected,
+        "{} vs {expected}",
+        o.cable_tension
+    );
+}

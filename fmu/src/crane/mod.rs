@@ -230,6 +230,10 @@ impl FmuModel for Crane {
         for row in REAL_PARAMS {
             out.put_f64((row.get)(p));
         }
+        // All eight drum radii: a geometry file may give them unequal (cdpm.drumRadius is one).
+        for r in p.crane.geometry.drum_radius {
+            out.put_f64(r);
+        }
         out.put_u8(p.load_inertia.is_some() as u8);
         out.put_f64(p.load_inertia.unwrap_or(0.0));
         out.put_u64(p.solver.max_steps);
@@ -269,6 +273,9 @@ impl FmuModel for Crane {
         };
         for row in REAL_PARAMS {
             (row.set)(&mut p, r.f64()?);
+        }
+        for k in 0..8 {
+            p.crane.geometry.drum_radius[k] = r.f64()?;
         }
         let has_inertia = r.u8()?;
         let inertia = r.f64()?;
@@ -340,5 +347,39 @@ impl FmuModel for Crane {
             outputs: None,
         };
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saved_state_keeps_unequal_drum_radii_and_the_method() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.params.crane.geometry.drum_radius = [0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+        a.params.crane.method = Method::MinimumNorm;
+        a.exit_initialization().unwrap();
+        a.do_step(0.5).unwrap();
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&bytes);
+        b.load(&mut r).unwrap();
+        r.finish().unwrap();
+        assert_eq!(b.params, a.params);
+        assert_eq!(
+            b.sim.as_ref().unwrap().state(),
+            a.sim.as_ref().unwrap().state()
+        );
+        // Truncated at every byte: refused, never a panic.
+        for cut in 0..bytes.len() {
+            let mut c = Crane::instantiate(None).unwrap();
+            let mut r = ByteReader::new(&bytes[..cut]);
+            assert!(
+                c.load(&mut r).and_then(|()| r.finish()).is_err(),
+                "cut at {cut}"
+            );
+        }
     }
 }

@@ -127,7 +127,7 @@ pub const OUTPUTS: &[OutputSpec] = &[
     OutputSpec {
         name: "cdpm.status",
         unit: "1",
-        description: "Crane tension distribution: 0 ok, 1 infeasible, 2 method failed, 3 singular",
+        description: "Crane tension distribution: 0 ok, 1 infeasible, 2 chosen method failed (tensions from the barycentric fallback), 3 singular, 4 invalid input",
         get: |o| f64::from(o.crane.status),
         integer: true,
     },

@@ -33,8 +33,7 @@ pub struct CraneState {
     pub tension: [f64; 8],
     /// 0 ok, 1 infeasible, 2 method failed, 3 singular (CDPM.md §5.6).
     pub status: i32,
-    /// The distance of the closest cable to a tension limit, N (negative: a limit is violated
-    /// by the best possible distribution).
+    /// The distance of the closest cable to a tension limit, N (NaN without a distribution).
     pub margin: f64,
     /// ‖W t − w_req‖ / ‖w_req‖ for the reported tensions.
     pub residual: f64,
@@ -67,13 +66,16 @@ impl Crane {
         };
         let w_req = Vector6::new(f_c, 0.0, weight, 0.0, 0.0, 0.0);
         let result = distribute(&k.wrench, &w_req, g.t_min, g.t_max, self.method);
-        let (tension, reported) = match &result {
-            TensionResult::Ok { t, .. } => (*t, Some(*t)),
-            TensionResult::Infeasible { fallback, .. } => ([f64::NAN; 8], Some(*fallback)),
-            TensionResult::MethodFailed { partial } => ([f64::NAN; 8], Some(*partial)),
-            _ => ([f64::NAN; 8], None),
+        // A closed form that fails where Λ ≠ ∅ falls back to the barycentric solution (§5.2):
+        // the status still says the chosen method failed; the tensions are valid.
+        let tension = match &result {
+            TensionResult::Ok { t, .. } => Some(*t),
+            TensionResult::MethodFailed { .. } => {
+                distribute(&k.wrench, &w_req, g.t_min, g.t_max, Method::Barycentric).tensions()
+            }
+            _ => None,
         };
-        let (margin, residual) = match reported {
+        let (margin, residual) = match tension {
             Some(t) => {
                 let margin = t
                     .iter()
@@ -89,7 +91,7 @@ impl Crane {
             length: k.length,
             q_dot: k.q_dot,
             q_ddot: k.q_ddot,
-            tension,
+            tension: tension.unwrap_or([f64::NAN; 8]),
             status: result.status(),
             margin,
             residual,

@@ -224,6 +224,7 @@ impl Polygon {
 
     /// §5.4: the projection of λ = 0 onto Λ.
     fn minimum_norm(&self) -> [f64; 8] {
+        // Non-empty polygon: its vertices are candidates, so there is always a best one.
         if (0..16).all(|k| self.h[k] >= -1e-9 * (1.0 + self.h[k].abs())) {
             return self.t_p.into();
         }
@@ -238,14 +239,17 @@ impl Polygon {
             .copied()
             .chain(feet)
             .min_by(|a, b| a.norm().total_cmp(&b.norm()))
-            .expect("called only on a non-empty polygon");
+            .unwrap_or_default();
         self.tensions(&best)
     }
 
     /// §5.5: the area centroid of Λ (the mean of its vertices when degenerate).
     fn barycentre(&self) -> [f64; 8] {
-        let v = &self.vertices;
-        let m = v.len();
+        let m = self.vertices.len();
+        // Relative to the vertex mean: λ is ~10³ in size, and on a thin polygon the shoelace
+        // sums of raw coordinates cancel badly enough to put the centroid outside it.
+        let mean = self.vertices.iter().sum::<Vector2<f64>>() / m as f64;
+        let v: Vec<Vector2<f64>> = self.vertices.iter().map(|p| p - mean).collect();
         let (mut area, mut cx, mut cy) = (0.0, 0.0, 0.0);
         for k in 0..m {
             let (a, b) = (v[k], v[(k + 1) % m]);
@@ -255,9 +259,9 @@ impl Polygon {
             cy += (a.y + b.y) * cross;
         }
         let c = if area.abs() < 1e-14 {
-            v.iter().sum::<Vector2<f64>>() / m as f64
+            mean
         } else {
-            Vector2::new(cx, cy) / (6.0 * area)
+            mean + Vector2::new(cx, cy) / (6.0 * area)
         };
         self.tensions(&c)
     }
@@ -432,13 +436,9 @@ pub fn distribute(
         },
         Method::ImprovedClosedForm => decide(improved_closed_form(&wd, &target, t_min, t_max)),
         Method::MinimumNorm | Method::Barycentric if polygon.vertices.is_empty() => infeasible(),
-        Method::MinimumNorm => TensionResult::Ok {
-            t: polygon.minimum_norm(),
-            method,
-        },
-        Method::Barycentric => TensionResult::Ok {
-            t: polygon.barycentre(),
-            method,
-        },
+        // Exact by construction; checked all the same, since a solution outside the bounds
+        // must never be reported as one.
+        Method::MinimumNorm => decide(Ok(polygon.minimum_norm())),
+        Method::Barycentric => decide(Ok(polygon.barycentre())),
     }
 }

@@ -30,7 +30,11 @@ impl Default for Grid {
 impl Grid {
     /// The coordinates along one axis.
     pub fn axis(&self, k: usize) -> Vec<f64> {
-        let n = ((self.max[k] - self.min[k]) / self.step).round() as usize;
+        let span = (self.max[k] - self.min[k]) / self.step;
+        if !(span.is_finite() && span >= 0.0 && span < 1e6) {
+            return Vec::new();
+        }
+        let n = span.round() as usize;
         (0..=n)
             .map(|i| self.min[k] + i as f64 * self.step)
             .collect()
