@@ -31,7 +31,7 @@ impl Grid {
     /// The coordinates along one axis.
     pub fn axis(&self, k: usize) -> Vec<f64> {
         let span = (self.max[k] - self.min[k]) / self.step;
-        if !(span.is_finite() && span >= 0.0 && span < 1e6) {
+        if !(0.0..1e6).contains(&span) {
             return Vec::new();
         }
         let n = span.round() as usize;
