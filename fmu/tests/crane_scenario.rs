@@ -81,8 +81,10 @@ fn during_the_gust_scenario_the_cables_hold_and_the_winches_follow_the_cuboid() 
 /// T = (m_L + ρl)(g cos θ − a_p sin θ) + (m_L (l + r_L) + ρ l²/2) θ̇².
 #[test]
 fn hoisting_cable_tension_has_weight_pivot_and_centripetal_terms() {
-    let mut p = Params::default();
-    p.initial = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.0];
+    let mut p = Params {
+        initial: [0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.8, 0.0],
+        ..Params::default()
+    };
     p.control.airship_internal = false;
     let mut sim = Simulation::new(p).unwrap();
     let mut i = sim.inputs();
