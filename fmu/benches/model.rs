@@ -61,6 +61,26 @@ fn crane(c: &mut Criterion) {
         });
     }
     c.bench_function("outputs/all", |b| b.iter(|| sim.outputs().unwrap()));
+    // The bounded least-squares fallback at the reference's infeasible corner (CDPM.md §8).
+    {
+        use crane_fmu::model::cdpm::{external_wrench, kinematics, tension::bounded_least_squares};
+        use nalgebra::{Vector3, Vector6};
+        let g = p.crane.geometry;
+        let acc = Vector6::new(-3.0, -3.0, 0.0, 0.0, 0.0, 0.0);
+        let twist = Vector6::new(-0.5, -0.5, 0.0, 0.0, 0.0, 0.1);
+        let k = kinematics(
+            &g,
+            &Vector3::new(-6.5, -4.5, 0.5),
+            &Vector3::new(0.0, 0.0, 0.3),
+            &twist,
+            &acc,
+        )
+        .unwrap();
+        let w_req = -external_wrench(&g, 90.0, 9.81, &k.rotation, &twist, &acc, &Vector3::zeros());
+        c.bench_function("crane_fallback/bvls", |b| {
+            b.iter(|| bounded_least_squares(black_box(&k.wrench), &w_req, g.t_min, g.t_max))
+        });
+    }
 }
 
 criterion_group! {

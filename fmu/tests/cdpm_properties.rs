@@ -214,6 +214,52 @@ fn assert_kkt(
     }
 }
 
+/// The exhaustive oracle: every active set (each cable at t_min, at t_max or free: 3⁸ small
+/// least-squares problems); the smallest residual over the box.
+fn exhaustive_residual(
+    w: &crane_fmu::model::cdpm::kinematics::WrenchMatrix,
+    w_req: &Vector6<f64>,
+    t_min: f64,
+    t_max: f64,
+) -> f64 {
+    use nalgebra::{DMatrix, DVector};
+    let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
+    let target = DVector::from_column_slice(w_req.as_slice());
+    let mut best = f64::INFINITY;
+    for code in 0..3usize.pow(8) {
+        let (mut t, mut free, mut c) = ([0.0; 8], Vec::new(), code);
+        for (i, ti) in t.iter_mut().enumerate() {
+            match c % 3 {
+                0 => *ti = t_min,
+                1 => *ti = t_max,
+                _ => free.push(i),
+            }
+            c /= 3;
+        }
+        let mut rhs = target.clone();
+        for (i, ti) in t.iter().enumerate().filter(|(i, _)| !free.contains(i)) {
+            rhs -= wd.column(i) * *ti;
+        }
+        if !free.is_empty() {
+            let Ok(x) = wd
+                .select_columns(free.iter())
+                .svd(true, true)
+                .solve(&rhs, 1e-12)
+            else {
+                continue;
+            };
+            if !x.iter().all(|v| *v >= t_min - 1e-9 && *v <= t_max + 1e-9) {
+                continue;
+            }
+            for (k, &i) in free.iter().enumerate() {
+                t[i] = x[k];
+            }
+        }
+        best = best.min((&wd * DVector::from_column_slice(&t) - &target).norm());
+    }
+    best
+}
+
 #[test]
 fn hard_poses_fail_the_closed_forms_or_are_infeasible_and_get_an_optimal_fallback() {
     let g = Geometry::default();
@@ -258,6 +304,14 @@ fn hard_poses_fail_the_closed_forms_or_are_infeasible_and_get_an_optimal_fallbac
                     assert!((0..6).all(|i| (r[i] - residual[i]).abs() <= 1e-9 * (1.0 + r.norm())));
                     assert!(r.norm() > 1e-6, "an infeasible pose has a residual");
                     assert_kkt(&k.wrench, &fallback, &residual, g.t_min, g.t_max);
+                    if method == Method::Barycentric {
+                        let oracle = exhaustive_residual(&k.wrench, &w_req, g.t_min, g.t_max);
+                        assert!(
+                            (r.norm() - oracle).abs() <= 1e-9 * oracle,
+                            "BVLS {} vs exhaustive {oracle}",
+                            r.norm()
+                        );
+                    }
                 }
                 TensionResult::MethodFailed { .. } => {
                     failed += 1;

@@ -332,57 +332,101 @@ fn improved_closed_form(
     }
 }
 
-/// The bounded least-squares fallback of §5.6: argmin ‖W t − w_req‖ over the box, by
-/// enumerating every active set (each cable at t_min, at t_max or free: 3⁸ = 6561 small
-/// least-squares problems; used only at infeasible poses).
+/// The bounded least-squares fallback of §5.6: argmin ‖W t − w_req‖ over the box, by the
+/// bounded-variable least-squares active-set method (Stark and Parker 1995): cables start at
+/// t_min; the cable whose bound most blocks descent is freed, the free cables take their
+/// least-squares values, and a step that would leave the box stops at it and binds that cable.
+/// It ends when the KKT conditions hold (tested against an exhaustive search of all 3⁸ active
+/// sets). Returns the tensions and the residual W t − w_req.
 pub fn bounded_least_squares(
     w: &WrenchMatrix,
     w_req: &Vector6<f64>,
     t_min: f64,
     t_max: f64,
 ) -> ([f64; 8], [f64; 6]) {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Bound {
+        Lower,
+        Upper,
+        Free,
+    }
     let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
     let target = DVector::from_column_slice(w_req.as_slice());
-    let mut best: Option<(f64, [f64; 8])> = None;
-    for code in 0..3usize.pow(8) {
-        let mut t = [0.0; 8];
-        let mut free = Vec::new();
-        let mut c = code;
-        for (i, ti) in t.iter_mut().enumerate() {
-            match c % 3 {
-                0 => *ti = t_min,
-                1 => *ti = t_max,
-                _ => free.push(i),
+    let mut t = DVector::from_element(8, t_min);
+    let mut state = [Bound::Lower; 8];
+    let scale = wd.norm() * (target.norm() + wd.norm() * t_max).max(1.0);
+    let tol = 1e-12 * scale;
+    let mut blocked = [false; 8];
+    for _ in 0..100 {
+        let g = wd.transpose() * (&target - &wd * &t);
+        // The bound cable whose gradient most wants it inside the box.
+        let pick = (0..8)
+            .filter(|&i| !blocked[i])
+            .filter(|&i| {
+                (state[i] == Bound::Lower && g[i] > tol)
+                    || (state[i] == Bound::Upper && g[i] < -tol)
+            })
+            .max_by(|&a, &b| g[a].abs().total_cmp(&g[b].abs()));
+        let Some(i) = pick else { break };
+        state[i] = Bound::Free;
+        let mut progressed = false;
+        loop {
+            let free: Vec<usize> = (0..8).filter(|&k| state[k] == Bound::Free).collect();
+            let mut rhs = target.clone();
+            for k in (0..8).filter(|&k| state[k] != Bound::Free) {
+                rhs -= wd.column(k) * t[k];
             }
-            c /= 3;
-        }
-        let mut rhs = target.clone();
-        for (i, ti) in t.iter().enumerate() {
-            if !free.contains(&i) {
-                rhs -= wd.column(i) * *ti;
-            }
-        }
-        if !free.is_empty() {
             let w_free = wd.select_columns(free.iter());
-            let Ok(x) = w_free.svd(true, true).solve(&rhs, 1e-12) else {
-                continue;
+            let Ok(z) = w_free.svd(true, true).solve(&rhs, 1e-12) else {
+                break;
             };
-            if !x.iter().all(|v| *v >= t_min - 1e-9 && *v <= t_max + 1e-9) {
-                continue;
+            // The largest step towards z that stays in the box.
+            let mut alpha: f64 = 1.0;
+            for (n, &k) in free.iter().enumerate() {
+                if z[n] < t_min {
+                    alpha = alpha.min((t[k] - t_min) / (t[k] - z[n]));
+                } else if z[n] > t_max {
+                    alpha = alpha.min((t_max - t[k]) / (z[n] - t[k]));
+                }
             }
-            for (k, &i) in free.iter().enumerate() {
-                t[i] = x[k].clamp(t_min, t_max);
+            for (n, &k) in free.iter().enumerate() {
+                t[k] += alpha * (z[n] - t[k]);
+            }
+            if alpha >= 1.0 {
+                progressed = true;
+                break;
+            }
+            // Cables that reached a bound are bound again.
+            let mut bound_again = false;
+            for (n, &k) in free.iter().enumerate() {
+                if z[n] < t_min && t[k] <= t_min + 1e-12 * (1.0 + t_min.abs()) {
+                    t[k] = t_min;
+                    state[k] = Bound::Lower;
+                    bound_again = true;
+                } else if z[n] > t_max && t[k] >= t_max - 1e-12 * (1.0 + t_max.abs()) {
+                    t[k] = t_max;
+                    state[k] = Bound::Upper;
+                    bound_again = true;
+                }
+            }
+            if alpha > 0.0 {
+                progressed = true;
+            }
+            if !bound_again {
+                break;
             }
         }
-        let res = (&wd * DVector::from_column_slice(&t) - &target).norm();
-        if best
-            .as_ref()
-            .is_none_or(|(r, _)| res < *r - 1e-12 * (1.0 + r))
-        {
-            best = Some((res, t));
+        // A cable freed and at once bound again made no progress: try the next one first.
+        if progressed {
+            blocked = [false; 8];
+        } else {
+            blocked[i] = true;
         }
     }
-    let t = best.map_or([t_min; 8], |b| b.1);
+    for v in t.iter_mut() {
+        *v = v.clamp(t_min, t_max);
+    }
+    let t: [f64; 8] = t.as_slice().try_into().expect("8 tensions");
     let r = w * Tensions::from(t) - w_req;
     (t, [r[0], r[1], r[2], r[3], r[4], r[5]])
 }
