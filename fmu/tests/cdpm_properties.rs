@@ -182,11 +182,7 @@ fn wrench_feasible_workspace_of_g1_and_of_table_2_as_printed() {
         .filter(|p| p.feasible)
         .all(|p| p.margin >= 0.0));
     assert_eq!(workspace(&Geometry::g2()), (4617, 4617));
-    // Table 2 as printed: a_1,z negative (T1) and b_8 = b_7 (T2).
-    let mut printed = Geometry::default();
-    printed.frame[0][2] = -5.468;
-    printed.platform[7] = [0.499, 0.260, 0.549];
-    let (f, t) = workspace(&printed);
+    let (f, t) = workspace(&Geometry::as_printed());
     assert!(((f as f64 / t as f64) - 0.1980).abs() < 5e-5, "{f}/{t}");
 }
 

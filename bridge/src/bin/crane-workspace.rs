@@ -21,7 +21,7 @@ fn command() -> Command {
         .about("Wrench-feasible workspace of the crane's 8-cable robot (CDPM.md 6): the share of a grid of positions (R = I, static load) where the cables can hold the platform within their tension limits, and a heat map of one horizontal slice")
         .arg(Arg::new("geometry").long("geometry").value_name("FILE").value_parser(clap::value_parser!(PathBuf)).help("Geometry file (.toml or .json) [default: G1, the corrected Table 2]"))
         .arg(Arg::new("g2").long("g2").action(ArgAction::SetTrue).help("Use G2 (odd cables on the platform's bottom face)"))
-        .arg(Arg::new("as-printed").long("as-printed").action(ArgAction::SetTrue).help("Use Table 2 exactly as printed (typos T1 and T2 kept), to see why the corrections matter"))
+        .arg(Arg::new("as-printed").long("as-printed").action(ArgAction::SetTrue).help("Use Table 2 exactly as printed (typos T1 and T2 kept), to see why the corrections matter").conflicts_with_all(["geometry", "g2"]))
         .arg(num("mass", "Platform mass m_T carried, kg [default: 90, cuboid and load]"))
         .arg(num("step", "Grid step, m [default: 0.5]"))
         .arg(num("slice-z", "Height of the heat map's slice, m [default: 2.5]"))
@@ -30,15 +30,12 @@ fn command() -> Command {
 
 fn run() -> Result<(), String> {
     let m = command().get_matches();
-    let mut g = match m.get_one::<PathBuf>("geometry") {
+    let g = match m.get_one::<PathBuf>("geometry") {
         Some(f) => Geometry::read(f)?,
+        None if m.get_flag("as-printed") => Geometry::as_printed(),
         None if m.get_flag("g2") => Geometry::g2(),
         None => Geometry::default(),
     };
-    if m.get_flag("as-printed") {
-        g.frame[0][2] = -5.468;
-        g.platform[7] = [0.499, 0.260, 0.549];
-    }
     let mass = m.get_one::<f64>("mass").copied().unwrap_or(90.0);
     if !(mass.is_finite() && mass > 0.0) {
         return Err(format!("--mass {mass}: must be a finite number > 0"));

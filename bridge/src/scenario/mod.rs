@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crane_fmu::crane::{ENERGIES, METHODS, VARIANTS};
+use crane_fmu::crane::{Crane, ENERGIES, METHODS, VARIANTS};
 use crane_fmu::model::params::{
     AIRSHIP_INTERNAL, CRANE_INTERNAL, CUBOID_ENERGY, MAX_STEPS, MODEL, TENSION_METHOD,
 };
@@ -272,14 +272,9 @@ impl Scenario {
         for row in REAL_PARAMS {
             inst.set_by_name(row.name, (row.get)(&p))?;
         }
-        let code =
-            |table: &[(Variant, i32)]| table.iter().find(|e| e.0 == p.variant).map_or(0, |e| e.1);
-        inst.set_by_name(MODEL, f64::from(code(&VARIANTS)))?;
-        let energy = ENERGIES
-            .iter()
-            .find(|e| e.0 == p.cuboid_energy)
-            .map_or(0, |e| e.1);
-        inst.set_by_name(CUBOID_ENERGY, f64::from(energy))?;
+        let code = |c: i32| f64::from(c);
+        inst.set_by_name(MODEL, code(Crane::code(&VARIANTS, p.variant)))?;
+        inst.set_by_name(CUBOID_ENERGY, code(Crane::code(&ENERGIES, p.cuboid_energy)))?;
         inst.set_by_name(
             AIRSHIP_INTERNAL,
             f64::from(u8::from(p.control.airship_internal)),
@@ -289,11 +284,7 @@ impl Scenario {
             f64::from(u8::from(p.control.crane_internal)),
         )?;
         inst.set_by_name(MAX_STEPS, p.solver.max_steps as f64)?;
-        let method = METHODS
-            .iter()
-            .find(|e| e.0 == p.crane.method)
-            .map_or(0, |e| e.1);
-        inst.set_by_name(TENSION_METHOD, f64::from(method))?;
+        inst.set_by_name(TENSION_METHOD, code(Crane::code(&METHODS, p.crane.method)))?;
         inst.setup_experiment(0.0, Some(self.horizon))?;
         inst.enter_initialization_mode()?;
         inst.exit_initialization_mode()?;

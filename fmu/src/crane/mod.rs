@@ -43,7 +43,8 @@ pub const METHODS: [(Method, i32); 4] = [
 pub const GEOMETRY_FILES: [&str; 2] = ["geometry.toml", "geometry.json"];
 
 impl Crane {
-    fn code<T: PartialEq + Copy>(table: &[(T, i32)], v: T) -> i32 {
+    /// The FMI enumeration code of `v` in one of [`VARIANTS`], [`ENERGIES`], [`METHODS`].
+    pub fn code<T: PartialEq + Copy>(table: &[(T, i32)], v: T) -> i32 {
         table.iter().find(|(x, _)| *x == v).map_or(0, |e| e.1)
     }
 

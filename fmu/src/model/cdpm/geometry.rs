@@ -67,6 +67,15 @@ impl Geometry {
         g
     }
 
+    /// Table 2 exactly as printed, typos T1 (a_1,z negative) and T2 (b_8 = b_7) kept: the
+    /// documented check of why the corrections matter (CDPM.md §6: 19.8 % of the grid).
+    pub fn as_printed() -> Geometry {
+        let mut g = Geometry::default();
+        g.frame[0][2] = -5.468;
+        g.platform[7] = [0.499, 0.260, 0.549];
+        g
+    }
+
     /// Reads a `.toml` or `.json` geometry file and validates it.
     pub fn read(path: &std::path::Path) -> Result<Geometry, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
