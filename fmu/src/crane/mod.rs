@@ -355,6 +355,28 @@ impl FmuModel for Crane {
 mod tests {
     use super::*;
 
+    /// The XML's enumeration items and the code tables say the same thing.
+    #[test]
+    fn enumeration_items_match_the_code_tables() {
+        let items = |name: &str| ENUMERATIONS.iter().find(|e| e.0 == name).unwrap().2;
+        let check = |name: &str, table: Vec<(&str, i32)>| {
+            let listed: Vec<(&str, i32)> = items(name).iter().map(|(n, c, _)| (*n, *c)).collect();
+            assert_eq!(listed, table, "{name}");
+        };
+        check(
+            "ModelVariant",
+            VARIANTS.iter().map(|(v, c)| (v.name(), *c)).collect(),
+        );
+        check(
+            "CuboidEnergy",
+            ENERGIES.iter().map(|(v, c)| (v.name(), *c)).collect(),
+        );
+        check(
+            "TensionMethod",
+            METHODS.iter().map(|(v, c)| (v.name(), *c)).collect(),
+        );
+    }
+
     #[test]
     fn saved_state_keeps_unequal_drum_radii_and_the_method() {
         let mut a = Crane::instantiate(None).unwrap();
