@@ -1,6 +1,16 @@
-//! Hosting the CHAYA-SC crane–airship model: the paper's gust scenario ([`scenario`]), with the
-//! FMU host and the MAVLink bridge to come.
+//! Hosting the CHAYA-SC crane–airship model: the paper's gust scenario ([`scenario`]), the
+//! generic FMU host ([`fmu_host`]) and the MAVLink bridge to an autopilot simulation: its
+//! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`],
+//! [`thrust`], [`gust`]), the links ([`link`]) and the stand-in autopilot ([`standin`]).
 
+pub mod config;
 pub mod fmu_host;
+pub mod gust;
+pub mod link;
 pub mod package;
+pub mod plant;
 pub mod scenario;
+pub mod sensors;
+pub mod signals;
+pub mod standin;
+pub mod thrust;

@@ -5,17 +5,21 @@ use std::path::{Path, PathBuf};
 
 use super::Run;
 
-/// Writes `<dir>/scenario_<variant>.csv` (full precision, `%.17g`-like shortest round-trip
-/// formatting) and returns its path.
+/// Writes `<dir>/scenario_<variant>.csv` and returns its path.
 pub fn write_csv(dir: &Path, run: &Run) -> std::io::Result<PathBuf> {
     let path = dir.join(format!("scenario_{}.csv", run.variant.name()));
-    let mut w = BufWriter::new(std::fs::File::create(&path)?);
-    writeln!(w, "{}", run.columns.join(","))?;
-    for row in &run.rows {
-        // Rust's `{:e}` prints the shortest text that reads back to the same double.
+    write_table(&path, &run.columns, &run.rows)?;
+    Ok(path)
+}
+
+/// Writes a header line and the rows at full precision: Rust's `{:e}` prints the shortest text
+/// that reads back to the same double.
+pub fn write_table(path: &Path, columns: &[String], rows: &[Vec<f64>]) -> std::io::Result<()> {
+    let mut w = BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "{}", columns.join(","))?;
+    for row in rows {
         let text: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
         writeln!(w, "{}", text.join(","))?;
     }
-    w.flush()?;
-    Ok(path)
+    w.flush()
 }

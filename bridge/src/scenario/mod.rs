@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 use crate::fmu_host::{Fmu, HostError};
 
-pub use csv::write_csv;
+pub use csv::{write_csv, write_table};
 pub use plot::{write_heatmap, write_plots, FIGURES, PLOT_SIZE};
 
 /// Everything that defines one scenario run.
@@ -139,7 +139,7 @@ pub fn parse_models<S: AsRef<str>>(names: &[S]) -> Result<Vec<Variant>, String> 
 /// output of the model's table, by name.
 pub struct Run {
     pub variant: Variant,
-    pub columns: Vec<&'static str>,
+    pub columns: Vec<String>,
     pub rows: Vec<Vec<f64>>,
 }
 
@@ -149,6 +149,7 @@ impl Run {
             variant,
             columns: std::iter::once("time")
                 .chain(all_outputs().map(|o| o.name))
+                .map(String::from)
                 .collect(),
             rows: Vec::with_capacity(capacity),
         }
@@ -156,7 +157,7 @@ impl Run {
 
     /// The values of one column.
     pub fn values<'a>(&'a self, name: &str) -> impl Iterator<Item = f64> + 'a {
-        let j = self.columns.iter().position(|c| *c == name);
+        let j = self.columns.iter().position(|c| c == name);
         self.rows.iter().filter_map(move |r| j.map(|j| r[j]))
     }
 }
@@ -293,7 +294,11 @@ impl Scenario {
         // Status codes are Integer outputs, everything else Real.
         let (ints, reals): (Vec<usize>, Vec<usize>) = (0..run.columns.len() - 1)
             .partition(|&j| all_outputs().nth(j).is_some_and(|o| o.integer));
-        let names = |idx: &[usize]| idx.iter().map(|&j| run.columns[j + 1]).collect::<Vec<_>>();
+        let names = |idx: &[usize]| {
+            idx.iter()
+                .map(|&j| run.columns[j + 1].as_str())
+                .collect::<Vec<_>>()
+        };
         let real_vrs = inst.real_refs(&names(&reals))?;
         let int_vrs: Vec<u32> = names(&ints)
             .iter()

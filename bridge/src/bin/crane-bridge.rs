@@ -1,0 +1,246 @@
+//! `crane-bridge`: hosts an FMI 2.0 Co-Simulation FMU beside an autopilot simulation: PX4's
+//! SITL simulator protocol in lockstep over TCP, or wall-clock paced steps over UDP; gust
+//! telemetry from a weather endpoint. Exit codes: 0 done, 2 bad command line or config, 3 the
+//! FMU could not be loaded or refused the configuration, 4 the FMU failed during a run, 5 a
+//! socket could not be opened.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Arg, ArgAction, Command};
+use crane_bridge::config::{Config, Mode};
+use crane_bridge::fmu_host::Fmu;
+use crane_bridge::link::lockstep::Server;
+use crane_bridge::link::realtime::Realtime;
+use crane_bridge::link::{Outcome, Stats};
+use crane_bridge::plant::{Plant, Record};
+use crane_bridge::scenario::{write_plots, Run};
+use crane_bridge::signals;
+use crane_fmu::crane::VARIANTS;
+use crane_fmu::model::Variant;
+
+const LONG_ABOUT: &str = "Hosts an FMI 2.0 Co-Simulation FMU (the CHAYA-SC crane-airship model) \
+beside an autopilot simulation over MAVLink 2.
+
+Lockstep mode (default) plays PX4's SITL simulator: a TCP server on 127.0.0.1:4560 that sends \
+HIL_SENSOR every step (4 ms), HIL_GPS, HIL_STATE_QUATERNION (and optionally ODOMETRY), and applies \
+each HIL_ACTUATOR_CONTROLS as the thruster force in.FA. Real-time mode paces steps on the wall \
+clock over UDP and takes ACTUATOR_OUTPUT_STATUS or SERVO_OUTPUT_RAW. A weather endpoint (UDP) \
+takes WIND_COV and WIND as the gust force in.Fgust.
+
+The configuration file (TOML) is documented in bridge/bridge.toml and docs/bridge.md; \
+--print-config prints the one in force. Each run starts a fresh FMU instance; the bridge waits \
+for a new autopilot connection after each, until SIGINT/SIGTERM (or one completed run with \
+--exit-when-done). SIGUSR1 logs the stats. Logs: RUST_LOG (default info).
+
+Exit codes: 0 done, 2 bad command line or configuration, 3 the FMU could not be loaded or \
+refused the configuration, 4 the FMU failed during a run, 5 a socket could not be opened.";
+
+fn command() -> Command {
+    let path = |name: &'static str, value: &'static str, help: &'static str| {
+        Arg::new(name)
+            .long(name)
+            .value_name(value)
+            .value_parser(clap::value_parser!(PathBuf))
+            .help(help)
+    };
+    Command::new("crane-bridge")
+        .about("Hosts the crane-airship FMU beside an autopilot simulation over MAVLink 2")
+        .long_about(LONG_ABOUT)
+        .arg(path("fmu", "FILE", "The .fmu to host").required_unless_present("print-config"))
+        .arg(path(
+            "config",
+            "FILE",
+            "Configuration (TOML); default: the built-in one, equal to bridge/bridge.toml",
+        ))
+        .arg(
+            Arg::new("mode")
+                .long("mode")
+                .value_parser(["lockstep", "realtime"])
+                .help("Overrides `mode`"),
+        )
+        .arg(
+            Arg::new("listen")
+                .long("listen")
+                .value_name("ADDR")
+                .help("Overrides autopilot.listen (lockstep) or realtime.listen"),
+        )
+        .arg(
+            Arg::new("weather")
+                .long("weather")
+                .value_name("ADDR")
+                .help("Overrides weather.listen: the UDP weather endpoint"),
+        )
+        .arg(
+            Arg::new("exit-when-done")
+                .long("exit-when-done")
+                .action(ArgAction::SetTrue)
+                .help("Exit after one completed run"),
+        )
+        .arg(path(
+            "output",
+            "DIR",
+            "Write each run's outputs to DIR/run_<n>.csv",
+        ))
+        .arg(
+            Arg::new("plot")
+                .long("plot")
+                .action(ArgAction::SetTrue)
+                .requires("output")
+                .help("Also plot each completed run into DIR/run_<n>/ (the scenario's figures)"),
+        )
+        .arg(path(
+            "stats",
+            "FILE",
+            "Write the final stats as JSON to FILE",
+        ))
+        .arg(
+            Arg::new("print-config")
+                .long("print-config")
+                .action(ArgAction::SetTrue)
+                .help("Print the configuration in force (TOML) and exit"),
+        )
+}
+
+/// Why the bridge stopped early.
+struct Failure(u8, String);
+
+fn config(m: &clap::ArgMatches) -> Result<Config, Failure> {
+    let bad = |e: String| Failure(2, e);
+    let mut c = match m.get_one::<PathBuf>("config") {
+        Some(p) => Config::read(p).map_err(bad)?,
+        None => Config::default(),
+    };
+    if let Some(mode) = m.get_one::<String>("mode") {
+        c.mode = if mode == "realtime" {
+            Mode::Realtime
+        } else {
+            Mode::Lockstep
+        };
+    }
+    if let Some(a) = m.get_one::<String>("listen") {
+        match c.mode {
+            Mode::Lockstep => c.autopilot.listen = a.clone(),
+            Mode::Realtime => c.realtime.listen = a.clone(),
+        }
+    }
+    if let Some(a) = m.get_one::<String>("weather") {
+        c.weather.listen = a.clone();
+    }
+    c.check().map_err(bad)?;
+    Ok(c)
+}
+
+/// The variant a run used, for the plots' legend: the `model` start value if the config sets
+/// one, else the FMU's default (reduced).
+fn variant(config: &Config) -> Variant {
+    let code = config
+        .fmu
+        .parameters
+        .get("model")
+        .map_or(1, |v| v.as_f64() as i32);
+    VARIANTS
+        .iter()
+        .find(|(_, c)| *c == code)
+        .map_or(Variant::Reduced, |(v, _)| *v)
+}
+
+fn save(dir: &Path, n: u64, record: Record, plot: bool, config: &Config) -> Result<(), String> {
+    let csv = dir.join(format!("run_{n}.csv"));
+    record
+        .write_csv(&csv)
+        .map_err(|e| format!("{}: {e}", csv.display()))?;
+    log::info!("wrote {}", csv.display());
+    if plot {
+        let figs = dir.join(format!("run_{n}"));
+        std::fs::create_dir_all(&figs).map_err(|e| format!("{}: {e}", figs.display()))?;
+        let run = Run {
+            variant: variant(config),
+            columns: record.columns,
+            rows: record.rows,
+        };
+        write_plots(&figs, &[run])?;
+        log::info!("wrote the plots into {}", figs.display());
+    }
+    Ok(())
+}
+
+fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
+    let cfg = config(m)?;
+    if m.get_flag("print-config") {
+        print!(
+            "{}",
+            toml::to_string(&cfg).map_err(|e| Failure(2, e.to_string()))?
+        );
+        return Ok(Stats::default());
+    }
+    let path = m.get_one::<PathBuf>("fmu").expect("required");
+    let fmu = Fmu::load(path).map_err(|e| Failure(3, e.to_string()))?;
+    log::info!("loaded {} ({})", fmu.name(), path.display());
+    // Every name and start value of the config checked against the FMU before anyone connects.
+    Plant::start(&fmu, &cfg, cfg.sim.step, "check", false)
+        .and_then(|p| p.finish())
+        .map_err(|e| Failure(3, format!("the FMU refused the configuration: {e}")))?;
+    signals::install();
+    let output = m.get_one::<PathBuf>("output").cloned();
+    let plot = m.get_flag("plot");
+    let mut save_error = None;
+    let mut done = |n: u64, outcome: Outcome, rec: Option<Record>| {
+        if let (Some(dir), Some(rec)) = (&output, rec) {
+            if let Err(e) = save(dir, n, rec, plot && outcome == Outcome::Completed, &cfg) {
+                log::error!("{e}");
+                save_error = Some(e);
+            }
+        }
+    };
+    let stats = match cfg.mode {
+        Mode::Lockstep => {
+            let mut server = Server::bind(&cfg).map_err(|e| Failure(5, e))?;
+            let r = server.serve(
+                &fmu,
+                m.get_flag("exit-when-done"),
+                output.is_some(),
+                &mut done,
+            );
+            let stats = server.stats.clone();
+            r.map_err(|e| Failure(4, e.to_string()))?;
+            stats
+        }
+        Mode::Realtime => {
+            let mut rt = Realtime::bind(&cfg).map_err(|e| Failure(5, e))?;
+            let (outcome, rec) = rt
+                .run(&fmu, output.is_some())
+                .map_err(|e| Failure(4, e.to_string()))?;
+            done(1, outcome, rec);
+            rt.stats.clone()
+        }
+    };
+    if let Some(e) = save_error {
+        return Err(Failure(1, e));
+    }
+    Ok(stats)
+}
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let m = command().get_matches();
+    match run(&m) {
+        Ok(stats) => {
+            if !m.get_flag("print-config") {
+                eprint!("{stats}");
+                if let Some(p) = m.get_one::<PathBuf>("stats") {
+                    let json = serde_json::to_string_pretty(&stats).expect("stats serialise");
+                    if let Err(e) = std::fs::write(p, json) {
+                        eprintln!("crane-bridge: {}: {e}", p.display());
+                        return ExitCode::from(1);
+                    }
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Err(Failure(code, why)) => {
+            eprintln!("crane-bridge: {why}");
+            ExitCode::from(code)
+        }
+    }
+}

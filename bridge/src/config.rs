@@ -1,0 +1,525 @@
+//! The bridge's configuration (`bridge.toml`): every field optional, the built-in defaults equal
+//! the shipped `bridge/bridge.toml`, which is the paper's scenario with the airship law in the
+//! autopilot (a test keeps the two equal). Field documentation here is the reference; the
+//! shipped file repeats it as comments.
+
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// Lockstep (PX4 SITL over TCP) or wall-clock paced (UDP).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    Lockstep,
+    Realtime,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// `lockstep` (the bridge is PX4's simulator over TCP) or `realtime` (UDP, wall clock).
+    pub mode: Mode,
+    pub sim: Sim,
+    pub autopilot: Autopilot,
+    pub realtime: Realtime,
+    pub site: Site,
+    pub sensors: Sensors,
+    pub thrust: Thrust,
+    pub weather: Weather,
+    pub fmu: FmuMap,
+}
+
+/// The simulated clock and one run.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sim {
+    /// Communication step of the FMU and period of HIL_SENSOR, s (PX4: 250 Hz IMU).
+    pub step: f64,
+    /// Length of one run, simulated s; a run ends there (or when the autopilot leaves).
+    pub duration: f64,
+    /// `time_usec` of simulated t = 0, µs. Not 0: PX4's uORB reads a zero timestamp as
+    /// "never published".
+    pub clock_start_us: u64,
+    /// Before the first HIL_ACTUATOR_CONTROLS: how long to wait for it after each HIL_SENSOR
+    /// before stepping with zero thrust, s. Default: one step (real-time pace while PX4 boots).
+    pub startup_wait: Option<f64>,
+    /// In lockstep: how long to wait for the reply to a HIL_SENSOR before stepping on with
+    /// the last thrust (and counting a timeout), s.
+    pub lockstep_timeout: f64,
+    /// MAVLink system and component id of the simulator's frames (PX4 ignores them).
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+/// The PX4 SITL simulator link (lockstep mode).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Autopilot {
+    /// TCP address the bridge listens on; PX4 connects to port 4560 + instance.
+    pub listen: String,
+}
+
+/// Wall-clock mode over UDP.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Realtime {
+    /// UDP address the bridge listens on for thruster commands (not 14550: ground stations).
+    pub listen: String,
+    /// Where the sensor messages go; empty: back to the last sender.
+    pub send_to: String,
+    /// Steps per wall-clock second; each advances the FMU by 1/rate simulated seconds.
+    pub rate: f64,
+}
+
+/// Where the airship is: the reference for GPS, barometer and magnetometer.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Site {
+    /// Home (x_A = 0): latitude and longitude, degrees (default: PX4's SITL home, Zurich).
+    pub home_lat: f64,
+    pub home_lon: f64,
+    /// Altitude above mean sea level, m (the planar model keeps it constant).
+    pub altitude: f64,
+    /// Heading of the airship's axis (+x_A), degrees clockwise from north.
+    pub heading: f64,
+    /// Earth's magnetic field in NED, gauss (default: Zurich, WMM 2025).
+    pub mag_field: [f64; 3],
+    /// Gravity for the accelerometer's specific force, m/s².
+    pub gravity: f64,
+}
+
+/// Which messages the bridge sends besides HIL_SENSOR (every step).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensors {
+    /// HIL_GPS rate, Hz (0: off).
+    pub gps_rate: f64,
+    /// HIL_STATE_QUATERNION rate until SET_MESSAGE_INTERVAL asks otherwise, Hz (0: off).
+    pub state_rate: f64,
+    /// ODOMETRY (float position and velocity) rate, Hz; 0 (default): off, since PX4 may fuse
+    /// it as visual odometry.
+    pub odometry_rate: f64,
+    /// Satellites reported in HIL_GPS.
+    pub satellites: u8,
+    /// Horizontal and vertical GPS accuracy, cm (PX4 reads HIL_GPS eph/epv as cm).
+    pub gps_eph: u16,
+    pub gps_epv: u16,
+}
+
+/// Thruster commands to the airship force F_A.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Thrust {
+    /// F_A = Σ newtons · clamp(control[index], −1, 1) over these channels.
+    pub channels: Vec<Channel>,
+    /// Real-time mode: the message carrying the commands, `actuator_output_status` or
+    /// `servo_output_raw`.
+    pub source: ThrustSource,
+    /// Real-time mode: ACTUATOR_OUTPUT_STATUS values are `normalized` (−1…1) or `pwm` (µs).
+    pub units: ThrustUnits,
+    /// PWM (µs) to control: (pwm − pwm_centre) / (pwm_max − pwm_centre), clamped to −1…1.
+    pub pwm_centre: f64,
+    pub pwm_max: f64,
+    /// Real-time mode: a command older than this (wall s) is stale; thrust goes to zero.
+    pub stale_after: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Channel {
+    /// Index into HIL_ACTUATOR_CONTROLS.controls (or the real-time message's array).
+    pub index: usize,
+    /// Force at control +1, N (500 N: above the scenario's 274 N peak, never saturates).
+    pub newtons: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThrustSource {
+    ActuatorOutputStatus,
+    ServoOutputRaw,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ThrustUnits {
+    Normalized,
+    Pwm,
+}
+
+/// Gust telemetry: WIND_COV (common) and WIND (ardupilotmega).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Weather {
+    /// UDP address of the weather endpoint; empty (default): none, the FMU's own Ricker gust
+    /// acts. When set, the FMU's gust is switched off (`fmu.gust_off`).
+    pub listen: String,
+    /// Also take WIND_COV/WIND from the autopilot link. Off: PX4 publishes WIND_COV as its own
+    /// wind estimate, and feeding that back as a force closes a loop.
+    pub from_autopilot: bool,
+    /// `drag`: the value is a wind speed, m/s, turned into a force by the drag law;
+    /// `force`: the value is the force along the airship axis, N.
+    pub mode: WindMode,
+    /// Drag law F = ½ ρ C_d A |v| v: air density, kg/m³ (ISA sea level) ...
+    pub air_density: f64,
+    /// ... drag coefficient on the reference area ...
+    pub drag_coefficient: f64,
+    /// ... and reference area, m² (with C_d: 200 N at a 4.3 m/s gust).
+    pub reference_area: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WindMode {
+    Drag,
+    Force,
+}
+
+/// Which FMU variables the bridge reads and writes, by name: the only link between the
+/// MAVLink side and the model.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FmuMap {
+    /// Input for the thruster force, N.
+    pub thrust: String,
+    /// Input for the gust force from the weather source, N.
+    pub gust: String,
+    /// Outputs: the airship's position, velocity and acceleration along its axis.
+    pub position: String,
+    pub velocity: String,
+    pub acceleration: String,
+    /// Parameter set to 0 when a weather source is configured (the FMU's own gust).
+    pub gust_off: String,
+    /// Start values set before initialisation (numbers or booleans), by variable name.
+    pub parameters: BTreeMap<String, Value>,
+}
+
+/// A start value: a number or a boolean.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum Value {
+    Bool(bool),
+    Number(f64),
+}
+
+impl Value {
+    pub fn as_f64(self) -> f64 {
+        match self {
+            Value::Bool(b) => f64::from(u8::from(b)),
+            Value::Number(x) => x,
+        }
+    }
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            mode: Mode::Lockstep,
+            sim: Sim::default(),
+            autopilot: Autopilot::default(),
+            realtime: Realtime::default(),
+            site: Site::default(),
+            sensors: Sensors::default(),
+            thrust: Thrust::default(),
+            weather: Weather::default(),
+            fmu: FmuMap::default(),
+        }
+    }
+}
+
+impl Default for Sim {
+    fn default() -> Self {
+        Sim {
+            step: 0.004,
+            duration: 100.0,
+            clock_start_us: 1_000_000,
+            startup_wait: None,
+            lockstep_timeout: 1.0,
+            system_id: 1,
+            component_id: 51,
+        }
+    }
+}
+
+impl Default for Autopilot {
+    fn default() -> Self {
+        Autopilot {
+            listen: "127.0.0.1:4560".into(),
+        }
+    }
+}
+
+impl Default for Realtime {
+    fn default() -> Self {
+        Realtime {
+            listen: "127.0.0.1:14580".into(),
+            send_to: String::new(),
+            rate: 100.0,
+        }
+    }
+}
+
+impl Default for Site {
+    fn default() -> Self {
+        Site {
+            home_lat: 47.397742,
+            home_lon: 8.545594,
+            altitude: 488.0,
+            heading: 0.0,
+            mag_field: [0.2115, 0.0157, 0.4283],
+            gravity: 9.81,
+        }
+    }
+}
+
+impl Default for Sensors {
+    fn default() -> Self {
+        Sensors {
+            gps_rate: 10.0,
+            state_rate: 50.0,
+            odometry_rate: 0.0,
+            satellites: 10,
+            gps_eph: 30,
+            gps_epv: 40,
+        }
+    }
+}
+
+impl Default for Thrust {
+    fn default() -> Self {
+        Thrust {
+            channels: vec![Channel {
+                index: 0,
+                newtons: 500.0,
+            }],
+            source: ThrustSource::ActuatorOutputStatus,
+            units: ThrustUnits::Normalized,
+            pwm_centre: 1500.0,
+            pwm_max: 2000.0,
+            stale_after: 0.5,
+        }
+    }
+}
+
+impl Default for Weather {
+    fn default() -> Self {
+        Weather {
+            listen: String::new(),
+            from_autopilot: false,
+            mode: WindMode::Drag,
+            air_density: 1.225,
+            drag_coefficient: 0.3,
+            reference_area: 60.0,
+        }
+    }
+}
+
+impl Default for FmuMap {
+    fn default() -> Self {
+        FmuMap {
+            thrust: "in.FA".into(),
+            gust: "in.Fgust".into(),
+            position: "airship.x".into(),
+            velocity: "airship.v".into(),
+            acceleration: "airship.a".into(),
+            gust_off: "gust.A".into(),
+            parameters: BTreeMap::from([("ctrl.airshipInternal".into(), Value::Bool(false))]),
+        }
+    }
+}
+
+impl Config {
+    /// Reads a TOML file; unknown keys are errors (a typo must not pass silently).
+    pub fn read(path: &Path) -> Result<Config, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let config: Config =
+            toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        config
+            .check()
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(config)
+    }
+
+    /// Whether a weather endpoint or the autopilot link supplies the gust.
+    pub fn has_weather(&self) -> bool {
+        !self.weather.listen.is_empty() || self.weather.from_autopilot
+    }
+
+    /// The wait for the first HIL_ACTUATOR_CONTROLS, s.
+    pub fn startup_wait(&self) -> f64 {
+        self.sim.startup_wait.unwrap_or(self.sim.step)
+    }
+
+    /// The lockstep step in µs.
+    pub fn step_us(&self) -> u64 {
+        (self.sim.step * 1e6).round() as u64
+    }
+
+    /// The number of steps of one run.
+    pub fn steps(&self) -> u64 {
+        (self.sim.duration / self.sim.step).round() as u64
+    }
+
+    /// `time_usec` of simulated time `t`.
+    pub fn time_usec(&self, t: f64) -> u64 {
+        self.sim.clock_start_us + (t * 1e6).round() as u64
+    }
+
+    /// Simulated time of a `time_usec`.
+    pub fn sim_time(&self, time_usec: u64) -> f64 {
+        (time_usec as f64 - self.sim.clock_start_us as f64) * 1e-6
+    }
+
+    /// Every value in its domain, with the field named.
+    pub fn check(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: must be a finite number > 0"))
+            }
+        };
+        let non_negative = |name: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: must be a finite number ≥ 0"))
+            }
+        };
+        positive("sim.step", self.sim.step)?;
+        if (self.sim.step * 1e6 - self.step_us() as f64).abs() > 1e-6 {
+            return Err(format!(
+                "sim.step = {}: must be a whole number of microseconds (time_usec)",
+                self.sim.step
+            ));
+        }
+        positive("sim.duration", self.sim.duration)?;
+        if self.steps() < 1 || self.steps() > 1_000_000_000 {
+            return Err("sim.duration / sim.step must be between 1 and 1e9 steps".into());
+        }
+        if let Some(w) = self.sim.startup_wait {
+            non_negative("sim.startup_wait", w)?;
+        }
+        positive("sim.lockstep_timeout", self.sim.lockstep_timeout)?;
+        positive("realtime.rate", self.realtime.rate)?;
+        for (name, addr) in [
+            ("autopilot.listen", &self.autopilot.listen),
+            ("realtime.listen", &self.realtime.listen),
+        ] {
+            parse_addr(name, addr)?;
+        }
+        for (name, addr) in [
+            ("realtime.send_to", &self.realtime.send_to),
+            ("weather.listen", &self.weather.listen),
+        ] {
+            if !addr.is_empty() {
+                parse_addr(name, addr)?;
+            }
+        }
+        if !(-90.0..=90.0).contains(&self.site.home_lat) {
+            return Err(format!(
+                "site.home_lat = {}: must be in −90…90",
+                self.site.home_lat
+            ));
+        }
+        if !(-180.0..=180.0).contains(&self.site.home_lon) {
+            return Err(format!(
+                "site.home_lon = {}: must be in −180…180",
+                self.site.home_lon
+            ));
+        }
+        for (name, v) in [
+            ("site.altitude", self.site.altitude),
+            ("site.heading", self.site.heading),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("{name} = {v}: must be finite"));
+            }
+        }
+        if !self.site.mag_field.iter().all(|v| v.is_finite()) {
+            return Err("site.mag_field: must be finite".into());
+        }
+        positive("site.gravity", self.site.gravity)?;
+        for (name, v) in [
+            ("sensors.gps_rate", self.sensors.gps_rate),
+            ("sensors.state_rate", self.sensors.state_rate),
+            ("sensors.odometry_rate", self.sensors.odometry_rate),
+        ] {
+            non_negative(name, v)?;
+        }
+        if self.thrust.channels.is_empty() {
+            return Err("thrust.channels: at least one channel".into());
+        }
+        for c in &self.thrust.channels {
+            if c.index >= 16 {
+                return Err(format!(
+                    "thrust.channels: index {} must be < 16 (HIL_ACTUATOR_CONTROLS has 16)",
+                    c.index
+                ));
+            }
+            if !c.newtons.is_finite() {
+                return Err(format!(
+                    "thrust.channels: newtons = {} must be finite",
+                    c.newtons
+                ));
+            }
+        }
+        if !(self.thrust.pwm_max.is_finite()
+            && self.thrust.pwm_centre.is_finite()
+            && self.thrust.pwm_max > self.thrust.pwm_centre)
+        {
+            return Err("thrust.pwm_max must be finite and above thrust.pwm_centre".into());
+        }
+        positive("thrust.stale_after", self.thrust.stale_after)?;
+        positive("weather.air_density", self.weather.air_density)?;
+        positive("weather.drag_coefficient", self.weather.drag_coefficient)?;
+        positive("weather.reference_area", self.weather.reference_area)?;
+        for (name, v) in &self.fmu.parameters {
+            if !v.as_f64().is_finite() {
+                return Err(format!("fmu.parameters.\"{name}\": must be finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A socket address, with the field named when it is not one.
+pub fn parse_addr(field: &str, text: &str) -> Result<SocketAddr, String> {
+    text.parse()
+        .map_err(|_| format!("{field} = \"{text}\": not an address such as 127.0.0.1:4560"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_file_equals_the_built_in_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("bridge.toml");
+        assert_eq!(Config::read(&path).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_refused_with_the_field_named() {
+        let e = toml::from_str::<Config>("[sim]\nstepp = 0.01\n").unwrap_err();
+        assert!(e.to_string().contains("stepp"), "{e}");
+        let c: Config = toml::from_str("[sim]\nstep = -1\n").unwrap();
+        assert!(c.check().unwrap_err().contains("sim.step"));
+        let c: Config = toml::from_str("[weather]\nlisten = \"nowhere\"\n").unwrap();
+        assert!(c.check().unwrap_err().contains("weather.listen"));
+        let c: Config = toml::from_str("[thrust]\nchannels = []\n").unwrap();
+        assert!(c.check().unwrap_err().contains("thrust.channels"));
+    }
+
+    #[test]
+    fn clock_maps_simulated_time_to_time_usec_and_back() {
+        let c = Config::default();
+        assert_eq!(c.time_usec(0.0), 1_000_000);
+        assert_eq!(c.time_usec(0.004), 1_004_000);
+        assert_eq!(c.sim_time(1_004_000), 0.004);
+        assert_eq!(c.steps(), 25_000);
+    }
+}

@@ -1,0 +1,164 @@
+//! Gust telemetry to the gust force on the airship: the wind component along the airship's axis
+//! from WIND_COV or WIND, the drag law (or a direct force), and sample-and-hold on simulated
+//! time, so a lockstep run does not depend on when a datagram happened to arrive.
+
+use std::collections::VecDeque;
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+
+use crate::config::{Site, Weather, WindMode};
+
+/// F = ½ ρ C_d A |v| v: the drag of a wind speed v (m/s) along the axis, N.
+pub fn drag_force(w: &Weather, v: f64) -> f64 {
+    0.5 * w.air_density * w.drag_coefficient * w.reference_area * v.abs() * v
+}
+
+/// The wind speed whose drag is `force` (inverse of [`drag_force`]).
+pub fn wind_for_force(w: &Weather, force: f64) -> f64 {
+    let k = 0.5 * w.air_density * w.drag_coefficient * w.reference_area;
+    force.signum() * (force.abs() / k).sqrt()
+}
+
+/// A sample of a gust message: from which `time_usec` it applies (0: at once, for WIND, which
+/// carries no time) and the value along the airship axis (m/s, or N in force mode).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    pub time_usec: u64,
+    pub along_axis: f64,
+}
+
+/// The gust sample a message carries, if it is one: WIND_COV's north/east wind, or WIND's
+/// speed and the direction it comes from. Non-finite values are no sample.
+pub fn sample(site: &Site, msg: &MavMessage) -> Option<Sample> {
+    let s = match msg {
+        MavMessage::WIND_COV(w) => Sample {
+            time_usec: w.time_usec,
+            along_axis: site.along_axis(f64::from(w.wind_x), f64::from(w.wind_y)),
+        },
+        MavMessage::WIND(w) => {
+            // `direction` is where the wind comes from: it blows towards direction + 180°.
+            let (s, c) = f64::from(w.direction).to_radians().sin_cos();
+            let speed = f64::from(w.speed);
+            Sample {
+                time_usec: 0,
+                along_axis: site.along_axis(-speed * c, -speed * s),
+            }
+        }
+        _ => return None,
+    };
+    s.along_axis.is_finite().then_some(s)
+}
+
+/// Samples in time order; the force at a time is that of the newest sample not after it.
+#[derive(Debug)]
+pub struct GustHold {
+    weather: Weather,
+    pending: VecDeque<Sample>,
+    current: f64,
+}
+
+impl GustHold {
+    pub fn new(weather: &Weather) -> GustHold {
+        GustHold {
+            weather: weather.clone(),
+            pending: VecDeque::new(),
+            current: 0.0,
+        }
+    }
+
+    /// Queues a sample (kept in time order; a later one with the same time replaces it).
+    pub fn push(&mut self, s: Sample) {
+        let at = self.pending.partition_point(|p| p.time_usec <= s.time_usec);
+        self.pending.insert(at, s);
+    }
+
+    /// The gust force from `time_usec` on, N.
+    pub fn force_at(&mut self, time_usec: u64) -> f64 {
+        while let Some(s) = self.pending.front() {
+            if s.time_usec > time_usec {
+                break;
+            }
+            self.current = s.along_axis;
+            self.pending.pop_front();
+        }
+        match self.weather.mode {
+            WindMode::Drag => drag_force(&self.weather, self.current),
+            WindMode::Force => self.current,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{WIND_COV_DATA, WIND_DATA};
+
+    #[test]
+    fn drag_law_gives_the_force_of_the_formula() {
+        let w = Weather::default();
+        // ½ · 1.225 kg/m³ · 0.3 · 60 m² · (4 m/s)² = 176.4 N, against the wind's direction sign.
+        assert!((drag_force(&w, 4.0) - 176.4).abs() < 1e-12);
+        assert!((drag_force(&w, -4.0) + 176.4).abs() < 1e-12);
+        assert_eq!(drag_force(&w, 0.0), 0.0);
+        let w2 = Weather {
+            air_density: 1.0,
+            drag_coefficient: 1.0,
+            reference_area: 2.0,
+            ..w.clone()
+        };
+        assert_eq!(drag_force(&w2, 3.0), 9.0);
+        for f in [-274.0, -1.0, 0.0, 0.5, 200.0] {
+            assert!((drag_force(&w, wind_for_force(&w, f)) - f).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn wind_messages_project_onto_the_airship_axis() {
+        let site = Site {
+            heading: 90.0,
+            ..Site::default()
+        };
+        // Heading east: an east wind of 3 m/s is +3 along the axis, a north wind nothing.
+        let cov = MavMessage::WIND_COV(WIND_COV_DATA {
+            time_usec: 7,
+            wind_x: 1.0,
+            wind_y: 3.0,
+            ..Default::default()
+        });
+        let s = sample(&site, &cov).unwrap();
+        assert_eq!(s.time_usec, 7);
+        assert!((s.along_axis - 3.0).abs() < 1e-12);
+        // WIND from the west (270°) at 2 m/s blows east: +2 along the axis.
+        let wind = MavMessage::WIND(WIND_DATA {
+            direction: 270.0,
+            speed: 2.0,
+            speed_z: 0.0,
+        });
+        assert!((sample(&site, &wind).unwrap().along_axis - 2.0).abs() < 1e-6);
+        let nan = MavMessage::WIND_COV(WIND_COV_DATA {
+            wind_x: f32::NAN,
+            ..Default::default()
+        });
+        assert_eq!(sample(&site, &nan), None);
+    }
+
+    #[test]
+    fn samples_hold_from_their_time_on_whatever_order_they_arrive_in() {
+        let w = Weather {
+            mode: WindMode::Force,
+            ..Weather::default()
+        };
+        let mut hold = GustHold::new(&w);
+        for (t, f) in [(30, 3.0), (10, 1.0), (20, 2.0)] {
+            hold.push(Sample {
+                time_usec: t,
+                along_axis: f,
+            });
+        }
+        let got: Vec<f64> = [5, 10, 15, 20, 29, 30, 99]
+            .iter()
+            .map(|&t| hold.force_at(t))
+            .collect();
+        assert_eq!(got, [0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0]);
+    }
+}

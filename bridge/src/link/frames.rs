@@ -1,0 +1,115 @@
+//! MAVLink 2 frames in and out: an outbox that numbers and batches frames (one write per step,
+//! so TCP_NODELAY sends one segment), and datagram decoding that counts what it cannot read.
+
+use std::io::{ErrorKind, Write};
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::error::MessageReadError;
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
+
+use super::Stats;
+
+/// Frames queued for one write, with this sender's ids and sequence numbers.
+pub struct Outbox {
+    header: MavHeader,
+    buf: Vec<u8>,
+}
+
+impl Outbox {
+    pub fn new(system_id: u8, component_id: u8) -> Outbox {
+        Outbox {
+            header: MavHeader {
+                system_id: u32::from(system_id),
+                component_id,
+                sequence: 0,
+            },
+            buf: Vec::with_capacity(512),
+        }
+    }
+
+    /// Queues a frame and counts it.
+    pub fn push(&mut self, msg: &MavMessage, stats: &mut Stats) {
+        // Writing into a Vec cannot fail.
+        let _ = mavlink::write_v2_msg(&mut self.buf, self.header, msg);
+        self.header.sequence = self.header.sequence.wrapping_add(1);
+        stats.sent(msg.message_name());
+    }
+
+    /// Writes every queued frame in one call.
+    pub fn flush(&mut self, w: &mut impl Write) -> std::io::Result<()> {
+        let r = w.write_all(&self.buf);
+        self.buf.clear();
+        r
+    }
+
+    /// The queued bytes (for a datagram), emptying the outbox.
+    pub fn take(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.buf)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.buf.is_empty()
+    }
+}
+
+/// Every MAVLink 2 frame of a datagram. Frames with a valid CRC but bad content (unknown enum
+/// values, ...) are counted as unparseable; a datagram with no frame at all as bad.
+pub fn decode_datagram(data: &[u8], stats: &mut Stats) -> Vec<(MavHeader, MavMessage)> {
+    let mut rx = MavlinkReader::new(data);
+    let mut out = Vec::new();
+    let mut parse_errors = 0;
+    loop {
+        match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+            Ok((h, m)) => {
+                stats.received(m.message_name());
+                out.push((h, m));
+            }
+            Err(MessageReadError::Parse(e)) => {
+                log::debug!("unparseable frame in a datagram: {e}");
+                parse_errors += 1;
+            }
+            Err(MessageReadError::Io(e)) => {
+                if e.kind() != ErrorKind::UnexpectedEof {
+                    log::debug!("datagram: {e}");
+                }
+                break;
+            }
+        }
+    }
+    stats.unparseable += parse_errors;
+    if out.is_empty() && parse_errors == 0 {
+        stats.bad_datagrams += 1;
+    }
+    out
+}
+
+/// Receives every datagram waiting on a non-blocking socket, decoded; counts oversize ones.
+pub fn drain_udp(
+    socket: &std::net::UdpSocket,
+    stats: &mut Stats,
+    mut each: impl FnMut(std::net::SocketAddr, MavHeader, MavMessage),
+) {
+    // One byte more than the largest datagram we accept, to see truncation.
+    let mut buf = [0u8; 2049];
+    loop {
+        match socket.recv_from(&mut buf) {
+            Ok((n, from)) => {
+                if n > 2048 {
+                    stats.bad_datagrams += 1;
+                    log::debug!("oversize datagram from {from} dropped");
+                    continue;
+                }
+                for (h, m) in decode_datagram(&buf[..n], stats) {
+                    each(from, h, m);
+                }
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+            Err(e) if e.kind() == ErrorKind::Interrupted => continue,
+            // ECONNREFUSED from an earlier send to a closed port, and the like: not fatal.
+            Err(e) => {
+                log::debug!("udp receive: {e}");
+                break;
+            }
+        }
+    }
+}

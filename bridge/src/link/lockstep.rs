@@ -1,0 +1,384 @@
+//! The bridge as PX4's simulator (the role Gazebo plays for PX4 SITL): a TCP server, with
+//! TCP_NODELAY, that waits for the autopilot's HEARTBEAT, then each step sends the sensor
+//! messages of the airship's state and applies the one HIL_ACTUATOR_CONTROLS that answers them.
+//!
+//! Until the first HIL_ACTUATOR_CONTROLS (PX4 sends none before it has booted on the sensor
+//! stream) each step waits at most `sim.startup_wait` for it, then steps with zero thrust: real
+//! time pace. From the first reply with the lockstep flag on, strict lockstep; without the flag,
+//! wall-clock pace with the latest controls.
+
+use std::io::ErrorKind;
+use std::net::{TcpListener, TcpStream};
+use std::time::{Duration, Instant};
+
+use mavlink::dialects::ardupilotmega::{
+    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+};
+use mavlink::error::MessageReadError;
+use mavlink::{MavlinkReader, MavlinkVersion, Message};
+
+use crate::config::{parse_addr, Config};
+use crate::fmu_host::{Fmu, HostError};
+use crate::gust::{sample, GustHold};
+use crate::plant::{Plant, Record};
+use crate::signals;
+use crate::thrust;
+
+use super::frames::Outbox;
+use super::sensor_stream::SensorStream;
+use super::weather::WeatherEndpoint;
+use super::{Outcome, Stats};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Phase {
+    /// No HIL_ACTUATOR_CONTROLS yet.
+    Startup,
+    Lockstep,
+    /// Replies without the lockstep flag: wall-clock pace.
+    Free,
+}
+
+/// What ended a wait for the link.
+enum LinkEnd {
+    Closed,
+    Stopped,
+}
+
+pub struct Server {
+    config: Config,
+    listener: TcpListener,
+    weather: Option<WeatherEndpoint>,
+    hold: GustHold,
+    pub stats: Stats,
+}
+
+impl Server {
+    /// Binds the autopilot link (and the weather endpoint, when configured).
+    pub fn bind(config: &Config) -> Result<Server, String> {
+        let addr = parse_addr("autopilot.listen", &config.autopilot.listen)?;
+        let listener =
+            TcpListener::bind(addr).map_err(|e| format!("autopilot link {addr}: {e}"))?;
+        listener
+            .set_nonblocking(true)
+            .map_err(|e| format!("autopilot link {addr}: {e}"))?;
+        log::info!(
+            "autopilot link listening on tcp {}",
+            listener.local_addr().map_err(|e| e.to_string())?
+        );
+        let weather = if config.weather.listen.is_empty() {
+            None
+        } else {
+            Some(WeatherEndpoint::bind(&config.weather.listen)?)
+        };
+        Ok(Server {
+            config: config.clone(),
+            listener,
+            weather,
+            hold: GustHold::new(&config.weather),
+            stats: Stats::default(),
+        })
+    }
+
+    pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// Serves autopilot connections, one run each, until SIGINT/SIGTERM, or until one run has
+    /// completed when `once`. `done` gets each run's number, how it ended and its record.
+    pub fn serve(
+        &mut self,
+        fmu: &Fmu,
+        once: bool,
+        record: bool,
+        mut done: impl FnMut(u64, Outcome, Option<Record>),
+    ) -> Result<(), HostError> {
+        loop {
+            let stream = loop {
+                if signals::stop_requested() {
+                    return Ok(());
+                }
+                self.poll_weather();
+                match self.listener.accept() {
+                    Ok((s, peer)) => {
+                        log::info!("autopilot connected from {peer}");
+                        break s;
+                    }
+                    Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                        std::thread::sleep(Duration::from_millis(10))
+                    }
+                    Err(e) => {
+                        log::warn!("accept: {e}");
+                        std::thread::sleep(Duration::from_millis(10))
+                    }
+                }
+            };
+            let (outcome, rec) = self.session(fmu, stream, record)?;
+            let run = self.stats.runs;
+            match outcome {
+                Outcome::Completed => log::info!("run {run} completed"),
+                Outcome::Disconnected => {
+                    log::warn!("autopilot link lost during run {run}; waiting for a new connection")
+                }
+                Outcome::Stopped => log::info!("run {run} stopped"),
+            }
+            done(run, outcome, rec);
+            if outcome == Outcome::Stopped || (once && outcome == Outcome::Completed) {
+                return Ok(());
+            }
+        }
+    }
+
+    fn poll_weather(&mut self) {
+        if let Some(w) = &self.weather {
+            let hold = &mut self.hold;
+            w.poll(&self.config.site, &mut self.stats, |s| hold.push(s));
+        }
+    }
+
+    /// Waits for the autopilot's HEARTBEAT, answering commands meanwhile.
+    fn handshake(
+        &mut self,
+        rx: &mut MavlinkReader<TcpStream>,
+        tx: &mut TcpStream,
+        sensors: &mut SensorStream,
+        out: &mut Outbox,
+    ) -> Result<(), LinkEnd> {
+        let _ = tx.set_read_timeout(Some(Duration::from_millis(50)));
+        loop {
+            if signals::stop_requested() {
+                return Err(LinkEnd::Stopped);
+            }
+            self.poll_weather();
+            match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+                Ok((h, MavMessage::HEARTBEAT(hb))) => {
+                    self.stats.received("HEARTBEAT");
+                    log::info!(
+                        "autopilot heartbeat: system {} component {}, {:?}, {:?}",
+                        h.system_id,
+                        h.component_id,
+                        hb.autopilot,
+                        hb.mavtype
+                    );
+                    return Ok(());
+                }
+                Ok((_, m)) => {
+                    self.stats.received(m.message_name());
+                    self.other(&m, sensors, out);
+                    out.flush(tx).map_err(|_| LinkEnd::Closed)?;
+                }
+                Err(e) => self.read_error(e)?,
+            }
+        }
+    }
+
+    /// A message that is not the reply: commands, gust samples from the link (when enabled).
+    fn other(&mut self, m: &MavMessage, sensors: &mut SensorStream, out: &mut Outbox) {
+        match m {
+            MavMessage::COMMAND_LONG(c) => {
+                let ack = sensors.command(c);
+                out.push(&MavMessage::COMMAND_ACK(ack), &mut self.stats);
+            }
+            MavMessage::WIND_COV(_) | MavMessage::WIND(_) if self.config.weather.from_autopilot => {
+                if let Some(s) = sample(&self.config.site, m) {
+                    self.hold.push(s);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Timeouts are no error; a closed or failed link ends the run; bad frames are counted.
+    fn read_error(&mut self, e: MessageReadError) -> Result<(), LinkEnd> {
+        match e {
+            MessageReadError::Io(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
+                Ok(())
+            }
+            MessageReadError::Io(e) => {
+                if e.kind() != ErrorKind::UnexpectedEof {
+                    log::warn!("autopilot link: {e}");
+                }
+                Err(LinkEnd::Closed)
+            }
+            MessageReadError::Parse(e) => {
+                self.stats.unparseable += 1;
+                log::warn!("autopilot link: skipped a frame: {e}");
+                Ok(())
+            }
+        }
+    }
+
+    /// One run on one connection.
+    fn session(
+        &mut self,
+        fmu: &Fmu,
+        stream: TcpStream,
+        record: bool,
+    ) -> Result<(Outcome, Option<Record>), HostError> {
+        let link_error = |e: std::io::Error| HostError {
+            fmu: fmu.name().into(),
+            function: "autopilot link".into(),
+            status: None,
+            message: e.to_string(),
+        };
+        // Without TCP_NODELAY every small reply waits for Nagle's timer: ~0.5× real time.
+        stream.set_nodelay(true).map_err(link_error)?;
+        stream.set_nonblocking(false).map_err(link_error)?;
+        let mut tx = stream.try_clone().map_err(link_error)?;
+        let mut rx = MavlinkReader::new(stream);
+        let cfg = self.config.clone();
+        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
+        let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
+        match self.handshake(&mut rx, &mut tx, &mut sensors, &mut out) {
+            Ok(()) => {}
+            Err(LinkEnd::Closed) => return Ok((Outcome::Disconnected, None)),
+            Err(LinkEnd::Stopped) => return Ok((Outcome::Stopped, None)),
+        }
+        self.stats.runs += 1;
+        let run = self.stats.runs;
+        let mut plant = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{run}"), record)?;
+        // A simulator heartbeat, as Gazebo sends (PX4 ignores it; tools like to see one).
+        out.push(
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+                custom_mode: 0,
+                mavtype: MavType::MAV_TYPE_GENERIC,
+                autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+                base_mode: MavModeFlag::empty(),
+                system_status: MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }),
+            &mut self.stats,
+        );
+
+        let step_us = cfg.step_us();
+        let startup_wait = Duration::from_secs_f64(cfg.startup_wait());
+        let lockstep_timeout = Duration::from_secs_f64(cfg.sim.lockstep_timeout);
+        let mut phase = Phase::Startup;
+        let mut force = 0.0;
+        let mut armed_warned = false;
+        let run_start = Instant::now();
+        let mut read_timeout = Duration::ZERO;
+        let mut outcome = Outcome::Completed;
+        'run: for k in 0..cfg.steps() {
+            if signals::stop_requested() {
+                outcome = Outcome::Stopped;
+                break;
+            }
+            if signals::stats_requested() {
+                log::info!("stats:\n{}", self.stats);
+            }
+            let step_start = Instant::now();
+            let t_us = k * step_us;
+            let time_usec = cfg.sim.clock_start_us + t_us;
+            let state = plant.state()?;
+            sensors.push(&state, t_us, time_usec, &mut out, &mut self.stats);
+            if out.flush(&mut tx).is_err() {
+                outcome = Outcome::Disconnected;
+                break;
+            }
+            // The reply: one HIL_ACTUATOR_CONTROLS stamped at (or after) this sensor time.
+            let wait = if phase == Phase::Lockstep {
+                lockstep_timeout
+            } else {
+                startup_wait
+            };
+            let deadline = step_start + wait;
+            let mut answered = false;
+            loop {
+                let now = Instant::now();
+                if now >= deadline {
+                    break;
+                }
+                // One syscall less per step while the timeout stays the same (lockstep).
+                let want = if phase == Phase::Lockstep {
+                    wait
+                } else {
+                    (deadline - now).max(Duration::from_micros(1))
+                };
+                if want != read_timeout {
+                    let _ = tx.set_read_timeout(Some(want));
+                    read_timeout = want;
+                }
+                match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+                    Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
+                        self.stats.received("HIL_ACTUATOR_CONTROLS");
+                        let c = thrust::from_hil(&cfg.thrust, &m);
+                        force = c.force;
+                        if !c.armed && !armed_warned {
+                            log::warn!("autopilot disarmed: zero thrust");
+                        }
+                        armed_warned = !c.armed;
+                        if c.time_usec >= time_usec {
+                            let next = if c.lockstep {
+                                Phase::Lockstep
+                            } else {
+                                Phase::Free
+                            };
+                            if next != phase {
+                                log::info!("t = {:.3} s: {:?} from now on", plant.time(), next);
+                                phase = next;
+                            }
+                            answered = true;
+                            // Without lockstep, keep the wall-clock pace: wait out the step.
+                            if phase != Phase::Free {
+                                break;
+                            }
+                        }
+                    }
+                    Ok((_, m)) => {
+                        self.stats.received(m.message_name());
+                        self.other(&m, &mut sensors, &mut out);
+                        if !out.is_empty() && out.flush(&mut tx).is_err() {
+                            outcome = Outcome::Disconnected;
+                            break 'run;
+                        }
+                    }
+                    Err(e) => match self.read_error(e) {
+                        Ok(()) => {}
+                        Err(_) => {
+                            outcome = Outcome::Disconnected;
+                            break 'run;
+                        }
+                    },
+                }
+            }
+            match phase {
+                Phase::Startup => self.stats.startup_steps += 1,
+                Phase::Lockstep if !answered => {
+                    self.stats.lockstep_timeouts += 1;
+                    log::warn!(
+                        "t = {:.3} s: no HIL_ACTUATOR_CONTROLS within {:?}; stepping on with the last thrust",
+                        plant.time(),
+                        wait
+                    );
+                }
+                _ => {}
+            }
+            if armed_warned {
+                self.stats.disarmed_steps += 1;
+            }
+            self.poll_weather();
+            let gust = self.hold.force_at(time_usec);
+            plant.step(force, gust)?;
+            self.stats.steps += 1;
+            self.stats.sim_seconds += cfg.sim.step;
+        }
+        // Wall time of the run = time in the FMU + MAVLink encoding, writing and waiting.
+        let wall = run_start.elapsed().as_secs_f64();
+        self.stats.wall_seconds += wall;
+        self.stats.fmu_seconds += plant.busy.as_secs_f64();
+        self.stats.io_seconds += wall - plant.busy.as_secs_f64();
+        self.stats.finish();
+        log::info!(
+            "run {run}: {} steps, {:.3} s simulated, real-time factor {:.1}",
+            plant.steps(),
+            plant.time(),
+            self.stats.real_time_factor
+        );
+        Ok((outcome, plant.finish()?))
+    }
+}

@@ -1,0 +1,92 @@
+//! What the bridge counts: steps, simulated and wall time, messages in and out by type, frames
+//! it could not use, lockstep timeouts, overruns and stale commands.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::Serialize;
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Stats {
+    /// Runs started (one per autopilot connection in lockstep).
+    pub runs: u64,
+    pub steps: u64,
+    pub sim_seconds: f64,
+    pub wall_seconds: f64,
+    /// Simulated over wall-clock time of the steps.
+    pub real_time_factor: f64,
+    /// Wall time inside the FMU (set inputs, doStep, get outputs), s.
+    pub fmu_seconds: f64,
+    /// Wall time in MAVLink encoding, writing and waiting for replies, s.
+    pub io_seconds: f64,
+    pub messages_in: BTreeMap<&'static str, u64>,
+    pub messages_out: BTreeMap<&'static str, u64>,
+    /// CRC-valid frames whose content did not decode (unknown enum values, ...).
+    pub unparseable: u64,
+    /// Datagrams without one MAVLink 2 frame, or over 2048 bytes.
+    pub bad_datagrams: u64,
+    /// Lockstep replies that did not come within `sim.lockstep_timeout`.
+    pub lockstep_timeouts: u64,
+    /// Real-time steps that finished after their deadline.
+    pub overruns: u64,
+    /// Times the real-time thrust command went stale (thrust set to zero).
+    pub stale_commands: u64,
+    /// Steps run with zero thrust because the autopilot was disarmed.
+    pub disarmed_steps: u64,
+    /// Steps before the first HIL_ACTUATOR_CONTROLS (zero thrust, real-time pace).
+    pub startup_steps: u64,
+}
+
+impl Stats {
+    pub fn received(&mut self, name: &'static str) {
+        *self.messages_in.entry(name).or_default() += 1;
+    }
+
+    pub fn sent(&mut self, name: &'static str) {
+        *self.messages_out.entry(name).or_default() += 1;
+    }
+
+    /// Updates the derived figure after steps were counted.
+    pub fn finish(&mut self) {
+        self.real_time_factor = if self.wall_seconds > 0.0 {
+            self.sim_seconds / self.wall_seconds
+        } else {
+            0.0
+        };
+    }
+}
+
+impl fmt::Display for Stats {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "runs {}, steps {}, simulated {:.3} s in {:.3} s wall (real-time factor {:.1})",
+            self.runs, self.steps, self.sim_seconds, self.wall_seconds, self.real_time_factor
+        )?;
+        if self.steps > 0 {
+            let per = |s: f64| s / self.steps as f64 * 1e6;
+            writeln!(
+                f,
+                "per step: FMU {:.2} µs, MAVLink I/O {:.2} µs",
+                per(self.fmu_seconds),
+                per(self.io_seconds)
+            )?;
+        }
+        writeln!(
+            f,
+            "unparseable frames {}, bad datagrams {}, lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
+            self.unparseable,
+            self.bad_datagrams,
+            self.lockstep_timeouts,
+            self.overruns,
+            self.stale_commands,
+            self.disarmed_steps,
+            self.startup_steps
+        )?;
+        for (dir, map) in [("in", &self.messages_in), ("out", &self.messages_out)] {
+            let list: Vec<String> = map.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            writeln!(f, "messages {dir}: {}", list.join(", "))?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,274 @@
+//! The airship's state as the sensor messages of PX4's simulator protocol, and back: the planar
+//! model moves the airship along its axis (heading ψ from north) at constant altitude, level.
+//! The stand-in autopilot decodes with the inverse functions here, so both sides agree.
+
+use mavlink::dialects::ardupilotmega::{
+    HilSensorUpdatedFlags, MavEstimatorType, MavFrame, HIL_GPS_DATA, HIL_SENSOR_DATA,
+    HIL_STATE_QUATERNION_DATA, ODOMETRY_DATA,
+};
+
+use crate::config::{Sensors, Site};
+
+/// WGS-84 equatorial radius: the local tangent plane ↔ latitude/longitude (equirectangular,
+/// exact inverse of itself; over the model's few tens of metres it equals PX4's projection).
+const EARTH_RADIUS: f64 = 6_378_137.0;
+
+/// The airship along its axis at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AxisState {
+    /// x_A, m; ẋ_A, m/s; ẍ_A, m/s².
+    pub x: f64,
+    pub v: f64,
+    pub a: f64,
+}
+
+/// ISA troposphere: pressure (hPa) and temperature (°C) at an altitude (m).
+pub fn isa(altitude: f64) -> (f64, f64) {
+    let t = 288.15 - 0.0065 * altitude;
+    let p = 1013.25 * (t / 288.15).powf(5.255_88);
+    (p, t - 273.15)
+}
+
+impl Site {
+    fn psi(&self) -> f64 {
+        self.heading.to_radians()
+    }
+
+    /// North and east of home, m, at axis position x.
+    pub fn ned(&self, x: f64) -> (f64, f64) {
+        (x * self.psi().cos(), x * self.psi().sin())
+    }
+
+    /// The axis component of a north/east vector.
+    pub fn along_axis(&self, north: f64, east: f64) -> f64 {
+        north * self.psi().cos() + east * self.psi().sin()
+    }
+
+    /// Latitude and longitude, degrees, of a point north/east of home.
+    pub fn geodetic(&self, north: f64, east: f64) -> (f64, f64) {
+        let lat = self.home_lat + (north / EARTH_RADIUS).to_degrees();
+        let lon =
+            self.home_lon + (east / (EARTH_RADIUS * self.home_lat.to_radians().cos())).to_degrees();
+        (lat, lon)
+    }
+
+    /// North/east of home, m, of a latitude/longitude (inverse of [`Site::geodetic`]).
+    pub fn local(&self, lat: f64, lon: f64) -> (f64, f64) {
+        let north = (lat - self.home_lat).to_radians() * EARTH_RADIUS;
+        let east =
+            (lon - self.home_lon).to_radians() * EARTH_RADIUS * self.home_lat.to_radians().cos();
+        (north, east)
+    }
+
+    /// Attitude quaternion (w, x, y, z), body FRD to NED: level, yawed by the heading.
+    pub fn attitude(&self) -> [f32; 4] {
+        let h = 0.5 * self.psi();
+        [h.cos() as f32, 0.0, 0.0, h.sin() as f32]
+    }
+
+    /// Earth's field in the body frame, gauss: the NED field rotated by −ψ about down.
+    pub fn mag_body(&self) -> [f64; 3] {
+        let [n, e, d] = self.mag_field;
+        let (s, c) = self.psi().sin_cos();
+        [c * n + s * e, -s * n + c * e, d]
+    }
+}
+
+fn deg_e7(deg: f64) -> i32 {
+    (deg * 1e7).round() as i32
+}
+
+fn cm_s(v: f64) -> i16 {
+    (v * 100.0).round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
+}
+
+/// HIL_SENSOR, `id` 0: accelerometer (specific force, body FRD), gyro (zero: the planar
+/// airship does not rotate), magnetometer, barometer; no differential pressure.
+pub fn hil_sensor(site: &Site, s: &AxisState, time_usec: u64) -> HIL_SENSOR_DATA {
+    let (pressure, temperature) = isa(site.altitude);
+    let mag = site.mag_body();
+    // Accelerometer, gyro, magnetometer and barometer groups (0x1BFF): all but diff_pressure.
+    let f = HilSensorUpdatedFlags::all()
+        - HilSensorUpdatedFlags::HIL_SENSOR_UPDATED_DIFF_PRESSURE
+        - HilSensorUpdatedFlags::HIL_SENSOR_UPDATED_RESET;
+    HIL_SENSOR_DATA {
+        time_usec,
+        xacc: s.a as f32,
+        yacc: 0.0,
+        zacc: -site.gravity as f32,
+        xgyro: 0.0,
+        ygyro: 0.0,
+        zgyro: 0.0,
+        xmag: mag[0] as f32,
+        ymag: mag[1] as f32,
+        zmag: mag[2] as f32,
+        abs_pressure: pressure as f32,
+        diff_pressure: 0.0,
+        pressure_alt: site.altitude as f32,
+        temperature: temperature as f32,
+        fields_updated: f,
+        id: 0,
+    }
+}
+
+/// HIL_GPS: a 3D fix at the airship's position, NED velocity and course over ground.
+pub fn hil_gps(site: &Site, sensors: &Sensors, s: &AxisState, time_usec: u64) -> HIL_GPS_DATA {
+    let (n, e) = site.ned(s.x);
+    let (lat, lon) = site.geodetic(n, e);
+    let (vn, ve) = site.ned(s.v);
+    // Course over ground: the heading when moving forward (or at rest), its reverse backwards.
+    let course = if s.v < 0.0 {
+        site.heading + 180.0
+    } else {
+        site.heading
+    };
+    HIL_GPS_DATA {
+        time_usec,
+        lat: deg_e7(lat),
+        lon: deg_e7(lon),
+        alt: (site.altitude * 1000.0).round() as i32,
+        eph: sensors.gps_eph,
+        epv: sensors.gps_epv,
+        vel: (s.v.abs() * 100.0).round().min(65534.0) as u16,
+        vn: cm_s(vn),
+        ve: cm_s(ve),
+        vd: 0,
+        cog: (course.rem_euclid(360.0) * 100.0).round() as u16 % 36000,
+        fix_type: 3,
+        satellites_visible: sensors.satellites,
+        id: 0,
+        yaw: 0,
+    }
+}
+
+/// HIL_STATE_QUATERNION (ground truth): position in 1e-7 degrees (≈ 1 cm), velocity in cm/s,
+/// acceleration in mG.
+pub fn hil_state(site: &Site, s: &AxisState, time_usec: u64) -> HIL_STATE_QUATERNION_DATA {
+    let (n, e) = site.ned(s.x);
+    let (lat, lon) = site.geodetic(n, e);
+    let (vn, ve) = site.ned(s.v);
+    let mg = |a: f64| (a / site.gravity * 1000.0).round().clamp(-32768.0, 32767.0) as i16;
+    HIL_STATE_QUATERNION_DATA {
+        time_usec,
+        attitude_quaternion: site.attitude(),
+        lat: deg_e7(lat),
+        lon: deg_e7(lon),
+        alt: (site.altitude * 1000.0).round() as i32,
+        vx: cm_s(vn),
+        vy: cm_s(ve),
+        vz: 0,
+        ind_airspeed: 0,
+        true_airspeed: 0,
+        xacc: mg(s.a),
+        yacc: 0,
+        zacc: mg(-site.gravity),
+        ..Default::default()
+    }
+}
+
+/// ODOMETRY: float position in local NED (home at the origin), velocity in body FRD.
+pub fn odometry(site: &Site, s: &AxisState, time_usec: u64) -> ODOMETRY_DATA {
+    let (n, e) = site.ned(s.x);
+    let mut unknown = [0.0f32; 21];
+    unknown[0] = f32::NAN; // MAVLink: NaN in the first element = covariance unknown
+    ODOMETRY_DATA {
+        time_usec,
+        x: n as f32,
+        y: e as f32,
+        z: 0.0,
+        q: site.attitude(),
+        vx: s.v as f32,
+        vy: 0.0,
+        vz: 0.0,
+        rollspeed: 0.0,
+        pitchspeed: 0.0,
+        yawspeed: 0.0,
+        pose_covariance: unknown,
+        velocity_covariance: unknown,
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+        reset_counter: 0,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_NAIVE,
+        quality: 100,
+    }
+}
+
+/// x_A and ẋ_A from ODOMETRY.
+pub fn axis_from_odometry(site: &Site, o: &ODOMETRY_DATA) -> (f64, f64) {
+    (
+        site.along_axis(f64::from(o.x), f64::from(o.y)),
+        f64::from(o.vx),
+    )
+}
+
+/// x_A and ẋ_A from HIL_STATE_QUATERNION (≈ 1 cm, 1 cm/s resolution).
+pub fn axis_from_state(site: &Site, s: &HIL_STATE_QUATERNION_DATA) -> (f64, f64) {
+    let (n, e) = site.local(f64::from(s.lat) * 1e-7, f64::from(s.lon) * 1e-7);
+    let v = site.along_axis(f64::from(s.vx) * 0.01, f64::from(s.vy) * 0.01);
+    (site.along_axis(n, e), v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn isa_matches_the_standard_atmosphere_table() {
+        // ICAO standard atmosphere: 0 m 1013.25 hPa 15 °C; 500 m 954.61 hPa 11.75 °C; 1000 m 898.75 hPa.
+        assert_eq!(isa(0.0), (1013.25, 15.0));
+        let (p, t) = isa(500.0);
+        assert!(
+            (p - 954.61).abs() < 0.01 && (t - 11.75).abs() < 1e-9,
+            "{p} {t}"
+        );
+        assert!((isa(1000.0).0 - 898.75).abs() < 0.01);
+    }
+
+    #[test]
+    fn at_rest_the_accelerometer_reads_minus_g_and_the_compass_the_heading() {
+        for heading in [0.0, 90.0, 225.0] {
+            let site = Site {
+                heading,
+                ..Site::default()
+            };
+            let m = hil_sensor(&site, &AxisState::default(), 1);
+            assert_eq!((m.xacc, m.yacc, m.zacc), (0.0, 0.0, -9.81));
+            assert_eq!(m.fields_updated.bits(), 0x1BFF);
+            assert_eq!(m.id, 0);
+            // The heading a compass computes from the horizontal field (declination removed).
+            let [n, e, _] = site.mag_field;
+            let declination = e.atan2(n).to_degrees();
+            let measured = (-f64::from(m.ymag)).atan2(f64::from(m.xmag)).to_degrees() + declination;
+            assert!(
+                (measured.rem_euclid(360.0) - heading).abs() < 1e-4,
+                "{measured}"
+            );
+        }
+    }
+
+    #[test]
+    fn positions_survive_the_round_trip_through_each_message() {
+        let site = Site {
+            heading: 30.0,
+            ..Site::default()
+        };
+        let s = AxisState {
+            x: 3.21,
+            v: -0.47,
+            a: 0.1,
+        };
+        let (x, v) = axis_from_odometry(&site, &odometry(&site, &s, 1));
+        assert!((x - s.x).abs() < 1e-6 && (v - s.v).abs() < 1e-7, "{x} {v}");
+        let (x, v) = axis_from_state(&site, &hil_state(&site, &s, 1));
+        // 1e-7 degrees of latitude is 1.1 cm; velocity in cm/s.
+        assert!(
+            (x - s.x).abs() < 0.012 && (v - s.v).abs() < 0.011,
+            "{x} {v}"
+        );
+        let gps = hil_gps(&site, &Sensors::default(), &s, 1);
+        assert_eq!((gps.fix_type, gps.cog), (3, 21000));
+        assert_eq!(gps.vel, 47);
+        let (n, e) = site.local(f64::from(gps.lat) * 1e-7, f64::from(gps.lon) * 1e-7);
+        assert!((site.along_axis(n, e) - s.x).abs() < 0.012);
+    }
+}

@@ -1,0 +1,174 @@
+//! `airship-autopilot`: PX4's side of the simulator protocol. A TCP client with TCP_NODELAY
+//! that sends HEARTBEAT and SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION, takes HIL_SENSOR's
+//! `time_usec` as its only clock, and answers each HIL_SENSOR (id 0) with one
+//! HIL_ACTUATOR_CONTROLS (lockstep flag, armed) from the paper's airship law
+//! F_A = −k_pA (x_A − x_Ad) − k_vA ẋ_A (MODEL.md §5.4), on the state decoded from ODOMETRY when
+//! the bridge sends it, else from HIL_STATE_QUATERNION (≈ 1 cm resolution).
+
+use std::io::{ErrorKind, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::time::{Duration, Instant};
+
+use crane_fmu::model::params::Gust;
+use mavlink::dialects::ardupilotmega::{
+    HilActuatorControlsFlags, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
+    COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
+};
+use mavlink::error::MessageReadError;
+use mavlink::{MavlinkReader, MavlinkVersion, MessageData};
+
+use crate::config::{Channel, Config};
+use crate::link::frames::Outbox;
+use crate::link::Stats;
+use crate::sensors::{axis_from_odometry, axis_from_state};
+
+/// The airship law and where to fly it.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub connect: SocketAddr,
+    /// Site, clock, step, duration, thrust channel: the bridge's config, so both agree.
+    pub config: Config,
+    pub kp: f64,
+    pub kv: f64,
+    pub x_set: f64,
+    /// Send the scenario's gust as WIND_COV on this link, one sample per step.
+    pub gust: Option<Gust>,
+    /// Keep trying to connect this long (PX4 retries until the simulator is up).
+    pub connect_for: Duration,
+    /// MAVLink ids (PX4 instance 0: 1/1).
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+/// What one flight saw.
+#[derive(Clone, Debug, Default)]
+pub struct Flight {
+    pub replies: u64,
+    /// Simulated time of the last HIL_SENSOR, s.
+    pub last_time: f64,
+    pub used_odometry: bool,
+    pub stats: Stats,
+}
+
+fn connect(o: &Options) -> Result<TcpStream, String> {
+    let start = Instant::now();
+    loop {
+        match TcpStream::connect_timeout(&o.connect, Duration::from_secs(1)) {
+            Ok(s) => return Ok(s),
+            Err(e) if start.elapsed() < o.connect_for => {
+                log::debug!("connect {}: {e}; retrying", o.connect);
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            Err(e) => {
+                return Err(format!(
+                    "cannot connect to the simulator at {}: {e}",
+                    o.connect
+                ))
+            }
+        }
+    }
+}
+
+/// The thrust channel the law drives: the config's first.
+fn channel(config: &Config) -> Channel {
+    config.thrust.channels[0]
+}
+
+/// Flies one run: returns when the bridge closes the link. An error if the link closed before
+/// `sim.duration` or failed.
+pub fn fly(o: &Options) -> Result<Flight, String> {
+    let cfg = &o.config;
+    let stream = connect(o)?;
+    stream.set_nodelay(true).map_err(|e| e.to_string())?;
+    // A silent simulator for this long is a failure, not a hang.
+    stream
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .map_err(|e| e.to_string())?;
+    let mut tx = stream.try_clone().map_err(|e| e.to_string())?;
+    let mut rx = MavlinkReader::new(stream);
+    let mut flight = Flight::default();
+    let mut out = Outbox::new(o.system_id, o.component_id);
+    out.push(
+        &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_AIRSHIP,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }),
+        &mut flight.stats,
+    );
+    // Ground truth at every step, as this stand-in has no estimator.
+    out.push(
+        &MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1: mavlink::dialects::ardupilotmega::HIL_STATE_QUATERNION_DATA::ID as f32,
+            param2: cfg.step_us() as f32,
+            ..Default::default()
+        }),
+        &mut flight.stats,
+    );
+    out.flush(&mut tx).map_err(|e| e.to_string())?;
+
+    let ch = channel(cfg);
+    let mut state: Option<(f64, f64)> = None;
+    loop {
+        let msg = match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+            Ok((_, m)) => m,
+            Err(MessageReadError::Io(e)) if e.kind() == ErrorKind::UnexpectedEof => break,
+            Err(MessageReadError::Io(e)) if e.kind() == ErrorKind::Interrupted => continue,
+            Err(MessageReadError::Io(e)) => return Err(format!("simulator link: {e}")),
+            Err(MessageReadError::Parse(e)) => {
+                flight.stats.unparseable += 1;
+                log::warn!("skipped a frame: {e}");
+                continue;
+            }
+        };
+        flight.stats.received(mavlink::Message::message_name(&msg));
+        match msg {
+            MavMessage::ODOMETRY(m) => {
+                flight.used_odometry = true;
+                state = Some(axis_from_odometry(&cfg.site, &m));
+            }
+            MavMessage::HIL_STATE_QUATERNION(m) if !flight.used_odometry => {
+                state = Some(axis_from_state(&cfg.site, &m));
+            }
+            MavMessage::HIL_SENSOR(s) if s.id == 0 => {
+                let t = cfg.sim_time(s.time_usec);
+                flight.last_time = t;
+                if let Some(g) = &o.gust {
+                    let m = super::gust_sample(&cfg.site, &cfg.weather, g, t, s.time_usec);
+                    out.push(&m, &mut flight.stats);
+                }
+                let force = state.map_or(0.0, |(x, v)| -o.kp * (x - o.x_set) - o.kv * v);
+                let mut controls = [0.0f32; 16];
+                controls[ch.index] = (force / ch.newtons) as f32;
+                out.push(
+                    &MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+                        time_usec: s.time_usec,
+                        controls,
+                        mode: MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                            | MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                        flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+                    }),
+                    &mut flight.stats,
+                );
+                if out.flush(&mut tx).is_err() {
+                    break;
+                }
+                flight.replies += 1;
+            }
+            _ => {}
+        }
+    }
+    let _ = tx.flush();
+    if flight.last_time < cfg.sim.duration - 1.5 * cfg.sim.step {
+        return Err(format!(
+            "the simulator closed the link at t = {:.3} s, before the end ({} s)",
+            flight.last_time, cfg.sim.duration
+        ));
+    }
+    Ok(flight)
+}

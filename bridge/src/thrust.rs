@@ -1,0 +1,176 @@
+//! Thruster commands to the airship force F_A: HIL_ACTUATOR_CONTROLS (lockstep), and
+//! ACTUATOR_OUTPUT_STATUS or SERVO_OUTPUT_RAW (real time) through the configured channel map.
+
+use mavlink::dialects::ardupilotmega::{
+    HilActuatorControlsFlags, MavMessage, MavModeFlag, HIL_ACTUATOR_CONTROLS_DATA,
+};
+
+use crate::config::{Thrust, ThrustSource, ThrustUnits};
+
+/// F_A = Σ newtons · clamp(control[index], −1, 1); a missing or non-finite control counts 0.
+pub fn force(t: &Thrust, controls: impl Fn(usize) -> Option<f64>) -> f64 {
+    t.channels
+        .iter()
+        .map(|c| {
+            let u = controls(c.index).filter(|u| u.is_finite()).unwrap_or(0.0);
+            c.newtons * u.clamp(-1.0, 1.0)
+        })
+        .sum()
+}
+
+/// A PWM pulse (µs) as a control in −1…1.
+pub fn pwm_to_control(t: &Thrust, pwm: f64) -> f64 {
+    ((pwm - t.pwm_centre) / (t.pwm_max - t.pwm_centre)).clamp(-1.0, 1.0)
+}
+
+/// What one HIL_ACTUATOR_CONTROLS says.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command {
+    pub time_usec: u64,
+    pub lockstep: bool,
+    pub armed: bool,
+    /// F_A, N: zero while disarmed.
+    pub force: f64,
+}
+
+pub fn from_hil(t: &Thrust, m: &HIL_ACTUATOR_CONTROLS_DATA) -> Command {
+    let armed = m.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+    Command {
+        time_usec: m.time_usec,
+        lockstep: m
+            .flags
+            .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP),
+        armed,
+        force: if armed {
+            force(t, |i| m.controls.get(i).map(|&u| f64::from(u)))
+        } else {
+            0.0
+        },
+    }
+}
+
+/// F_A from a real-time command message of the configured source, if `msg` is one.
+pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
+    match (t.source, msg) {
+        (ThrustSource::ActuatorOutputStatus, MavMessage::ACTUATOR_OUTPUT_STATUS(m)) => {
+            Some(force(t, |i| {
+                let active = i < 32 && (m.active >> i) & 1 == 1;
+                let v = f64::from(*m.actuator.get(i)?);
+                active.then_some(match t.units {
+                    ThrustUnits::Normalized => v,
+                    ThrustUnits::Pwm => pwm_to_control(t, v),
+                })
+            }))
+        }
+        (ThrustSource::ServoOutputRaw, MavMessage::SERVO_OUTPUT_RAW(m)) => {
+            let raw = [
+                m.servo1_raw,
+                m.servo2_raw,
+                m.servo3_raw,
+                m.servo4_raw,
+                m.servo5_raw,
+                m.servo6_raw,
+                m.servo7_raw,
+                m.servo8_raw,
+                m.servo9_raw,
+                m.servo10_raw,
+                m.servo11_raw,
+                m.servo12_raw,
+                m.servo13_raw,
+                m.servo14_raw,
+                m.servo15_raw,
+                m.servo16_raw,
+            ];
+            // 0 µs: the channel is not driven.
+            Some(force(t, |i| {
+                raw.get(i)
+                    .filter(|&&p| p != 0)
+                    .map(|&p| pwm_to_control(t, f64::from(p)))
+            }))
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Channel;
+    use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, SERVO_OUTPUT_RAW_DATA};
+
+    #[test]
+    fn channels_scale_clamp_and_sum() {
+        let t = Thrust {
+            channels: vec![
+                Channel {
+                    index: 0,
+                    newtons: 500.0,
+                },
+                Channel {
+                    index: 2,
+                    newtons: -100.0,
+                },
+            ],
+            ..Thrust::default()
+        };
+        let c = [0.5, 9.0, 2.0];
+        assert_eq!(force(&t, |i| c.get(i).copied()), 250.0 - 100.0);
+        assert_eq!(force(&t, |_| Some(f64::NAN)), 0.0);
+    }
+
+    #[test]
+    fn disarmed_controls_give_no_thrust_and_flags_are_read() {
+        let t = Thrust::default();
+        let mut m = HIL_ACTUATOR_CONTROLS_DATA {
+            time_usec: 5,
+            flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            mode: MavModeFlag::from_bits_retain(129),
+            ..Default::default()
+        };
+        m.controls[0] = -0.25;
+        assert_eq!(
+            from_hil(&t, &m),
+            Command {
+                time_usec: 5,
+                lockstep: true,
+                armed: true,
+                force: -125.0
+            }
+        );
+        m.mode = MavModeFlag::from_bits_retain(1);
+        m.flags = HilActuatorControlsFlags::empty();
+        let c = from_hil(&t, &m);
+        assert_eq!((c.armed, c.lockstep, c.force), (false, false, 0.0));
+    }
+
+    #[test]
+    fn real_time_messages_map_through_the_configured_source_and_units() {
+        let mut t = Thrust::default();
+        let mut a = ACTUATOR_OUTPUT_STATUS_DATA {
+            active: 1,
+            ..Default::default()
+        };
+        a.actuator[0] = 0.5;
+        let msg = MavMessage::ACTUATOR_OUTPUT_STATUS(a.clone());
+        assert_eq!(from_realtime(&t, &msg), Some(250.0));
+        a.active = 0; // not active: no thrust
+        assert_eq!(
+            from_realtime(&t, &MavMessage::ACTUATOR_OUTPUT_STATUS(a.clone())),
+            Some(0.0)
+        );
+        t.units = ThrustUnits::Pwm;
+        a.active = 1;
+        a.actuator[0] = 1750.0;
+        assert_eq!(
+            from_realtime(&t, &MavMessage::ACTUATOR_OUTPUT_STATUS(a)),
+            Some(250.0)
+        );
+        let servo = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+            servo1_raw: 1250,
+            ..Default::default()
+        });
+        assert_eq!(from_realtime(&t, &servo), None, "not the configured source");
+        t.source = ThrustSource::ServoOutputRaw;
+        assert_eq!(from_realtime(&t, &servo), Some(-250.0));
+    }
+}
