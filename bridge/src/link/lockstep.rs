@@ -112,7 +112,14 @@ impl Server {
                     }
                 }
             };
-            let (outcome, rec) = self.session(fmu, stream, record)?;
+            let (outcome, rec) = match self.session(fmu, stream, record)? {
+                Some(ended) => ended,
+                None if signals::stop_requested() => return Ok(()),
+                None => {
+                    log::info!("the connection closed before the autopilot's heartbeat");
+                    continue;
+                }
+            };
             let run = self.stats.runs;
             match outcome {
                 Outcome::Completed => log::info!("run {run} completed"),
@@ -212,13 +219,13 @@ impl Server {
         }
     }
 
-    /// One run on one connection.
+    /// One run on one connection; `None` if it closed (or a stop came) before the heartbeat.
     fn session(
         &mut self,
         fmu: &Fmu,
         stream: TcpStream,
         record: bool,
-    ) -> Result<(Outcome, Option<Record>), HostError> {
+    ) -> Result<Option<(Outcome, Option<Record>)>, HostError> {
         let link_error = |e: std::io::Error| HostError {
             fmu: fmu.name().into(),
             function: "autopilot link".into(),
@@ -233,10 +240,11 @@ impl Server {
         let cfg = self.config.clone();
         let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
-        match self.handshake(&mut rx, &mut tx, &mut sensors, &mut out) {
-            Ok(()) => {}
-            Err(LinkEnd::Closed) => return Ok((Outcome::Disconnected, None)),
-            Err(LinkEnd::Stopped) => return Ok((Outcome::Stopped, None)),
+        if self
+            .handshake(&mut rx, &mut tx, &mut sensors, &mut out)
+            .is_err()
+        {
+            return Ok(None);
         }
         self.stats.runs += 1;
         let run = self.stats.runs;
@@ -379,6 +387,6 @@ impl Server {
             plant.time(),
             self.stats.real_time_factor
         );
-        Ok((outcome, plant.finish()?))
+        Ok(Some((outcome, plant.finish()?)))
     }
 }

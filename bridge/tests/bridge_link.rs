@@ -1,0 +1,254 @@
+//! The autopilot link under abuse, against the real crane-bridge binary: garbage between frames,
+//! truncated frames, unknown message ids and undecodable frames do not break lockstep; an
+//! autopilot that disconnects mid-run and reconnects gets a fresh run; SIGTERM ends the bridge
+//! cleanly with its stats.
+
+mod common;
+
+use std::ffi::OsStr;
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::time::Duration;
+
+use common::{packaged_fmu, read_csv, run_standin, Bridge, Scratch};
+use mavlink::dialects::ardupilotmega::{
+    HilActuatorControlsFlags, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
+    HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
+};
+use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
+
+const SHORT: &str = r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sim]
+duration = 2.0
+"#;
+
+fn os<S: AsRef<OsStr> + ?Sized>(s: &S) -> &OsStr {
+    s.as_ref()
+}
+
+fn frame(msg: &MavMessage, seq: u8) -> Vec<u8> {
+    let mut v = Vec::new();
+    let h = MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: seq,
+    };
+    mavlink::write_v2_msg(&mut v, h, msg).unwrap();
+    v
+}
+
+/// MAVLink's CRC-16/MCRF4XX (X.25) over the bytes and the message's CRC_EXTRA.
+fn x25(bytes: &[u8], extra: u8) -> u16 {
+    let mut crc: u16 = 0xFFFF;
+    for &b in bytes.iter().chain(std::iter::once(&extra)) {
+        let mut t = b ^ (crc & 0xFF) as u8;
+        t ^= t << 4;
+        crc = (crc >> 8) ^ (u16::from(t) << 8) ^ (u16::from(t) << 3) ^ (u16::from(t) >> 4);
+    }
+    crc
+}
+
+/// A CRC-valid HEARTBEAT whose `autopilot` is 200, a value the enum does not have: the reader
+/// returns it as a parse error, which the bridge must count and skip.
+fn heartbeat_with_bad_enum() -> Vec<u8> {
+    let mut f = frame(
+        &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_AIRSHIP,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }),
+        9,
+    );
+    // v2: 10 header bytes, payload custom_mode(4) type(1) autopilot(1) ...
+    f[10 + 5] = 200;
+    let n = f.len();
+    let crc = x25(&f[1..n - 2], 50); // HEARTBEAT's CRC_EXTRA
+    f[n - 2..].copy_from_slice(&crc.to_le_bytes());
+    f
+}
+
+/// A v2 frame with a message id no dialect has (0xABCDEF): skipped by any reader.
+fn unknown_id() -> Vec<u8> {
+    let mut f = vec![0xFD, 3, 0, 0, 7, 1, 1, 0xEF, 0xCD, 0xAB, 1, 2, 3];
+    f.extend_from_slice(&[0x12, 0x34]);
+    f
+}
+
+/// A tiny deterministic byte generator (xorshift), for the garbage.
+struct Noise(u64);
+
+impl Noise {
+    fn bytes(&mut self, n: usize) -> Vec<u8> {
+        (0..n)
+            .map(|_| {
+                self.0 ^= self.0 << 13;
+                self.0 ^= self.0 >> 7;
+                self.0 ^= self.0 << 17;
+                (self.0 >> 24) as u8
+            })
+            .collect()
+    }
+}
+
+fn start(scratch: &Scratch, config: &str, extra: &[&str]) -> (Bridge, String, std::path::PathBuf) {
+    let cfg = scratch.file("bridge.toml", config);
+    let stats = scratch.0.join("stats.json");
+    let fmu = packaged_fmu();
+    let mut args = vec![
+        os("--fmu"),
+        fmu.as_os_str(),
+        os("--config"),
+        cfg.as_os_str(),
+        os("--output"),
+        scratch.0.as_os_str(),
+        os("--stats"),
+        stats.as_os_str(),
+    ];
+    args.extend(extra.iter().map(os));
+    let mut b = Bridge::start(&args);
+    let addr = b.address("autopilot link listening on tcp").to_string();
+    (b, addr, stats)
+}
+
+/// A PX4-like client that answers every HIL_SENSOR, wrapping each reply in abuse; stops after
+/// `answer` replies when given (a disconnect mid-run).
+fn abusive_autopilot(addr: &str, answer: Option<u64>) -> u64 {
+    let s = TcpStream::connect(addr).unwrap();
+    s.set_nodelay(true).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut tx = s.try_clone().unwrap();
+    let mut rx = MavlinkReader::new(s);
+    let mut noise = Noise(0x9E37_79B9_7F4A_7C15);
+    let mut hello = noise.bytes(50);
+    hello.extend(frame(
+        &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            mavlink_version: 3,
+            ..Default::default()
+        }),
+        0,
+    ));
+    tx.write_all(&hello).unwrap();
+    let mut replies = 0u64;
+    let mut seq = 1u8;
+    loop {
+        let m = match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+            Ok((_, m)) => m,
+            Err(_) => break,
+        };
+        let MavMessage::HIL_SENSOR(s) = m else {
+            continue;
+        };
+        let reply = frame(
+            &MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+                time_usec: s.time_usec,
+                flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+                mode: MavModeFlag::from_bits_retain(129),
+                ..Default::default()
+            }),
+            seq,
+        );
+        seq = seq.wrapping_add(1);
+        let mut bytes = noise.bytes(37);
+        bytes.extend_from_slice(&reply[..reply.len() / 2]); // a truncated frame
+        bytes.extend(unknown_id());
+        if replies % 10 == 0 {
+            bytes.extend(heartbeat_with_bad_enum());
+        }
+        bytes.extend(noise.bytes(23));
+        bytes.extend(&reply);
+        // Garbage may hold a 0xFD whose length byte asks for up to 255 bytes more: padding
+        // that no header can start (zeros) lets the reader reject it at once.
+        bytes.extend(std::iter::repeat_n(0u8, 280));
+        if tx.write_all(&bytes).is_err() {
+            break;
+        }
+        replies += 1;
+        if answer == Some(replies) {
+            return replies;
+        }
+    }
+    replies
+}
+
+#[test]
+fn garbage_truncated_frames_and_unknown_ids_do_not_break_lockstep() {
+    let scratch = Scratch::new("garbage");
+    let (bridge, addr, stats) = start(&scratch, SHORT, &["--exit-when-done"]);
+    let replies = abusive_autopilot(&addr, None);
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    assert_eq!(replies, 500);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    assert_eq!(s["steps"], 500);
+    assert_eq!(s["lockstep_timeouts"], 0, "every reply was found in time");
+    assert_eq!(s["messages_in"]["HIL_ACTUATOR_CONTROLS"], 500);
+    assert_eq!(s["unparseable"], 50, "the bad-enum heartbeats were counted");
+    let (_, rows) = read_csv(&scratch.0.join("run_1.csv"));
+    assert_eq!(rows.len(), 501);
+}
+
+#[test]
+fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cleanly() {
+    let scratch = Scratch::new("reconnect");
+    let (bridge, addr, stats) = start(&scratch, SHORT, &[]);
+    // First connection: 100 steps, then gone.
+    assert_eq!(abusive_autopilot(&addr, Some(100)), 100);
+    // Then the stand-in flies two whole runs, reconnecting in between, to a set point 1 m ahead.
+    let cfg = scratch.0.join("bridge.toml");
+    let (code, err) = run_standin(
+        env!("CARGO_BIN_EXE_airship-autopilot"),
+        &[
+            os("--connect"),
+            os(&addr),
+            os("--config"),
+            cfg.as_os_str(),
+            os("--runs"),
+            os("2"),
+            os("--setpoint"),
+            os("1"),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    // The bridge keeps serving after each run: it is still there.
+    std::thread::sleep(Duration::from_millis(200));
+    let mut probe = TcpStream::connect(&addr).expect("the bridge still accepts connections");
+    probe
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let mut buf = [0u8; 1];
+    let _ = probe.read(&mut buf); // no heartbeat sent: no run starts
+    drop(probe);
+    bridge.signal(libc::SIGTERM);
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    assert!(log.contains("link lost during run 1"), "{log}");
+    assert!(
+        log.contains("runs 3, steps 1100"),
+        "final stats on exit:\n{log}"
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    assert_eq!(s["runs"], 3);
+    // The interrupted run left its partial record; the two full runs are fresh and identical.
+    let (_, r1) = read_csv(&scratch.0.join("run_1.csv"));
+    let (_, r2) = read_csv(&scratch.0.join("run_2.csv"));
+    let (_, r3) = read_csv(&scratch.0.join("run_3.csv"));
+    assert_eq!((r1.len(), r2.len(), r3.len()), (101, 501, 501));
+    assert_eq!(r2[0][0], 0.0, "a fresh run starts at t = 0");
+    assert!(r2 == r3, "two fresh runs differ");
+    assert!(
+        r1[100] != r2[100],
+        "the first run had zero thrust: a different trajectory"
+    );
+    assert!(
+        r2[500][1] > 0.05,
+        "the airship moved towards the set point: x_A = {}",
+        r2[500][1]
+    );
+}

@@ -1,0 +1,339 @@
+//! The bridge's full loop, driving the real binaries over loopback: crane-bridge hosting the
+//! packaged FMU, airship-autopilot flying the airship law over PX4's simulator protocol, and
+//! gust-source on the weather endpoint. Ports are ephemeral (read from the bridge's log).
+
+mod common;
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+
+use common::{packaged_fmu, read_csv, run_standin, Bridge, Scratch};
+use crane_bridge::fmu_host::Fmu;
+use crane_fmu::model::actuation::ricker;
+use crane_fmu::model::Params;
+
+const AUTOPILOT: &str = env!("CARGO_BIN_EXE_airship-autopilot");
+const GUST_SOURCE: &str = env!("CARGO_BIN_EXE_gust-source");
+
+/// The paper's scenario with the airship law in the autopilot and the Ricker gust coming over
+/// the autopilot link in direct-force mode, one sample per step; ODOMETRY gives the autopilot
+/// float position and velocity.
+const LOOP: &str = r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sensors]
+odometry_rate = 250.0
+[weather]
+from_autopilot = true
+mode = "force"
+"#;
+
+fn os<S: AsRef<OsStr> + ?Sized>(s: &S) -> &OsStr {
+    s.as_ref()
+}
+
+/// One lockstep run of the bridge with the stand-in; returns the run's CSV and the stats.
+fn lockstep_run(
+    dir: &Path,
+    config: &Path,
+    autopilot_args: &[&str],
+) -> (PathBuf, serde_json::Value) {
+    let fmu = packaged_fmu();
+    let stats = dir.join("stats.json");
+    let mut bridge = Bridge::start(&[
+        os("--fmu"),
+        fmu.as_os_str(),
+        os("--config"),
+        config.as_os_str(),
+        os("--exit-when-done"),
+        os("--output"),
+        dir.as_os_str(),
+        os("--stats"),
+        stats.as_os_str(),
+    ]);
+    let addr = bridge
+        .address("autopilot link listening on tcp")
+        .to_string();
+    let mut args = vec![
+        os("--connect"),
+        os(&addr),
+        os("--config"),
+        config.as_os_str(),
+    ];
+    args.extend(autopilot_args.iter().map(os));
+    let (code, err) = run_standin(AUTOPILOT, &args);
+    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "crane-bridge failed:\n{log}");
+    let stats = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    (dir.join("run_1.csv"), stats)
+}
+
+/// The same scenario with everything inside the FMU (internal airship law, its own Ricker
+/// gust), stepped at the bridge's 4 ms: the named columns at every step, t = 0 included.
+fn internal_run(names: &[&str], steps: usize) -> Vec<Vec<f64>> {
+    let fmu = Fmu::load(&packaged_fmu()).unwrap();
+    let mut inst = fmu.instantiate("internal", false).unwrap();
+    inst.setup_experiment(0.0, None).unwrap();
+    inst.enter_initialization_mode().unwrap();
+    inst.exit_initialization_mode().unwrap();
+    let vrs = inst.real_refs(names).unwrap();
+    let mut rows = Vec::with_capacity(steps + 1);
+    let mut v = vec![0.0; names.len()];
+    for k in 0..=steps {
+        if k > 0 {
+            inst.do_step((k - 1) as f64 * 0.004, 0.004).unwrap();
+        }
+        inst.get_real(&vrs, &mut v).unwrap();
+        rows.push(v.clone());
+    }
+    rows
+}
+
+fn column(header: &[String], name: &str) -> usize {
+    header
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"))
+}
+
+/// The zero-order hold bound: the autopilot's force is computed from the state at the start of
+/// each 4 ms step and held, and so is the gust sample; on average the inputs lag by h/2. A
+/// response delayed by h/2 differs by at most (h/2)·max|q̇|; the lag also acts inside the
+/// feedback loop (the delayed force changes the state it is computed from), for which we allow
+/// a factor 2: |Δq| ≤ h·max|q̇| over the run. At 250 Hz that is 0.14 % (x_A) to 0.25 % (δ) of
+/// each peak.
+#[test]
+fn lockstep_loop_matches_the_internal_run_within_the_zero_order_hold_bound_and_repeats_exactly() {
+    let scratch = Scratch::new("loop");
+    let config = scratch.file("loop.toml", LOOP);
+    let first = scratch.0.join("first");
+    let second = scratch.0.join("second");
+    std::fs::create_dir_all(&first).unwrap();
+    std::fs::create_dir_all(&second).unwrap();
+    let (csv1, stats) = lockstep_run(&first, &config, &["--gust"]);
+    let (csv2, _) = lockstep_run(&second, &config, &["--gust"]);
+    assert_eq!(stats["steps"], 25_000);
+    assert_eq!(stats["lockstep_timeouts"], 0);
+    assert_eq!(
+        stats["startup_steps"], 0,
+        "the stand-in answers the first HIL_SENSOR"
+    );
+    assert_eq!(stats["messages_in"]["HIL_ACTUATOR_CONTROLS"], 25_000);
+    assert_eq!(stats["messages_in"]["WIND_COV"], 25_000);
+    eprintln!(
+        "lockstep: 100 s simulated in {:.2} s wall, real-time factor {:.0}",
+        stats["wall_seconds"].as_f64().unwrap(),
+        stats["real_time_factor"].as_f64().unwrap()
+    );
+    // Two runs: the same bytes.
+    assert!(
+        std::fs::read(&csv1).unwrap() == std::fs::read(&csv2).unwrap(),
+        "two lockstep runs gave different CSVs"
+    );
+
+    let (header, rows) = read_csv(&csv1);
+    assert_eq!(rows.len(), 25_001);
+    let pairs = [
+        ("airship.x", "airship.v"),
+        ("cuboid.x", "cuboid.v"),
+        ("cable.theta", "cable.omega"),
+        ("cable.delta", "cable.deltaDot"),
+    ];
+    let names: Vec<&str> = pairs.iter().flat_map(|(q, d)| [*q, *d]).collect();
+    let internal = internal_run(&names, 25_000);
+    let h = 0.004;
+    for (j, (q, _)) in pairs.iter().enumerate() {
+        let c = column(&header, q);
+        let diff = rows
+            .iter()
+            .zip(&internal)
+            .map(|(a, b)| (a[c] - b[2 * j]).abs())
+            .fold(0.0, f64::max);
+        let peak = internal.iter().map(|r| r[2 * j].abs()).fold(0.0, f64::max);
+        let rate = internal
+            .iter()
+            .map(|r| r[2 * j + 1].abs())
+            .fold(0.0, f64::max);
+        let bound = h * rate;
+        eprintln!(
+            "{q}: max |Δ| {diff:.3e} ({:.3} % of the peak {peak:.3e}); bound h·max|q̇| {bound:.3e}",
+            100.0 * diff / peak
+        );
+        assert!(diff <= bound, "{q}: {diff:e} > {bound:e}");
+        assert!(
+            diff < 0.01 * peak,
+            "{q}: {diff:e} is not well under 1 % of {peak:e}"
+        );
+        // The external law really ran: the runs are not the same to rounding.
+        assert!(diff > 1e-6 * peak, "{q}: suspiciously identical");
+    }
+    // The thruster force in the FMU is the autopilot's, not the internal law's.
+    let fa = column(&header, "force.FA");
+    assert!(rows.iter().map(|r| r[fa].abs()).fold(0.0, f64::max) > 250.0);
+}
+
+/// Drag-law mode: gust-source sends the Ricker profile as wind speeds (50 samples/s, the whole
+/// series before the run starts); the bridge turns each into ½ ρ C_d A |v| v, which gives back
+/// the Ricker force of the sample held at each step; the FMU's own gust is off.
+#[test]
+fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
+    let scratch = Scratch::new("drag");
+    let config = scratch.file(
+        "drag.toml",
+        r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sensors]
+odometry_rate = 250.0
+[weather]
+listen = "127.0.0.1:0"
+mode = "drag"
+"#,
+    );
+    let fmu = packaged_fmu();
+    let stats = scratch.0.join("stats.json");
+    let mut bridge = Bridge::start(&[
+        os("--fmu"),
+        fmu.as_os_str(),
+        os("--config"),
+        config.as_os_str(),
+        os("--exit-when-done"),
+        os("--output"),
+        scratch.0.as_os_str(),
+        os("--stats"),
+        stats.as_os_str(),
+    ]);
+    let weather = bridge
+        .address("weather endpoint listening on udp")
+        .to_string();
+    let autopilot = bridge
+        .address("autopilot link listening on tcp")
+        .to_string();
+    let (code, err) = run_standin(
+        GUST_SOURCE,
+        &[os("--to"), os(&weather), os("--config"), config.as_os_str()],
+    );
+    assert_eq!(code, 0, "gust-source failed:\n{err}");
+    let (code, err) = run_standin(
+        AUTOPILOT,
+        &[
+            os("--connect"),
+            os(&autopilot),
+            os("--config"),
+            config.as_os_str(),
+        ],
+    );
+    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert_eq!(
+        stats["messages_in"]["WIND_COV"], 5001,
+        "every sample arrived"
+    );
+
+    let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+    let gust = column(&header, "force.gust");
+    let g = Params::default().gust;
+    // Row k holds the input of step k − 1, at t = 0.004 (k − 1): the sample of 20 ms before.
+    let mut worst: f64 = 0.0;
+    for (k, r) in rows.iter().enumerate().skip(1) {
+        let sample = ((k - 1) / 5) as f64 / 50.0;
+        worst = worst.max((r[gust] - ricker(&g, sample)).abs());
+    }
+    eprintln!("drag mode: worst |F_gust − Ricker(held sample)| = {worst:.3e} N");
+    // f32 wind speeds: relative 6e-8 on v, twice that on v².
+    assert!(worst < 1e-4, "{worst}");
+    // A plausible run: the airship moves as in the internal run (peaks within 2 %).
+    let x = column(&header, "airship.x");
+    let peak = rows.iter().map(|r| r[x].abs()).fold(0.0, f64::max);
+    let internal = internal_run(&["airship.x"], 25_000);
+    let want = internal.iter().map(|r| r[0].abs()).fold(0.0, f64::max);
+    assert!((peak - want).abs() < 0.02 * want, "{peak} vs {want}");
+}
+
+/// The FMU host's errors through the binary: a clear message and exit code 3, no panic.
+#[test]
+fn fmu_host_errors_are_clear_messages_and_exit_code_3() {
+    let scratch = Scratch::new("host-errors");
+    let good = packaged_fmu();
+    let zip_with = |name: &str, files: &[(&str, Vec<u8>)]| {
+        let path = scratch.0.join(name);
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        for (entry, bytes) in files {
+            z.start_file(*entry, zip::write::SimpleFileOptions::default())
+                .unwrap();
+            std::io::Write::write_all(&mut z, bytes).unwrap();
+        }
+        z.finish().unwrap();
+        path
+    };
+    let mut archive = zip::ZipArchive::new(std::fs::File::open(&good).unwrap()).unwrap();
+    let mut read = |entry: &str| {
+        let mut v = Vec::new();
+        std::io::Read::read_to_end(&mut archive.by_name(entry).unwrap(), &mut v).unwrap();
+        v
+    };
+    let xml = read("modelDescription.xml");
+    let so = read("binaries/linux64/CraneAirship.so");
+    let libm = std::fs::read("/lib/x86_64-linux-gnu/libm.so.6")
+        .or_else(|_| std::fs::read("/usr/lib/x86_64-linux-gnu/libm.so.6"))
+        .expect("a shared library without fmi2 symbols");
+    let bad_config = scratch.file("bad.toml", "[fmu.parameters]\n\"cable.length\" = -5.0\n");
+    let missing = scratch.0.join("missing.fmu");
+    let no_xml = zip_with(
+        "no_xml.fmu",
+        &[("binaries/linux64/CraneAirship.so", so.clone())],
+    );
+    let wrong_platform = zip_with(
+        "win.fmu",
+        &[
+            ("modelDescription.xml", xml.clone()),
+            ("binaries/win64/CraneAirship.dll", so.clone()),
+        ],
+    );
+    let no_symbols = zip_with(
+        "no_symbols.fmu",
+        &[
+            ("modelDescription.xml", xml),
+            ("binaries/linux64/CraneAirship.so", libm),
+        ],
+    );
+    let cases: [(&Path, Option<&Path>, &str); 5] = [
+        (&missing, None, "missing.fmu: No such file"),
+        (&no_xml, None, "reading modelDescription.xml"),
+        (&wrong_platform, None, "binaries/linux64/CraneAirship.so"),
+        (&no_symbols, None, "missing function fmi2"),
+        (&good, Some(&bad_config), "fmi2SetReal returned fmi2Error"),
+    ];
+    for (fmu, config, expect) in cases {
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_crane-bridge"));
+        cmd.arg("--fmu").arg(fmu).arg("--exit-when-done");
+        if let Some(c) = config {
+            cmd.arg("--config").arg(c);
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{}: {err}", fmu.display());
+        assert!(
+            err.contains(expect),
+            "{}: expected '{expect}' in: {err}",
+            fmu.display()
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // A bad configuration is exit code 2, with the field named.
+    let typo = scratch.file("typo.toml", "[sim]\nstep = 0.0045678\n");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_crane-bridge"))
+        .arg("--fmu")
+        .arg(&good)
+        .arg("--config")
+        .arg(&typo)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("sim.step"), "{err}");
+}
