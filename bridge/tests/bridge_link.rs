@@ -135,11 +135,7 @@ fn abusive_autopilot(addr: &str, answer: Option<u64>) -> u64 {
     tx.write_all(&hello).unwrap();
     let mut replies = 0u64;
     let mut seq = 1u8;
-    loop {
-        let m = match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
-            Ok((_, m)) => m,
-            Err(_) => break,
-        };
+    while let Ok((_, m)) = rx.read_message::<MavMessage>(MavlinkVersion::V2) {
         let MavMessage::HIL_SENSOR(s) = m else {
             continue;
         };
@@ -156,7 +152,7 @@ fn abusive_autopilot(addr: &str, answer: Option<u64>) -> u64 {
         let mut bytes = noise.bytes(37);
         bytes.extend_from_slice(&reply[..reply.len() / 2]); // a truncated frame
         bytes.extend(unknown_id());
-        if replies % 10 == 0 {
+        if replies.is_multiple_of(10) {
             bytes.extend(heartbeat_with_bad_enum());
         }
         bytes.extend(noise.bytes(23));
