@@ -90,13 +90,7 @@ impl Bridge {
         loop {
             if let Some(l) = self.log.iter().find(|l| l.contains(marker)) {
                 let tail = &l[l.find(marker).unwrap() + marker.len()..];
-                return tail
-                    .trim()
-                    .split_whitespace()
-                    .next()
-                    .unwrap()
-                    .parse()
-                    .unwrap();
+                return tail.split_whitespace().next().unwrap().parse().unwrap();
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             match self.lines.recv_timeout(left) {
