@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The project's test command (README): installs what the tests need and runs every test.
 #   1. packages the FMU (release build) into target/fmu/CraneAirship.fmu;
-#   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands);
-#   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU, from a
-#      Python venv this script makes in tests/.venv with the pinned tests/requirements.txt.
+#   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands,
+#      the MAVLink bridge with its stand-in autopilot over loopback);
+#   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU and
+#      pymavlink driving crane-bridge, from a Python venv this script makes in tests/.venv with
+#      the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -22,7 +24,9 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 echo "== Rust tests"
 cargo test --workspace --locked
 
-echo "== system tests (fmpy, libcosim, fmutool)"
+echo "== system tests (fmpy, libcosim, fmutool, pymavlink)"
+# The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
+export CRANE_BRIDGE="$PWD/target/debug/crane-bridge"
 if [ ! -x tests/.venv/bin/python ]; then
   python3 -m venv tests/.venv
 fi

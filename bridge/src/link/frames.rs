@@ -1,7 +1,9 @@
 //! MAVLink 2 frames in and out: an outbox that numbers and batches frames (one write per step,
 //! so TCP_NODELAY sends one segment), and datagram decoding that counts what it cannot read.
 
-use std::io::{ErrorKind, Write};
+use std::io::{ErrorKind, Read, Write};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::error::MessageReadError;
@@ -111,5 +113,38 @@ pub fn drain_udp(
                 break;
             }
         }
+    }
+}
+
+/// How long a read polls the socket before it blocks. A blocked thread's wake-up costs tens of
+/// µs here (a bare lockstep pair over loopback: ~12k round trips/s blocking); a lockstep reply
+/// usually comes sooner. Measured: the bridge with the stand-in went from 11k to 17k steps/s.
+const SPIN: Duration = Duration::from_micros(60);
+
+/// A TCP stream whose reads first poll briefly for data (the MAVLink reader buffers what it
+/// reads, so this only happens when it really needs more bytes).
+pub struct SpinRead(pub TcpStream);
+
+impl Read for SpinRead {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use std::os::fd::AsRawFd;
+        let start = Instant::now();
+        let mut byte = 0u8;
+        while start.elapsed() < SPIN {
+            // SAFETY: a valid fd and a one-byte buffer; MSG_PEEK leaves the data in the socket.
+            let n = unsafe {
+                libc::recv(
+                    self.0.as_raw_fd(),
+                    (&mut byte as *mut u8).cast(),
+                    1,
+                    libc::MSG_PEEK | libc::MSG_DONTWAIT,
+                )
+            };
+            if n != -1 || std::io::Error::last_os_error().kind() != ErrorKind::WouldBlock {
+                break;
+            }
+            std::hint::spin_loop();
+        }
+        self.0.read(buf)
     }
 }

@@ -24,7 +24,7 @@ use crate::plant::{Plant, Record};
 use crate::signals;
 use crate::thrust;
 
-use super::frames::Outbox;
+use super::frames::{Outbox, SpinRead};
 use super::sensor_stream::SensorStream;
 use super::weather::WeatherEndpoint;
 use super::{Outcome, Stats};
@@ -145,7 +145,7 @@ impl Server {
     /// Waits for the autopilot's HEARTBEAT, answering commands meanwhile.
     fn handshake(
         &mut self,
-        rx: &mut MavlinkReader<TcpStream>,
+        rx: &mut MavlinkReader<SpinRead>,
         tx: &mut TcpStream,
         sensors: &mut SensorStream,
         out: &mut Outbox,
@@ -236,7 +236,7 @@ impl Server {
         stream.set_nodelay(true).map_err(link_error)?;
         stream.set_nonblocking(false).map_err(link_error)?;
         let mut tx = stream.try_clone().map_err(link_error)?;
-        let mut rx = MavlinkReader::new(stream);
+        let mut rx = MavlinkReader::new(SpinRead(stream));
         let cfg = self.config.clone();
         let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);

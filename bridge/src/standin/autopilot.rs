@@ -18,7 +18,7 @@ use mavlink::error::MessageReadError;
 use mavlink::{MavlinkReader, MavlinkVersion, MessageData};
 
 use crate::config::{Channel, Config};
-use crate::link::frames::Outbox;
+use crate::link::frames::{Outbox, SpinRead};
 use crate::link::Stats;
 use crate::sensors::{axis_from_odometry, axis_from_state};
 
@@ -85,7 +85,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
         .set_read_timeout(Some(Duration::from_secs(30)))
         .map_err(|e| e.to_string())?;
     let mut tx = stream.try_clone().map_err(|e| e.to_string())?;
-    let mut rx = MavlinkReader::new(stream);
+    let mut rx = MavlinkReader::new(SpinRead(stream));
     let mut flight = Flight::default();
     let mut out = Outbox::new(o.system_id, o.component_id);
     out.push(

@@ -1,0 +1,144 @@
+"""crane-bridge in real-time mode, driven by pymavlink over UDP loopback.
+
+A small pymavlink "autopilot" sends ACTUATOR_OUTPUT_STATUS (two command levels, then silence)
+to the bridge's real-time port and WIND_COV to its weather endpoint, and listens to the sensor
+messages the bridge sends back. The bridge must track the commands step by step, turn the wind
+into the drag-law force, and fall back to zero thrust once the commands are stale.
+"""
+
+import json
+import os
+import pathlib
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ["MAVLINK20"] = "1"  # before importing mavutil: MAVLink 2 framing
+os.environ["MAVLINK_DIALECT"] = "common"
+from pymavlink import mavutil  # noqa: E402
+
+from conftest import ROOT  # noqa: E402
+
+CONFIG = """
+mode = "realtime"
+[sim]
+duration = 5.0
+[realtime]
+listen = "127.0.0.1:0"
+rate = 100.0
+[weather]
+listen = "127.0.0.1:0"
+[thrust]
+stale_after = 0.5
+"""
+
+# The drag law's defaults (bridge.toml): F = 0.5 rho C_d A |v| v.
+RHO, CD, AREA = 1.225, 0.3, 60.0
+
+
+def bridge_binary():
+    path = pathlib.Path(os.environ.get("CRANE_BRIDGE", ROOT / "target" / "debug" / "crane-bridge"))
+    if not path.is_file():
+        pytest.fail(f"{path} does not exist: run `cargo build -p bridge` (tests/run.sh does)")
+    return str(path)
+
+
+class Bridge:
+    """crane-bridge as a child process, its log lines collected by a thread."""
+
+    def __init__(self, args):
+        self.proc = subprocess.Popen([bridge_binary(), *args], stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, "RUST_LOG": "info"})
+        self.lines = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+
+    def _read(self):
+        for line in self.proc.stderr:
+            self.lines.append(line.rstrip("\n"))
+
+    def address(self, marker, timeout=30):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.lines):
+                if marker in line:
+                    host, port = line.split(marker)[1].split()[0].rsplit(":", 1)
+                    return host, int(port)
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.01)
+        pytest.fail(f"no '{marker}' in the bridge's log:\n" + "\n".join(self.lines))
+
+    def wait(self, timeout=60):
+        code = self.proc.wait(timeout=timeout)
+        self.reader.join(timeout=5)
+        return code, "\n".join(self.lines)
+
+
+def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_stale(fmu_path, tmp_path):
+    config = tmp_path / "realtime.toml"
+    config.write_text(CONFIG)
+    out, stats = tmp_path / "out", tmp_path / "stats.json"
+    bridge = Bridge(["--fmu", fmu_path, "--config", str(config), "--output", str(out), "--stats", str(stats)])
+    rt = bridge.address("real-time link listening on udp ")
+    wx = bridge.address("weather endpoint listening on udp ")
+
+    pilot = mavutil.mavlink_connection(f"udpout:{rt[0]}:{rt[1]}", source_system=1, source_component=1)
+    weather = mavutil.mavlink_connection(f"udpout:{wx[0]}:{wx[1]}", source_system=1, source_component=158)
+    plan = [(1.2, 0.3), (2.5, -0.2)]  # until wall time s since start: actuator[0]
+    start = time.monotonic()
+    sensors = []
+    while True:
+        now = time.monotonic() - start
+        if now >= plan[-1][0]:
+            break
+        level = next(u for until, u in plan if now < until)
+        act = [0.0] * 32
+        act[0] = level
+        t_us = int(now * 1e6)
+        pilot.mav.actuator_output_status_send(t_us, 0b1, act)
+        weather.mav.wind_cov_send(t_us, 3.0, 0.0, 0.0, 0.1, 0.1, 488.0, 0.3, 0.3)
+        while (m := pilot.recv_match(blocking=False)) is not None:
+            if m.get_type() == "HIL_SENSOR":
+                sensors.append(m)
+        time.sleep(0.02)
+    # Silence: the bridge goes on alone until its 5 s are up.
+    code, log = bridge.wait()
+    assert code == 0, log
+
+    # The bridge answered with PX4's sensor stream, to the sender's address.
+    assert len(sensors) > 100, f"only {len(sensors)} HIL_SENSOR"
+    assert all(abs(m.zacc + 9.81) < 1e-4 for m in sensors)
+    stamps = [m.time_usec for m in sensors]
+    assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
+
+    data = np.genfromtxt(out / "run_1.csv", delimiter=",", names=True)
+    t, fa, gust = data["time"], data["forceFA"], data["forcegust"]
+    assert len(t) == 501
+    levels = {round(500 * u, 3) for _, u in plan}  # 150 N and -100 N
+    seen = [round(float(f), 3) for f in fa]
+    # Each command level appears, in order, for about as long as it was sent.
+    first = [i for i, f in enumerate(seen) if f == 150.0]
+    second = [i for i, f in enumerate(seen) if f == -100.0]
+    assert first and second and max(first) < min(second), sorted(set(seen))
+    assert abs(len(first) / 100 - 1.2) < 0.4, len(first)
+    assert set(seen) <= levels | {0.0}, sorted(set(seen))
+    # The last command is held for stale_after = 0.5 s, then thrust is zero to the end.
+    assert abs(len(second) / 100 - (1.3 + 0.5)) < 0.4, len(second)
+    stale_from = t[max(second)]
+    assert abs(stale_from - (2.5 + 0.5)) < 0.4, stale_from
+    assert np.all(fa[t > stale_from] == 0.0) and (t > stale_from).sum() > 100
+    # The wind became the drag-law force (held after the source stopped).
+    want = 0.5 * RHO * CD * AREA * 3.0 * 3.0
+    assert abs(gust[-1] - want) < 1e-9 * want, (gust[-1], want)
+
+    s = json.loads(stats.read_text())
+    assert s["stale_commands"] == 1
+    assert s["steps"] == 500
+    assert "overruns" in s
+    assert "no thruster command" in log
+    assert s["messages_in"]["ACTUATOR_OUTPUT_STATUS"] > 50
+    assert s["messages_in"]["WIND_COV"] > 50
