@@ -248,3 +248,64 @@ fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cle
         r2[500][1]
     );
 }
+
+/// A PX4-like client that boots on the sensor stream: it ignores the first `boot` HIL_SENSORs,
+/// then answers each, armed or not, with controls[0] = 0.5.
+fn booting_autopilot(addr: &str, boot: u64, armed: bool) -> u64 {
+    let s = TcpStream::connect(addr).unwrap();
+    s.set_nodelay(true).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut tx = s.try_clone().unwrap();
+    let mut rx = MavlinkReader::new(s);
+    tx.write_all(&frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), 0))
+        .unwrap();
+    let mut seen = 0;
+    while let Ok((_, m)) = rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+        let MavMessage::HIL_SENSOR(s) = m else {
+            continue;
+        };
+        seen += 1;
+        if seen <= boot {
+            continue;
+        }
+        let mut controls = [0.0; 16];
+        controls[0] = 0.5;
+        let reply = MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+            time_usec: s.time_usec,
+            controls,
+            flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            mode: MavModeFlag::from_bits_retain(if armed { 129 } else { 1 }),
+        });
+        if tx.write_all(&frame(&reply, 1)).is_err() {
+            break;
+        }
+    }
+    seen
+}
+
+#[test]
+fn until_the_first_reply_the_bridge_steps_at_real_time_pace_with_zero_thrust_and_honours_the_armed_bit(
+) {
+    for armed in [true, false] {
+        let scratch = Scratch::new(if armed { "boot-armed" } else { "boot-disarmed" });
+        let (bridge, addr, stats) = start(&scratch, SHORT, &["--exit-when-done"]);
+        let start = std::time::Instant::now();
+        assert_eq!(booting_autopilot(&addr, 50, armed), 500);
+        let wall = start.elapsed();
+        let (code, log) = bridge.wait();
+        assert_eq!(code, 0, "{log}");
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+        // 50 unanswered steps, each waiting one step period (4 ms) for the reply.
+        assert_eq!(s["startup_steps"], 50);
+        assert_eq!(s["lockstep_timeouts"], 0);
+        assert!(wall >= Duration::from_millis(200), "{wall:?}");
+        let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+        let fa = header.iter().position(|h| h == "force.FA").unwrap();
+        // Row k holds the thrust of step k − 1: zero while booting, then 0.5 × 500 N if armed.
+        assert!(rows[1..=50].iter().all(|r| r[fa] == 0.0));
+        let want = if armed { 250.0 } else { 0.0 };
+        assert!(rows[51..].iter().all(|r| r[fa] == want), "armed = {armed}");
+        assert_eq!(s["disarmed_steps"], if armed { 0 } else { 450 });
+    }
+}
