@@ -4,7 +4,7 @@
 #   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands,
 #      the MAVLink bridge with its stand-in autopilot over loopback);
 #   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU and
-#      pymavlink driving crane-bridge, from a Python venv this script makes in tests/.venv with
+#      pymavlink driving crane-bridge, and crane-sweep on a Dask LocalCluster, from a Python venv this script makes in tests/.venv with
 #      the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,11 +24,13 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 echo "== Rust tests"
 cargo test --workspace --locked
 
-echo "== system tests (fmpy, libcosim, fmutool, pymavlink)"
+echo "== system tests (fmpy, libcosim, fmutool, pymavlink, crane-sweep on Dask)"
 # The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
 export CRANE_BRIDGE="$PWD/target/debug/crane-bridge"
 if [ ! -x tests/.venv/bin/python ]; then
   python3 -m venv tests/.venv
 fi
 tests/.venv/bin/python -m pip install -q --disable-pip-version-check -r tests/requirements.txt
+# The sweep tool as users install it (its dependencies are pinned above).
+tests/.venv/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps ./sweep
 tests/.venv/bin/python -m pytest -q tests/system

@@ -1,0 +1,124 @@
+"""What runs on a Dask worker: a batch of cases on one FMU instance, each reduced to its
+metrics. The FMU arrives as bytes (scattered once to every worker), is written and extracted
+once per worker process, and each batch instantiates it once and resets it between runs."""
+
+import hashlib
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+
+from .study import OUTPUTS
+
+# Per worker process: sha256 of the FMU -> (unzip folder, model description, variables by name).
+_EXTRACTED = {}
+
+
+def _extracted(fmu_bytes):
+    from fmpy import extract, read_model_description
+    key = hashlib.sha256(fmu_bytes).hexdigest()
+    if key not in _EXTRACTED:
+        folder = pathlib.Path(tempfile.mkdtemp(prefix=f"crane-sweep-{key[:12]}-"))
+        archive = folder / "model.fmu"
+        archive.write_bytes(fmu_bytes)
+        md = read_model_description(str(archive), validate=False)
+        unzipdir = extract(str(archive), unzipdir=str(folder / "unzipped"))
+        _EXTRACTED[key] = (unzipdir, md, {v.name: v for v in md.modelVariables})
+    return _EXTRACTED[key]
+
+
+def extractions():
+    """How many FMUs this worker process has extracted (for the tests and the benchmark)."""
+    return len(_EXTRACTED), os.getpid()
+
+
+def _set(slave, var, value):
+    if var.type == "Real":
+        slave.setReal([var.valueReference], [float(value)])
+    elif var.type in ("Integer", "Enumeration"):
+        if float(value) != int(value):
+            raise ValueError(f"{var.name} = {value}: must be a whole number")
+        slave.setInteger([var.valueReference], [int(value)])
+    elif var.type == "Boolean":
+        slave.setBoolean([var.valueReference], [bool(value)])
+    else:
+        raise ValueError(f"{var.name}: {var.type} variables cannot be swept")
+
+
+def metrics(study_spec, traj):
+    """The metrics of one run from its sampled outputs (name -> array over t = k·step)."""
+    t = np.arange(len(traj["cable.theta"] if "cable.theta" in traj else next(iter(traj.values())))) * study_spec["output_step"]
+    out = {}
+    for m in study_spec["metrics"]:
+        if m == "peak_theta_deg":
+            out[m] = float(np.degrees(np.max(np.abs(traj["cable.theta"]))))
+        elif m == "peak_delta":
+            out[m] = float(np.max(np.abs(traj["cable.delta"])))
+        elif m == "peak_xA":
+            out[m] = float(np.max(np.abs(traj["airship.x"])))
+        elif m == "peak_xC":
+            out[m] = float(np.max(np.abs(traj["cuboid.x"])))
+        elif m == "peak_FA":
+            out[m] = float(np.max(np.abs(traj["force.FA"])))
+        elif m == "peak_FC":
+            out[m] = float(np.max(np.abs(traj["force.FC"])))
+        elif m == "settling_theta":
+            # The first sample time from which |θ| stays within the band; NaN if it is outside
+            # at the horizon (not settled), 0 if it never left.
+            outside = np.flatnonzero(np.abs(traj["cable.theta"]) > np.radians(study_spec["band_deg"]))
+            if outside.size == 0:
+                out[m] = 0.0
+            elif outside[-1] == len(t) - 1:
+                out[m] = float("nan")
+            else:
+                out[m] = float(t[outside[-1] + 1])
+        elif m == "min_cable_tension":
+            tensions = np.stack([traj[f"winch[{i}].tension"] for i in range(1, 9)])
+            out[m] = float(np.nanmin(tensions)) if np.isfinite(tensions).any() else float("nan")
+        elif m == "tension_not_ok":
+            out[m] = float(np.any(traj["cdpm.status"] != 0))
+    return out
+
+
+def run_batch(fmu_bytes, study_spec, cases):
+    """Runs each case (run id, {name: value}) and returns [(run id, {metric: value})]."""
+    from fmpy.fmi2 import FMU2Slave
+    unzipdir, md, variables = _extracted(fmu_bytes)
+    names = []
+    for m in study_spec["metrics"]:
+        names += [o for o in OUTPUTS[m] if o not in names]
+    reals = [n for n in names if variables[n].type == "Real"]
+    ints = [n for n in names if variables[n].type in ("Integer", "Enumeration")]
+    real_vrs = [variables[n].valueReference for n in reals]
+    int_vrs = [variables[n].valueReference for n in ints]
+    h, steps = study_spec["output_step"], study_spec["steps"]
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="sweep")
+    slave.instantiate()
+    results = []
+    try:
+        for run_id, values in cases:
+            for name, v in {**study_spec["fixed"], **values}.items():
+                _set(slave, variables[name], v)
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            r = np.empty((steps + 1, len(reals)))
+            i = np.empty((steps + 1, len(ints)), dtype=np.int64)
+            for k in range(steps + 1):
+                if k:
+                    # Communication points k·h, steps their differences: no drift over long
+                    # runs, and the same steps fmpy.simulate_fmu takes (so results match it).
+                    t = (k - 1) * h
+                    slave.doStep(currentCommunicationPoint=t, communicationStepSize=k * h - t)
+                r[k] = slave.getReal(real_vrs)
+                if ints:
+                    i[k] = slave.getInteger(int_vrs)
+            traj = {n: r[:, j] for j, n in enumerate(reals)}
+            traj.update({n: i[:, j] for j, n in enumerate(ints)})
+            results.append((run_id, metrics(study_spec, traj)))
+            slave.reset()
+    finally:
+        slave.freeInstance()
+    return results
