@@ -49,6 +49,9 @@ pub struct Sim {
     /// In lockstep: how long to wait for the reply to a HIL_SENSOR before stepping on with
     /// the last thrust (and counting a timeout), s.
     pub lockstep_timeout: f64,
+    /// How long an autopilot may stay silent before its first HEARTBEAT, or leave the bridge's
+    /// frames unread, before the connection is closed, s.
+    pub link_timeout: f64,
     /// MAVLink system and component id of the simulator's frames (PX4 ignores them).
     pub system_id: u8,
     pub component_id: u8,
@@ -120,6 +123,8 @@ pub struct Thrust {
     pub source: ThrustSource,
     /// Real-time mode: ACTUATOR_OUTPUT_STATUS values are `normalized` (−1…1) or `pwm` (µs).
     pub units: ThrustUnits,
+    /// Real-time mode: SERVO_OUTPUT_RAW of this `port` only (PX4 sends MAIN as 0, AUX as 1).
+    pub servo_port: u8,
     /// PWM (µs) to control: (pwm − pwm_centre) / (pwm_max − pwm_centre), clamped to −1…1.
     pub pwm_centre: f64,
     pub pwm_max: f64,
@@ -238,6 +243,7 @@ impl Default for Sim {
             clock_start_us: 1_000_000,
             startup_wait: None,
             lockstep_timeout: 1.0,
+            link_timeout: 10.0,
             system_id: 1,
             component_id: 51,
         }
@@ -297,6 +303,7 @@ impl Default for Thrust {
             }],
             source: ThrustSource::ActuatorOutputStatus,
             units: ThrustUnits::Normalized,
+            servo_port: 0,
             pwm_centre: 1500.0,
             pwm_max: 2000.0,
             stale_after: 0.5,
@@ -400,11 +407,26 @@ impl Config {
         if self.steps() < 1 || self.steps() > 1_000_000_000 {
             return Err("sim.duration / sim.step must be between 1 and 1e9 steps".into());
         }
+        // Waits are bounded so they stay representable as durations (and sane).
+        let wait = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 && v <= 3600.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: must be > 0 and at most 3600 s"))
+            }
+        };
         if let Some(w) = self.sim.startup_wait {
-            non_negative("sim.startup_wait", w)?;
+            wait("sim.startup_wait", w)?;
         }
-        positive("sim.lockstep_timeout", self.sim.lockstep_timeout)?;
-        positive("realtime.rate", self.realtime.rate)?;
+        wait("sim.lockstep_timeout", self.sim.lockstep_timeout)?;
+        wait("sim.link_timeout", self.sim.link_timeout)?;
+        wait("thrust.stale_after", self.thrust.stale_after)?;
+        if !(self.realtime.rate.is_finite() && (0.01..=1e6).contains(&self.realtime.rate)) {
+            return Err(format!(
+                "realtime.rate = {}: must be between 0.01 and 1e6 steps per second",
+                self.realtime.rate
+            ));
+        }
         for (name, addr) in [
             ("autopilot.listen", &self.autopilot.listen),
             ("realtime.listen", &self.realtime.listen),
@@ -473,7 +495,6 @@ impl Config {
         {
             return Err("thrust.pwm_max must be finite and above thrust.pwm_centre".into());
         }
-        positive("thrust.stale_after", self.thrust.stale_after)?;
         positive("weather.air_density", self.weather.air_density)?;
         positive("weather.drag_coefficient", self.weather.drag_coefficient)?;
         positive("weather.reference_area", self.weather.reference_area)?;

@@ -49,6 +49,10 @@ pub fn sample(site: &Site, msg: &MavMessage) -> Option<Sample> {
     s.along_axis.is_finite().then_some(s)
 }
 
+/// At most this many samples wait (a day at 10 Hz): a source stamping another clock cannot
+/// grow the queue without bound.
+pub const MAX_PENDING: usize = 1 << 20;
+
 /// Samples in time order; the force at a time is that of the newest sample not after it.
 #[derive(Debug)]
 pub struct GustHold {
@@ -66,10 +70,15 @@ impl GustHold {
         }
     }
 
-    /// Queues a sample (kept in time order; a later one with the same time replaces it).
-    pub fn push(&mut self, s: Sample) {
+    /// Queues a sample (kept in time order; samples with the same time apply in arrival
+    /// order). Refused (false) when [`MAX_PENDING`] samples wait already.
+    pub fn push(&mut self, s: Sample) -> bool {
+        if self.pending.len() >= MAX_PENDING {
+            return false;
+        }
         let at = self.pending.partition_point(|p| p.time_usec <= s.time_usec);
         self.pending.insert(at, s);
+        true
     }
 
     /// The gust force from `time_usec` on, N.

@@ -54,7 +54,8 @@ pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
     match (t.source, msg) {
         (ThrustSource::ActuatorOutputStatus, MavMessage::ACTUATOR_OUTPUT_STATUS(m)) => {
             Some(force(t, |i| {
-                let active = i < 32 && (m.active >> i) & 1 == 1;
+                // `active` is the number of outputs in use (PX4: actuator_outputs.noutputs).
+                let active = (i as u32) < m.active;
                 let v = f64::from(*m.actuator.get(i)?);
                 active.then_some(match t.units {
                     ThrustUnits::Normalized => v,
@@ -62,7 +63,9 @@ pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
                 })
             }))
         }
-        (ThrustSource::ServoOutputRaw, MavMessage::SERVO_OUTPUT_RAW(m)) => {
+        (ThrustSource::ServoOutputRaw, MavMessage::SERVO_OUTPUT_RAW(m))
+            if m.port == t.servo_port =>
+        {
             let raw = [
                 m.servo1_raw,
                 m.servo2_raw,
@@ -146,8 +149,9 @@ mod tests {
     #[test]
     fn real_time_messages_map_through_the_configured_source_and_units() {
         let mut t = Thrust::default();
+        // PX4 sends the number of outputs in use: 8 here, channel 0 among them.
         let mut a = ACTUATOR_OUTPUT_STATUS_DATA {
-            active: 1,
+            active: 8,
             ..Default::default()
         };
         a.actuator[0] = 0.5;
@@ -172,5 +176,12 @@ mod tests {
         assert_eq!(from_realtime(&t, &servo), None, "not the configured source");
         t.source = ThrustSource::ServoOutputRaw;
         assert_eq!(from_realtime(&t, &servo), Some(-250.0));
+        // AUX (port 1) does not overwrite MAIN.
+        let aux = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
+            port: 1,
+            servo1_raw: 2000,
+            ..Default::default()
+        });
+        assert_eq!(from_realtime(&t, &aux), None);
     }
 }

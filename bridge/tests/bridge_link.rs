@@ -155,11 +155,11 @@ fn abusive_autopilot(addr: &str, answer: Option<u64>) -> u64 {
         if replies.is_multiple_of(10) {
             bytes.extend(heartbeat_with_bad_enum());
         }
+        // A bogus header claiming a 255-byte payload right before the reply, and nothing after
+        // it: a reader that waits for the claimed length would hold the reply back.
+        bytes.extend([0xFD, 0xFF, 0x00, 0x00, 0x07, 0x01, 0x01, 0x00, 0x00, 0x00]);
         bytes.extend(noise.bytes(23));
         bytes.extend(&reply);
-        // Garbage may hold a 0xFD whose length byte asks for up to 255 bytes more: padding
-        // that no header can start (zeros) lets the reader reject it at once.
-        bytes.extend(std::iter::repeat_n(0u8, 280));
         if tx.write_all(&bytes).is_err() {
             break;
         }
@@ -185,6 +185,14 @@ fn garbage_truncated_frames_and_unknown_ids_do_not_break_lockstep() {
     assert_eq!(s["lockstep_timeouts"], 0, "every reply was found in time");
     assert_eq!(s["messages_in"]["HIL_ACTUATOR_CONTROLS"], 500);
     assert_eq!(s["unparseable"], 50, "the bad-enum heartbeats were counted");
+    // Every abused reply: the truncated half-frame fails its CRC, the unknown id is counted
+    // (unless it hides inside a candidate the reader skipped over), and the garbage is skipped.
+    assert!(s["bad_crc"].as_u64().unwrap() >= 500, "{s}");
+    assert!(s["unknown_ids"].as_u64().unwrap() >= 450, "{s}");
+    assert!(
+        s["skipped_bytes"].as_u64().unwrap() >= 500 * (37 + 10 + 23),
+        "{s}"
+    );
     let (_, rows) = read_csv(&scratch.0.join("run_1.csv"));
     assert_eq!(rows.len(), 501);
 }
@@ -250,8 +258,8 @@ fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cle
 }
 
 /// A PX4-like client that boots on the sensor stream: it ignores the first `boot` HIL_SENSORs,
-/// then answers each, armed or not, with controls[0] = 0.5.
-fn booting_autopilot(addr: &str, boot: u64, armed: bool) -> u64 {
+/// then answers each, armed or not, with controls[0] = 0.5, with or without the lockstep flag.
+fn booting_autopilot(addr: &str, boot: u64, armed: bool, lockstep: bool) -> u64 {
     let s = TcpStream::connect(addr).unwrap();
     s.set_nodelay(true).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
@@ -273,7 +281,11 @@ fn booting_autopilot(addr: &str, boot: u64, armed: bool) -> u64 {
         let reply = MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
             time_usec: s.time_usec,
             controls,
-            flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            flags: if lockstep {
+                HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+            } else {
+                HilActuatorControlsFlags::empty()
+            },
             mode: MavModeFlag::from_bits_retain(if armed { 129 } else { 1 }),
         });
         if tx.write_all(&frame(&reply, 1)).is_err() {
@@ -290,7 +302,7 @@ fn until_the_first_reply_the_bridge_steps_at_real_time_pace_with_zero_thrust_and
         let scratch = Scratch::new(if armed { "boot-armed" } else { "boot-disarmed" });
         let (bridge, addr, stats) = start(&scratch, SHORT, &["--exit-when-done"]);
         let start = std::time::Instant::now();
-        assert_eq!(booting_autopilot(&addr, 50, armed), 500);
+        assert_eq!(booting_autopilot(&addr, 50, armed, true), 500);
         let wall = start.elapsed();
         let (code, log) = bridge.wait();
         assert_eq!(code, 0, "{log}");
@@ -308,4 +320,51 @@ fn until_the_first_reply_the_bridge_steps_at_real_time_pace_with_zero_thrust_and
         assert!(rows[51..].iter().all(|r| r[fa] == want), "armed = {armed}");
         assert_eq!(s["disarmed_steps"], if armed { 0 } else { 450 });
     }
+}
+
+#[test]
+fn replies_without_the_lockstep_flag_run_at_wall_clock_pace() {
+    let scratch = Scratch::new("free");
+    let (bridge, addr, stats) = start(&scratch, SHORT, &["--exit-when-done"]);
+    let start = std::time::Instant::now();
+    assert_eq!(booting_autopilot(&addr, 0, true, false), 500);
+    let wall = start.elapsed();
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    // 2 s simulated at 4 ms steps, each waited out: at least 2 s of wall clock.
+    assert!(wall >= Duration::from_millis(1990), "{wall:?}");
+    assert!(log.contains("Free from now on"), "{log}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    assert_eq!(s["lockstep_timeouts"], 0);
+    let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+    let fa = header.iter().position(|h| h == "force.FA").unwrap();
+    assert!(rows[1..].iter().all(|r| r[fa] == 250.0));
+}
+
+#[test]
+fn real_time_steps_that_miss_their_deadline_are_counted_as_overruns() {
+    // 1 MHz: no step can finish within its microsecond.
+    let scratch = Scratch::new("overruns");
+    let cfg = scratch.file(
+        "rt.toml",
+        "mode = \"realtime\"\n[sim]\nduration = 0.002\n[realtime]\nlisten = \"127.0.0.1:0\"\nrate = 1000000.0\n",
+    );
+    let stats = scratch.0.join("stats.json");
+    let fmu = packaged_fmu();
+    let bridge = Bridge::start(&[
+        os("--fmu"),
+        fmu.as_os_str(),
+        os("--config"),
+        cfg.as_os_str(),
+        os("--stats"),
+        stats.as_os_str(),
+    ]);
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    assert_eq!(s["steps"], 2000);
+    assert!(s["overruns"].as_u64().unwrap() >= 1000, "{s}");
+    assert!(log.contains("overruns"), "{log}");
 }

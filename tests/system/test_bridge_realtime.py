@@ -99,7 +99,7 @@ def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_sta
         act = [0.0] * 32
         act[0] = level
         t_us = int(now * 1e6)
-        pilot.mav.actuator_output_status_send(t_us, 0b1, act)
+        pilot.mav.actuator_output_status_send(t_us, 8, act)  # PX4: `active` = outputs in use
         weather.mav.wind_cov_send(t_us, 3.0, 0.0, 0.0, 0.1, 0.1, 488.0, 0.3, 0.3)
         while (m := pilot.recv_match(blocking=False)) is not None:
             if m.get_type() == "HIL_SENSOR":

@@ -72,7 +72,8 @@ fn main() -> ExitCode {
         kv: f("kv", p.control.kv_a),
         x_set: f("setpoint", p.control.xa_d),
         gust: m.get_flag("gust").then_some(gust),
-        connect_for: Duration::from_secs_f64(f("connect-for", 30.0).max(0.0)),
+        connect_for: Duration::try_from_secs_f64(f("connect-for", 30.0).clamp(0.0, 86400.0))
+            .unwrap_or(Duration::ZERO),
         system_id: 1,
         component_id: 1,
         config,

@@ -1,8 +1,8 @@
 //! `crane-bridge`: hosts an FMI 2.0 Co-Simulation FMU beside an autopilot simulation: PX4's
 //! SITL simulator protocol in lockstep over TCP, or wall-clock paced steps over UDP; gust
-//! telemetry from a weather endpoint. Exit codes: 0 done, 2 bad command line or config, 3 the
-//! FMU could not be loaded or refused the configuration, 4 the FMU failed during a run, 5 a
-//! socket could not be opened.
+//! telemetry from a weather endpoint. Exit codes: 0 done, 1 an output file could not be written,
+//! 2 bad command line or config, 3 the FMU could not be loaded or refused the configuration, 4
+//! the FMU failed during a run, 5 a socket could not be opened.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -33,8 +33,9 @@ The configuration file (TOML) is documented in bridge/bridge.toml and docs/bridg
 for a new autopilot connection after each, until SIGINT/SIGTERM (or one completed run with \
 --exit-when-done). SIGUSR1 logs the stats. Logs: RUST_LOG (default info).
 
-Exit codes: 0 done, 2 bad command line or configuration, 3 the FMU could not be loaded or \
-refused the configuration, 4 the FMU failed during a run, 5 a socket could not be opened.";
+Exit codes: 0 done, 1 an output file could not be written, 2 bad command line or configuration, \
+3 the FMU could not be loaded or refused the configuration, 4 the FMU failed during a run, 5 a \
+socket could not be opened.";
 
 fn command() -> Command {
     let path = |name: &'static str, value: &'static str, help: &'static str| {
@@ -208,9 +209,13 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
         }
         Mode::Realtime => {
             let mut rt = Realtime::bind(&cfg).map_err(|e| Failure(5, e))?;
-            let (outcome, rec) = rt
-                .run(&fmu, output.is_some())
-                .map_err(|e| Failure(4, e.to_string()))?;
+            let (outcome, rec) = match rt.run(&fmu, output.is_some()) {
+                Ok(r) => r,
+                Err(e) => {
+                    eprint!("{}", rt.stats);
+                    return Err(Failure(4, e.to_string()));
+                }
+            };
             done(1, outcome, rec);
             rt.stats.clone()
         }

@@ -6,9 +6,9 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::error::MessageReadError;
-use mavlink::{MavHeader, MavlinkReader, MavlinkVersion, Message};
+use mavlink::{MavHeader, Message};
 
+use super::framer::decode_datagram;
 use super::Stats;
 
 /// Frames queued for one write, with this sender's ids and sequence numbers.
@@ -54,54 +54,27 @@ impl Outbox {
     }
 }
 
-/// Every MAVLink 2 frame of a datagram. Frames with a valid CRC but bad content (unknown enum
-/// values, ...) are counted as unparseable; a datagram with no frame at all as bad.
-pub fn decode_datagram(data: &[u8], stats: &mut Stats) -> Vec<(MavHeader, MavMessage)> {
-    let mut rx = MavlinkReader::new(data);
-    let mut out = Vec::new();
-    let mut parse_errors = 0;
-    loop {
-        match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
-            Ok((h, m)) => {
-                stats.received(m.message_name());
-                out.push((h, m));
-            }
-            Err(MessageReadError::Parse(e)) => {
-                log::debug!("unparseable frame in a datagram: {e}");
-                parse_errors += 1;
-            }
-            Err(MessageReadError::Io(e)) => {
-                if e.kind() != ErrorKind::UnexpectedEof {
-                    log::debug!("datagram: {e}");
-                }
-                break;
-            }
-        }
-    }
-    stats.unparseable += parse_errors;
-    if out.is_empty() && parse_errors == 0 {
-        stats.bad_datagrams += 1;
-    }
-    out
-}
+/// At most this many datagrams are handled per call, so a flood cannot hold up a step.
+const MAX_DATAGRAMS_PER_POLL: usize = 256;
 
-/// Receives every datagram waiting on a non-blocking socket, decoded; counts oversize ones.
+/// Receives the datagrams waiting on a non-blocking socket (at most
+/// [`MAX_DATAGRAMS_PER_POLL`]), decoded; a datagram without one frame counts as bad.
 pub fn drain_udp(
     socket: &std::net::UdpSocket,
     stats: &mut Stats,
     mut each: impl FnMut(std::net::SocketAddr, MavHeader, MavMessage),
 ) {
-    // One byte more than the largest datagram we accept, to see truncation.
-    let mut buf = [0u8; 2049];
-    loop {
+    // The largest UDP payload: no datagram is truncated.
+    let mut buf = vec![0u8; 65536];
+    for _ in 0..MAX_DATAGRAMS_PER_POLL {
         match socket.recv_from(&mut buf) {
             Ok((n, from)) => {
-                if n > 2048 {
+                let frames = decode_datagram(&buf[..n], stats);
+                if frames.is_empty() {
                     stats.bad_datagrams += 1;
-                    log::debug!("oversize datagram from {from} dropped");
-                    continue;
+                    log::debug!("a datagram of {n} bytes from {from} held no MAVLink frame");
                 }
-                for (h, m) in decode_datagram(&buf[..n], stats) {
+                for (h, m) in frames {
                     each(from, h, m);
                 }
             }

@@ -14,8 +14,7 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
 };
-use mavlink::error::MessageReadError;
-use mavlink::{MavlinkReader, MavlinkVersion, Message};
+use mavlink::Message;
 
 use crate::config::{parse_addr, Config};
 use crate::fmu_host::{Fmu, HostError};
@@ -24,6 +23,7 @@ use crate::plant::{Plant, Record};
 use crate::signals;
 use crate::thrust;
 
+use super::framer::Framer;
 use super::frames::{Outbox, SpinRead};
 use super::sensor_stream::SensorStream;
 use super::weather::WeatherEndpoint;
@@ -44,11 +44,25 @@ enum LinkEnd {
     Stopped,
 }
 
+/// Timeouts are no error; a closed or failed link ends the run.
+fn read_error(e: std::io::Error) -> Result<(), LinkEnd> {
+    match e.kind() {
+        ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted => Ok(()),
+        ErrorKind::UnexpectedEof => Err(LinkEnd::Closed),
+        _ => {
+            log::warn!("autopilot link: {e}");
+            Err(LinkEnd::Closed)
+        }
+    }
+}
+
 pub struct Server {
     config: Config,
     listener: TcpListener,
     weather: Option<WeatherEndpoint>,
     hold: GustHold,
+    /// Whether a weather sample's clock was already warned about.
+    clock_warned: bool,
     pub stats: Stats,
 }
 
@@ -75,6 +89,7 @@ impl Server {
             listener,
             weather,
             hold: GustHold::new(&config.weather),
+            clock_warned: false,
             stats: Stats::default(),
         })
     }
@@ -96,6 +111,9 @@ impl Server {
             let stream = loop {
                 if signals::stop_requested() {
                     return Ok(());
+                }
+                if signals::stats_requested() {
+                    log::info!("stats:\n{}", self.stats);
                 }
                 self.poll_weather();
                 match self.listener.accept() {
@@ -137,26 +155,53 @@ impl Server {
 
     fn poll_weather(&mut self) {
         if let Some(w) = &self.weather {
-            let hold = &mut self.hold;
-            w.poll(&self.config.site, &mut self.stats, |s| hold.push(s));
+            let (hold, warned) = (&mut self.hold, &mut self.clock_warned);
+            // A sample stamped beyond two run lengths is on another clock (Unix time, boot time).
+            let far = self.config.time_usec(2.0 * self.config.sim.duration);
+            w.poll(&self.config.site, &mut self.stats, |s| {
+                if s.time_usec > far && !*warned {
+                    log::warn!(
+                        "weather sample stamped {} µs, far beyond this run (time_usec {} at t = 0): is the source on simulated time?",
+                        s.time_usec,
+                        self.config.sim.clock_start_us
+                    );
+                    *warned = true;
+                }
+                if !hold.push(s) && !*warned {
+                    log::warn!("too many gust samples waiting: dropping new ones");
+                    *warned = true;
+                }
+            });
         }
     }
 
-    /// Waits for the autopilot's HEARTBEAT, answering commands meanwhile.
+    /// Waits (at most `sim.link_timeout`) for the autopilot's HEARTBEAT, answering commands
+    /// meanwhile.
     fn handshake(
         &mut self,
-        rx: &mut MavlinkReader<SpinRead>,
+        rx: &mut Framer<SpinRead>,
         tx: &mut TcpStream,
         sensors: &mut SensorStream,
         out: &mut Outbox,
     ) -> Result<(), LinkEnd> {
         let _ = tx.set_read_timeout(Some(Duration::from_millis(50)));
+        let give_up = Instant::now() + Duration::from_secs_f64(self.config.sim.link_timeout);
         loop {
             if signals::stop_requested() {
                 return Err(LinkEnd::Stopped);
             }
+            if Instant::now() > give_up {
+                log::warn!(
+                    "no HEARTBEAT within {} s: closing the connection",
+                    self.config.sim.link_timeout
+                );
+                return Err(LinkEnd::Closed);
+            }
+            if signals::stats_requested() {
+                log::info!("stats:\n{}", self.stats);
+            }
             self.poll_weather();
-            match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+            match rx.read(&mut self.stats) {
                 Ok((h, MavMessage::HEARTBEAT(hb))) => {
                     self.stats.received("HEARTBEAT");
                     log::info!(
@@ -173,7 +218,7 @@ impl Server {
                     self.other(&m, sensors, out);
                     out.flush(tx).map_err(|_| LinkEnd::Closed)?;
                 }
-                Err(e) => self.read_error(e)?,
+                Err(e) => read_error(e)?,
             }
         }
     }
@@ -187,35 +232,10 @@ impl Server {
             }
             MavMessage::WIND_COV(_) | MavMessage::WIND(_) if self.config.weather.from_autopilot => {
                 if let Some(s) = sample(&self.config.site, m) {
-                    self.hold.push(s);
+                    let _ = self.hold.push(s);
                 }
             }
             _ => {}
-        }
-    }
-
-    /// Timeouts are no error; a closed or failed link ends the run; bad frames are counted.
-    fn read_error(&mut self, e: MessageReadError) -> Result<(), LinkEnd> {
-        match e {
-            MessageReadError::Io(e)
-                if matches!(
-                    e.kind(),
-                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-                ) =>
-            {
-                Ok(())
-            }
-            MessageReadError::Io(e) => {
-                if e.kind() != ErrorKind::UnexpectedEof {
-                    log::warn!("autopilot link: {e}");
-                }
-                Err(LinkEnd::Closed)
-            }
-            MessageReadError::Parse(e) => {
-                self.stats.unparseable += 1;
-                log::warn!("autopilot link: skipped a frame: {e}");
-                Ok(())
-            }
         }
     }
 
@@ -236,7 +256,11 @@ impl Server {
         stream.set_nodelay(true).map_err(link_error)?;
         stream.set_nonblocking(false).map_err(link_error)?;
         let mut tx = stream.try_clone().map_err(link_error)?;
-        let mut rx = MavlinkReader::new(SpinRead(stream));
+        // A peer that stops reading must not block the bridge for ever.
+        stream
+            .set_write_timeout(Some(Duration::from_secs_f64(self.config.sim.link_timeout)))
+            .map_err(link_error)?;
+        let mut rx = Framer::new(SpinRead(stream));
         let cfg = self.config.clone();
         let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
@@ -267,7 +291,8 @@ impl Server {
         let lockstep_timeout = Duration::from_secs_f64(cfg.sim.lockstep_timeout);
         let mut phase = Phase::Startup;
         let mut force = 0.0;
-        let mut armed_warned = false;
+        let mut disarmed = false;
+        let step = Duration::from_secs_f64(cfg.sim.step);
         let run_start = Instant::now();
         let mut read_timeout = Duration::ZERO;
         let mut outcome = Outcome::Completed;
@@ -289,37 +314,36 @@ impl Server {
                 break;
             }
             // The reply: one HIL_ACTUATOR_CONTROLS stamped at (or after) this sensor time.
-            let wait = if phase == Phase::Lockstep {
-                lockstep_timeout
-            } else {
-                startup_wait
-            };
-            let deadline = step_start + wait;
             let mut answered = false;
+            // At least one read per step, even with a zero wait; the wait depends on the phase,
+            // which a reply may change.
             loop {
-                let now = Instant::now();
-                if now >= deadline {
-                    break;
-                }
+                let wait = match phase {
+                    Phase::Lockstep => lockstep_timeout,
+                    Phase::Startup => startup_wait,
+                    Phase::Free => step,
+                };
+                let left = (step_start + wait).saturating_duration_since(Instant::now());
                 // One syscall less per step while the timeout stays the same (lockstep).
                 let want = if phase == Phase::Lockstep {
                     wait
                 } else {
-                    (deadline - now).max(Duration::from_micros(1))
+                    left.max(Duration::from_micros(1))
                 };
                 if want != read_timeout {
                     let _ = tx.set_read_timeout(Some(want));
                     read_timeout = want;
                 }
-                match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+                match rx.read(&mut self.stats) {
                     Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
                         self.stats.received("HIL_ACTUATOR_CONTROLS");
                         let c = thrust::from_hil(&cfg.thrust, &m);
                         force = c.force;
-                        if !c.armed && !armed_warned {
+                        if !c.armed && !disarmed {
                             log::warn!("autopilot disarmed: zero thrust");
                         }
-                        armed_warned = !c.armed;
+                        disarmed = !c.armed;
+                        // Older replies update the thrust but do not answer this sensor.
                         if c.time_usec >= time_usec {
                             let next = if c.lockstep {
                                 Phase::Lockstep
@@ -345,13 +369,15 @@ impl Server {
                             break 'run;
                         }
                     }
-                    Err(e) => match self.read_error(e) {
-                        Ok(()) => {}
-                        Err(_) => {
+                    Err(e) => {
+                        if read_error(e).is_err() {
                             outcome = Outcome::Disconnected;
                             break 'run;
                         }
-                    },
+                    }
+                }
+                if Instant::now() >= step_start + wait {
+                    break;
                 }
             }
             match phase {
@@ -361,12 +387,12 @@ impl Server {
                     log::warn!(
                         "t = {:.3} s: no HIL_ACTUATOR_CONTROLS within {:?}; stepping on with the last thrust",
                         plant.time(),
-                        wait
+                        lockstep_timeout
                     );
                 }
                 _ => {}
             }
-            if armed_warned {
+            if disarmed {
                 self.stats.disarmed_steps += 1;
             }
             self.poll_weather();
@@ -375,6 +401,8 @@ impl Server {
             self.stats.steps += 1;
             self.stats.sim_seconds += cfg.sim.step;
         }
+        // Gust samples belong to a run: the next one starts from calm.
+        self.hold = GustHold::new(&cfg.weather);
         // Wall time of the run = time in the FMU + MAVLink encoding, writing and waiting.
         let wall = run_start.elapsed().as_secs_f64();
         self.stats.wall_seconds += wall;

@@ -2,6 +2,7 @@
 //! PX4 SITL lockstep server ([`lockstep`]), the wall-clock UDP mode ([`realtime`]) and the
 //! weather endpoint ([`weather`]).
 
+pub mod framer;
 pub mod frames;
 pub mod lockstep;
 pub mod realtime;

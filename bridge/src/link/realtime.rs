@@ -100,7 +100,7 @@ impl Realtime {
                     acks.push(sensors.command(c));
                 } else if from_autopilot {
                     if let Some(s) = sample(site, &msg) {
-                        hold.push(Sample { time_usec: 0, ..s });
+                        let _ = hold.push(Sample { time_usec: 0, ..s });
                     }
                 }
             });
@@ -110,7 +110,7 @@ impl Realtime {
             if let Some(w) = &self.weather {
                 // In real time a sample applies on arrival, whatever its time_usec says.
                 w.poll(&cfg.site, &mut self.stats, |s| {
-                    hold.push(Sample { time_usec: 0, ..s })
+                    let _ = hold.push(Sample { time_usec: 0, ..s });
                 });
             }
             let force = match command {

@@ -21,9 +21,15 @@ pub struct Stats {
     pub io_seconds: f64,
     pub messages_in: BTreeMap<&'static str, u64>,
     pub messages_out: BTreeMap<&'static str, u64>,
+    /// Bytes that were not part of any frame (garbage, truncated frames, dropped candidates).
+    pub skipped_bytes: u64,
+    /// Frame candidates whose CRC did not match.
+    pub bad_crc: u64,
+    /// Frame candidates with a message id the dialect does not know.
+    pub unknown_ids: u64,
     /// CRC-valid frames whose content did not decode (unknown enum values, ...).
     pub unparseable: u64,
-    /// Datagrams without one MAVLink 2 frame, or over 2048 bytes.
+    /// Datagrams without one MAVLink frame.
     pub bad_datagrams: u64,
     /// Lockstep replies that did not come within `sim.lockstep_timeout`.
     pub lockstep_timeouts: u64,
@@ -74,7 +80,10 @@ impl fmt::Display for Stats {
         }
         writeln!(
             f,
-            "unparseable frames {}, bad datagrams {}, lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
+            "dropped: {} bytes skipped, {} bad CRC, {} unknown ids, {} unparseable frames, {} bad datagrams; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
+            self.skipped_bytes,
+            self.bad_crc,
+            self.unknown_ids,
             self.unparseable,
             self.bad_datagrams,
             self.lockstep_timeouts,

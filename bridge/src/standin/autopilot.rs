@@ -14,10 +14,10 @@ use mavlink::dialects::ardupilotmega::{
     HilActuatorControlsFlags, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavState, MavType,
     COMMAND_LONG_DATA, HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
 };
-use mavlink::error::MessageReadError;
-use mavlink::{MavlinkReader, MavlinkVersion, MessageData};
+use mavlink::MessageData;
 
 use crate::config::{Channel, Config};
+use crate::link::framer::Framer;
 use crate::link::frames::{Outbox, SpinRead};
 use crate::link::Stats;
 use crate::sensors::{axis_from_odometry, axis_from_state};
@@ -85,7 +85,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
         .set_read_timeout(Some(Duration::from_secs(30)))
         .map_err(|e| e.to_string())?;
     let mut tx = stream.try_clone().map_err(|e| e.to_string())?;
-    let mut rx = MavlinkReader::new(SpinRead(stream));
+    let mut rx = Framer::new(SpinRead(stream));
     let mut flight = Flight::default();
     let mut out = Outbox::new(o.system_id, o.component_id);
     out.push(
@@ -115,16 +115,10 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
     let ch = channel(cfg);
     let mut state: Option<(f64, f64)> = None;
     loop {
-        let msg = match rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+        let msg = match rx.read(&mut flight.stats) {
             Ok((_, m)) => m,
-            Err(MessageReadError::Io(e)) if e.kind() == ErrorKind::UnexpectedEof => break,
-            Err(MessageReadError::Io(e)) if e.kind() == ErrorKind::Interrupted => continue,
-            Err(MessageReadError::Io(e)) => return Err(format!("simulator link: {e}")),
-            Err(MessageReadError::Parse(e)) => {
-                flight.stats.unparseable += 1;
-                log::warn!("skipped a frame: {e}");
-                continue;
-            }
+            Err(e) if e.kind() == ErrorKind::UnexpectedEof => break,
+            Err(e) => return Err(format!("simulator link: {e}")),
         };
         flight.stats.received(mavlink::Message::message_name(&msg));
         match msg {
