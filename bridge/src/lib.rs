@@ -7,6 +7,7 @@ pub mod config;
 pub mod fmu_host;
 pub mod gust;
 pub mod link;
+pub mod logging;
 pub mod package;
 pub mod plant;
 pub mod scenario;

@@ -33,12 +33,13 @@ fn command() -> Command {
         .arg(num("gust-frequency", format!("Gust peak frequency, Hz [default: {}]", p.gust.frequency)))
         .arg(num("gust-t0", format!("Time of the gust peak, s [default: {}]", p.gust.t0)))
         .arg(num("connect-for", "Keep retrying the connection this long, s [default: 30]".into()))
+        .arg(Arg::new("log-json").long("log-json").action(ArgAction::SetTrue).help("Log one JSON object per line"))
         .arg(Arg::new("runs").long("runs").value_parser(clap::value_parser!(u32)).help("Fly this many runs one after the other, reconnecting [default: 1]"))
 }
 
 fn main() -> ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let m = command().get_matches();
+    crane_bridge::logging::init(m.get_flag("log-json"));
     let config = match m.get_one::<PathBuf>("config") {
         Some(p) => match Config::read(p) {
             Ok(c) => c,

@@ -96,6 +96,12 @@ fn command() -> Command {
             "Write the final stats as JSON to FILE",
         ))
         .arg(
+            Arg::new("log-json")
+                .long("log-json")
+                .action(ArgAction::SetTrue)
+                .help("Log one JSON object per line (time, level, target, message)"),
+        )
+        .arg(
             Arg::new("print-config")
                 .long("print-config")
                 .action(ArgAction::SetTrue)
@@ -227,8 +233,8 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
 }
 
 fn main() -> ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let m = command().get_matches();
+    crane_bridge::logging::init(m.get_flag("log-json"));
     match run(&m) {
         Ok(stats) => {
             if !m.get_flag("print-config") {

@@ -14,7 +14,6 @@ use crane_fmu::model::Params;
 const DEFAULT_TO: &str = "127.0.0.1:14570";
 
 fn main() -> ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let p = Params::default();
     let num = |name: &'static str, help: String| {
         Arg::new(name)
@@ -32,8 +31,10 @@ fn main() -> ExitCode {
         .arg(num("frequency", format!("Gust peak frequency, Hz [default: {}]", p.gust.frequency)))
         .arg(num("t0", format!("Time of the gust peak, s [default: {}]", p.gust.t0)))
         .arg(num("rate", "Samples per simulated second [default: 50]".into()))
+        .arg(Arg::new("log-json").long("log-json").action(ArgAction::SetTrue).help("Log one JSON object per line"))
         .arg(Arg::new("realtime").long("realtime").action(ArgAction::SetTrue).help("One sample per period on the wall clock, instead of the whole series at once"))
         .get_matches();
+    crane_bridge::logging::init(m.get_flag("log-json"));
     let mut config = match m.get_one::<PathBuf>("config") {
         Some(path) => match Config::read(path) {
             Ok(c) => c,

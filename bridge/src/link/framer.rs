@@ -26,7 +26,7 @@ enum Candidate {
     /// Not a frame (bad CRC, unknown id, unsupported flags): skip its first byte.
     Invalid(Reason),
     /// A frame with a valid CRC, `len` bytes long; the message if its payload decodes.
-    Frame(usize, MavHeader, Result<MavMessage, String>),
+    Frame(usize, MavHeader, Box<Result<MavMessage, String>>),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -85,7 +85,7 @@ fn candidate(b: &[u8]) -> Candidate {
         (MavlinkVersion::V1, h)
     };
     let msg = MavMessage::parse(version, id, &b[payload_at..crc_at]).map_err(|e| e.to_string());
-    Candidate::Frame(total, h, msg)
+    Candidate::Frame(total, h, Box::new(msg))
 }
 
 /// A frame reader over any byte source (a TCP stream, a datagram).
@@ -183,7 +183,7 @@ impl<R: Read> Framer<R> {
                     // Everything from `at` to here was not a frame.
                     stats.skipped_bytes += (i - self.at) as u64;
                     self.at = i + len;
-                    match msg {
+                    match *msg {
                         Ok(m) => return Some((h, m)),
                         Err(e) => {
                             stats.unparseable += 1;
