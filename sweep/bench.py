@@ -12,7 +12,7 @@ import time
 
 from crane_sweep import load_study
 from crane_sweep.runner import run_study, spec
-from crane_sweep.worker import run_batch
+from crane_sweep.worker import _EXTRACTED, _extract, _set, _slave, fmu_key, run_batch
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -39,12 +39,33 @@ model = 2
         study = load_study(study_file)
         cases = list(study.cases())
         fmu = study.fmu.read_bytes()
-        run_batch(fmu, spec(study), cases[:1])  # extract once, warm up
+        key = fmu_key(fmu)
+        _extract(fmu)
+        # The FMU's own simulation time: only the doStep calls of each run, through fmpy.
+        unzipdir, md, variables = _EXTRACTED[key]
+        slave = _slave(unzipdir, md)
+        own = 0.0
+        h = study.output_step
+        for _, case in cases:
+            for name, v in {**study.fixed, **case}.items():
+                _set(slave, variables[name], v)
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            start = time.perf_counter()
+            for k in range(1, study.steps + 1):
+                t = (k - 1) * h
+                slave.doStep(currentCommunicationPoint=t, communicationStepSize=k * h - t)
+            own += time.perf_counter() - start
+            slave.reset()
+        slave.freeInstance()
+        own /= len(cases)
         start = time.perf_counter()
-        run_batch(fmu, spec(study), cases)
+        run_batch(key, spec(study), cases)
         plain = (time.perf_counter() - start) / len(cases)
         print(f"{len(cases)} runs of {a.horizon:g} s at 10 ms ({study.steps} steps, {len(study.outputs())} outputs read per step)")
-        print(f"plain fmpy loop in one process: {plain * 1e3:.1f} ms per run ({1 / plain:.2f} runs/s)")
+        print(f"the FMU's own simulation time (doStep only, through fmpy): {own * 1e3:.1f} ms per run")
+        print(f"a batch in one process, no Dask (doStep + output reads + metrics): {plain * 1e3:.1f} ms per run")
         from dask.distributed import LocalCluster
         rates = {}
         for workers in (1, 2):
@@ -59,8 +80,9 @@ model = 2
             # Worker time per run: each of the `workers` processes is busy wall · workers / runs.
             per_run = wall * workers / len(cases)
             print(f"{workers} worker(s): {rates[workers]:.2f} runs/s (cluster start-up {up:.2f} s, not counted); "
-                  f"worker time per run {per_run * 1e3:.1f} ms = FMU's own {plain * 1e3:.1f} ms "
-                  f"+ overhead {(per_run - plain) * 1e3:.1f} ms")
+                  f"worker time per run {per_run * 1e3:.1f} ms = FMU's own {own * 1e3:.1f} ms "
+                  f"+ overhead {(per_run - own) * 1e3:.1f} ms (of which reads and metrics {(plain - own) * 1e3:.1f} ms, "
+                  f"Dask {(per_run - plain) * 1e3:.1f} ms)")
         print(f"scaling 2 workers / 1 worker: {rates[2] / rates[1]:.2f}")
 
 

@@ -50,9 +50,14 @@ def main(argv=None):
             if args.workers < 1:
                 print("crane-sweep: --workers must be ≥ 1", file=sys.stderr)
                 return 2
-            n = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
+            o = run_study(study, out, scheduler=args.scheduler, workers=args.workers,
                           progress=not args.no_progress)
-            print(f"{n} runs done now; results in {out / 'results.csv'}")
+            print(f"{o.submitted} runs submitted, {o.written} written now ({o.errors} with an FMU error); "
+                  f"results in {out / 'results.csv'}")
+            if o.failed_runs:
+                print(f"crane-sweep: {o.failed_runs} runs failed with their batch; run again to retry them",
+                      file=sys.stderr)
+                return 1
             if args.no_report:
                 return 0
         for path in write_report(study, out):

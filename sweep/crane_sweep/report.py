@@ -7,7 +7,7 @@ import pathlib
 
 import numpy as np
 
-from .runner import _fmt, read_results
+from .runner import _fmt, check_fingerprint, read_results
 
 SWING_LIMIT_DEG = 2.0
 
@@ -24,7 +24,8 @@ def _heatmap(path, x_name, xs, y_name, ys, grid, title, label, contour=None, con
     if contour is not None and len(xs) > 1 and len(ys) > 1 and finite.any():
         lo, hi = np.nanmin(grid), np.nanmax(grid)
         if lo < contour < hi:
-            cs = ax.contour(xs, ys, np.where(finite, grid, hi), levels=[contour], colors="white", linewidths=2)
+            # Missing runs are masked, not filled: no contour is drawn around cells without data.
+            cs = ax.contour(xs, ys, np.ma.masked_invalid(grid), levels=[contour], colors="white", linewidths=2)
             ax.clabel(cs, fmt={contour: contour_label})
     ax.set_xlabel(x_name)
     ax.set_ylabel(y_name)
@@ -37,6 +38,7 @@ def _heatmap(path, x_name, xs, y_name, ys, grid, title, label, contour=None, con
 def write_report(study, out_dir):
     """Writes out_dir/report/; returns the paths written."""
     out_dir = pathlib.Path(out_dir)
+    check_fingerprint(study, out_dir)
     rows = read_results(out_dir, study)
     report = out_dir / "report"
     report.mkdir(parents=True, exist_ok=True)
@@ -44,9 +46,11 @@ def write_report(study, out_dir):
     table = report / "metrics.csv"
     cols = [*study.sweep, *study.metrics]
     with open(table, "w") as f:
-        f.write(",".join(["run", *cols]) + "\n")
+        f.write(",".join(["run", *cols, "error"]) + "\n")
         for run_id in sorted(rows):
-            f.write(",".join([str(run_id), *(_fmt(rows[run_id][c]) for c in cols)]) + "\n")
+            error = rows[run_id]["error"]
+            f.write(",".join([str(run_id), *(_fmt(rows[run_id][c]) for c in cols),
+                              f'"{error}"' if error else ""]) + "\n")
     written.append(table)
     names = list(study.sweep)
     if len(names) < 2 or not rows:
@@ -61,9 +65,11 @@ def write_report(study, out_dir):
             if metric not in study.metrics:
                 continue
             grid = np.full((len(ys), len(xs)), np.nan)
+            col = {v: i for i, v in enumerate(xs)}
+            row = {v: i for i, v in enumerate(ys)}
             for r in rows.values():
-                if all(r[n] == v for n, v in fixed.items()):
-                    grid[np.searchsorted(ys, r[y_name]), np.searchsorted(xs, r[x_name])] = r[metric]
+                if all(r[n] == v for n, v in fixed.items()) and r[x_name] in col and r[y_name] in row:
+                    grid[row[r[y_name]], col[r[x_name]]] = r[metric]
             suffix = "".join(f"_{n}={v:g}" for n, v in fixed.items())
             path = report / f"{metric}{suffix}.png".replace("[", "").replace("]", "")
             where = ", ".join(f"{n} = {v:g}" for n, v in fixed.items())

@@ -24,6 +24,7 @@ import itertools
 import json
 import pathlib
 import tomllib
+import zlib
 
 import numpy as np
 
@@ -33,11 +34,12 @@ METRICS = {
     "peak_delta": "peak |δ|",
     "peak_xA": "peak |x_A|, m",
     "peak_xC": "peak |x_C|, m",
-    "settling_theta": "settling time of θ: the last time |θ| is outside the band, s (0: never outside)",
+    "settling_theta": "settling time of θ, from t = 0: the first sample time from which |θ| stays within the band, s (0: never outside; NaN: outside at the horizon)",
     "peak_FA": "peak |F_A|, N",
     "peak_FC": "peak |F_C|, N",
     "min_cable_tension": "minimum tension of the eight crane cables, N (NaN where no distribution is feasible)",
     "tension_not_ok": "1 if the crane's tension status was ever not ok (cdpm.status ≠ 0), else 0",
+    "worst_tension_status": "the highest cdpm.status code of the run (0 ok, 1 infeasible, 2 fallback, 3 singular, 4 invalid)",
 }
 
 # FMU outputs each metric is computed from.
@@ -51,6 +53,7 @@ OUTPUTS = {
     "peak_FC": ["force.FC"],
     "min_cable_tension": [f"winch[{i}].tension" for i in range(1, 9)],
     "tension_not_ok": ["cdpm.status"],
+    "worst_tension_status": ["cdpm.status"],
 }
 
 TOP_KEYS = {"fmu", "horizon", "output_step", "batch_size", "metrics", "settling_band_deg", "fixed", "sweep"}
@@ -114,7 +117,7 @@ def _number(where, v):
     return float(v)
 
 
-def _values(name, spec):
+def _values(name, spec, var):
     where = f"sweep.\"{name}\""
     if not isinstance(spec, dict):
         raise StudyError(f"{where}: expected a table such as {{ values = [...] }}, {{ range = [a, b], count = n }} "
@@ -147,20 +150,49 @@ def _values(name, spec):
         return tuple(float(v) for v in np.linspace(lo, hi, count))
     if not lo < hi:
         raise StudyError(f"{where}: the random interval [{lo}, {hi}] is empty")
+    if var.type != "Real":
+        raise StudyError(f"{where}: random samples of a {var.type} variable would not be whole numbers; use values")
     seed = spec.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise StudyError(f"{where}: seed must be a whole number")
-    return tuple(float(v) for v in np.random.default_rng(seed).uniform(lo, hi, count))
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise StudyError(f"{where}: seed must be a whole number ≥ 0")
+    # Each variable its own stream: two random sweeps with the same seed do not move together.
+    rng = np.random.default_rng([seed, zlib.crc32(name.encode())])
+    return tuple(float(v) for v in rng.uniform(lo, hi, count))
 
 
 def _variables(fmu):
-    """name -> (causality, variability, type) of the FMU's variables."""
+    """The FMU's variables by name (fmpy's ScalarVariable: type, causality, min, max, items)."""
     from fmpy import read_model_description
     try:
         md = read_model_description(str(fmu), validate=False)
     except Exception as e:  # a broken archive is a study error, not a crash
         raise StudyError(f"fmu = {str(fmu)!r}: not a readable FMU ({e})") from e
-    return {v.name: (v.causality, v.variability, v.type) for v in md.modelVariables}
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise StudyError(f"fmu = {str(fmu)!r}: not an FMI 2.0 Co-Simulation FMU")
+    return {v.name: v for v in md.modelVariables}
+
+
+def check_value(where, var, value):
+    """A start value the variable can take: its type, whole numbers, enumeration items, min/max."""
+    if var.type == "String":
+        raise StudyError(f"{where}: String variables cannot be set by a study")
+    if var.type == "Boolean":
+        if value not in (0.0, 1.0, True, False):
+            raise StudyError(f"{where}: {value!r} is not a Boolean (true/false or 0/1)")
+        return
+    if var.type in ("Integer", "Enumeration") and float(value) != int(value):
+        raise StudyError(f"{where}: {value!r} is not a whole number ({var.type})")
+    if var.type == "Enumeration" and var.declaredType is not None:
+        items = {int(i.value): i.name for i in var.declaredType.items}
+        if int(value) not in items:
+            raise StudyError(f"{where}: {int(value)} is not an item of {var.declaredType.name} "
+                             f"({', '.join(f'{k} {n}' for k, n in sorted(items.items()))})")
+    lo = var.min if var.min is not None else (var.declaredType.min if var.declaredType is not None else None)
+    hi = var.max if var.max is not None else (var.declaredType.max if var.declaredType is not None else None)
+    if lo is not None and float(value) < float(lo):
+        raise StudyError(f"{where}: {value!r} is below the FMU's minimum {lo}")
+    if hi is not None and float(value) > float(hi):
+        raise StudyError(f"{where}: {value!r} is above the FMU's maximum {hi}")
 
 
 def load_study(path):
@@ -184,6 +216,8 @@ def load_study(path):
     step = _number("output_step", raw.get("output_step", 0.01))
     if horizon <= 0 or step <= 0 or horizon / step > 1e8 or horizon / step < 1:
         raise StudyError(f"horizon = {horizon}, output_step = {step}: need 0 < output_step ≤ horizon")
+    if abs(horizon / step - round(horizon / step)) > 1e-9 * (horizon / step):
+        raise StudyError(f"horizon = {horizon} is not a whole number of output steps ({step})")
     batch = raw.get("batch_size", 8)
     if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
         raise StudyError(f"batch_size = {batch!r}: must be a whole number ≥ 1")
@@ -204,7 +238,7 @@ def load_study(path):
             close = [v for v in variables if v.lower() == name.lower()]
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise StudyError(f"{where}: the FMU has no variable {name!r}{hint}")
-        causality, variability, _ = variables[name]
+        causality = variables[name].causality
         if causality not in ("parameter", "input"):
             raise StudyError(f"{where}: {name!r} is an {causality}, not a parameter or input")
 
@@ -213,8 +247,10 @@ def load_study(path):
         raise StudyError("fixed: must be a table of start values")
     fixed_values = {}
     for name, v in fixed.items():
-        settable(f"fixed.\"{name}\"", name)
-        fixed_values[name] = v if isinstance(v, bool) else _number(f"fixed.\"{name}\"", v)
+        where = f"fixed.\"{name}\""
+        settable(where, name)
+        fixed_values[name] = v if isinstance(v, bool) else _number(where, v)
+        check_value(where, variables[name], fixed_values[name])
     sweep = raw.get("sweep", {})
     if not isinstance(sweep, dict) or not sweep:
         raise StudyError("sweep: at least one swept variable")
@@ -223,7 +259,9 @@ def load_study(path):
         settable(f"sweep.\"{name}\"", name)
         if name in fixed_values:
             raise StudyError(f"sweep.\"{name}\": also in [fixed]")
-        swept[name] = _values(name, spec)
+        swept[name] = _values(name, spec, variables[name])
+        for v in swept[name]:
+            check_value(f"sweep.\"{name}\"", variables[name], v)
     for m in metrics:
         for o in OUTPUTS[m]:
             if o not in variables:

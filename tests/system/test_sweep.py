@@ -80,7 +80,8 @@ def test_two_worker_cluster_metrics_equal_direct_fmpy_runs(fmu_path, tmp_path):
     assert study.count() == 24
     out = tmp_path / "out"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        assert run_study(study, out, scheduler=cluster.scheduler_address, progress=False) == 24
+        o = run_study(study, out, scheduler=cluster.scheduler_address, progress=False)
+        assert (o.submitted, o.written, o.failed_runs, o.errors) == (24, 24, 0, 0)
         with Client(cluster) as client:
             per_worker = client.run(extractions)
     # Each worker process extracted the FMU once, whatever the number of batches it ran.
@@ -92,6 +93,7 @@ def test_two_worker_cluster_metrics_equal_direct_fmpy_runs(fmu_path, tmp_path):
         want, samples = direct_metrics(fmu_path, case, study.horizon, study.settling_band_deg)
         assert samples == study.steps + 1
         got = rows[run_id]
+        assert got["error"] == ""
         for name, value in case.items():
             assert got[name] == value
         for m, v in want.items():
@@ -128,7 +130,8 @@ def test_a_killed_study_resumes_without_redoing_runs_or_duplicates(fmu_path, tmp
 
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert f"{42 - len(before)} runs done now" in done.stdout, done.stdout
+    # Only the missing runs were sent to the cluster again.
+    assert f"{42 - len(before)} runs submitted, {42 - len(before)} written now" in done.stdout, done.stdout
     after = read_results(out, study)
     assert sorted(after) == list(range(42))
     assert _data_lines(results) == 42, "duplicate rows"
@@ -144,6 +147,10 @@ def test_a_killed_study_resumes_without_redoing_runs_or_duplicates(fmu_path, tmp
     (lambda s: s.replace("CraneAirship.fmu", "Missing.fmu"), "no such file"),
     (lambda s: s.replace("[fixed]", "[fixed]\n\"airship.x\" = 1.0"), "'airship.x' is an output"),
     (lambda s: 'metrics = ["peak_swing"]\n' + s, "unknown metric 'peak_swing'"),
+    (lambda s: s.replace("model = 2", "model = 4"), "4 is not an item of ModelVariant"),
+    (lambda s: s.replace("model = 2", "model = 2.5"), "not a whole number"),
+    (lambda s: s.replace("[fixed]", "[fixed]\n\"solver.tolerance\" = 0.1"), "above the FMU's maximum"),
+    (lambda s: s.replace("horizon = 30.0", "horizon = 30.005"), "not a whole number of output steps"),
 ])
 def test_bad_study_files_are_refused_before_any_run_naming_the_problem(fmu_path, tmp_path, edit, problem):
     good = write_study(tmp_path, fmu_path).read_text()
@@ -167,3 +174,49 @@ def test_the_example_study_is_valid():
     f_min = min(study.sweep["gust.f"])
     assert study.fixed["gust.t0"] >= 1.2 / f_min - 1e-9
     assert study.horizon >= study.fixed["gust.t0"] + 80
+
+
+def test_a_case_the_fmu_refuses_is_recorded_with_its_error_and_the_study_goes_on(fmu_path, tmp_path):
+    study_file = tmp_path / "refused.toml"
+    study_file.write_text(f"""
+fmu = "{fmu_path}"
+horizon = 5.0
+batch_size = 3
+[sweep]
+"cable.length" = {{ values = [5.0, -1.0, 6.0] }}
+""")
+    study = load_study(study_file)
+    out = tmp_path / "out"
+    o = run_study(study, out, workers=1, progress=False)
+    assert (o.written, o.errors, o.failed_runs) == (3, 1, 0)
+    rows = read_results(out, study)
+    assert "fmi2" in rows[1]["error"] and np.isnan(rows[1]["peak_theta_deg"])
+    # The runs around it are whole and differ (the instance was rebuilt after the failure).
+    assert rows[0]["error"] == rows[2]["error"] == ""
+    assert np.isfinite(rows[0]["peak_xA"]) and rows[0]["peak_theta_deg"] != rows[2]["peak_theta_deg"]
+
+
+def test_a_worker_lost_mid_study_is_replaced_and_the_study_completes(fmu_path, tmp_path):
+    import threading
+    from dask.distributed import Client, LocalCluster
+
+    study = load_study(write_study(tmp_path, fmu_path, horizon=40.0, batch=2, a_count=6))  # 36 runs
+    out = tmp_path / "out"
+    killed = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        def kill_one_worker():
+            with Client(cluster) as c:
+                while _data_lines(out / "results.csv") < 4:
+                    time.sleep(0.02)
+                pid = next(iter(c.run(os.getpid).values()))
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+
+        t = threading.Thread(target=kill_one_worker, daemon=True)
+        t.start()
+        o = run_study(study, out, scheduler=cluster.scheduler_address, progress=False)
+        t.join(timeout=30)
+    assert killed, "no worker was killed"
+    assert (o.written, o.failed_runs) == (36, 0), o
+    assert sorted(read_results(out, study)) == list(range(36))
+    assert _data_lines(out / "results.csv") == 36
