@@ -74,6 +74,8 @@ def write_report(study, out_dir):
             path = report / f"{metric}{suffix}.png".replace("[", "").replace("]", "")
             where = ", ".join(f"{n} = {v:g}" for n, v in fixed.items())
             title = f"{label} over {x_name} × {y_name}" + (f"\n{where}" if where else "")
-            _heatmap(path, x_name, xs, y_name, ys, grid, title, label, level, level_label)
+            def axis(n):
+                return f"{n} [{study.units[n]}]" if study.units.get(n) else n
+            _heatmap(path, axis(x_name), xs, axis(y_name), ys, grid, title, label, level, level_label)
             written.append(path)
     return written

@@ -74,6 +74,7 @@ class Study:
     settling_band_deg: float
     fixed: dict
     sweep: dict  # name -> tuple of values, in file order
+    units: dict = dataclasses.field(default_factory=dict)  # swept variable -> unit (for plots)
 
     @property
     def steps(self):
@@ -266,5 +267,8 @@ def load_study(path):
         for o in OUTPUTS[m]:
             if o not in variables:
                 raise StudyError(f"metrics: {m} needs the output {o!r}, which this FMU does not have")
+    def unit(v):
+        return v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
     return Study(path=path, fmu=fmu, horizon=horizon, output_step=step, batch_size=batch,
-                 metrics=tuple(metrics), settling_band_deg=band, fixed=fixed_values, sweep=swept)
+                 metrics=tuple(metrics), settling_band_deg=band, fixed=fixed_values, sweep=swept,
+                 units={n: unit(variables[n]) for n in swept})
