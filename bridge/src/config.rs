@@ -350,6 +350,11 @@ impl Config {
         Ok(config)
     }
 
+    /// The file's configuration, or the built-in one without a file.
+    pub fn read_or_default(path: Option<&Path>) -> Result<Config, String> {
+        path.map_or_else(|| Ok(Config::default()), Config::read)
+    }
+
     /// Whether a weather endpoint or the autopilot link supplies the gust.
     pub fn has_weather(&self) -> bool {
         !self.weather.listen.is_empty() || self.weather.from_autopilot

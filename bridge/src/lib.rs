@@ -3,6 +3,7 @@
 //! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`],
 //! [`thrust`], [`gust`]), the links ([`link`]) and the stand-in autopilot ([`standin`]).
 
+pub mod cli;
 pub mod config;
 pub mod fmu_host;
 pub mod gust;

@@ -10,7 +10,7 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::Duration;
 
-use common::{packaged_fmu, read_csv, run_standin, Bridge, Scratch};
+use common::{packaged_fmu, read_csv, run_standin, start_bridge, Bridge, Scratch};
 use mavlink::dialects::ardupilotmega::{
     HilActuatorControlsFlags, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
     HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
@@ -97,20 +97,7 @@ impl Noise {
 
 fn start(scratch: &Scratch, config: &str, extra: &[&str]) -> (Bridge, String, std::path::PathBuf) {
     let cfg = scratch.file("bridge.toml", config);
-    let stats = scratch.0.join("stats.json");
-    let fmu = packaged_fmu();
-    let mut args = vec![
-        os("--fmu"),
-        fmu.as_os_str(),
-        os("--config"),
-        cfg.as_os_str(),
-        os("--output"),
-        scratch.0.as_os_str(),
-        os("--stats"),
-        stats.as_os_str(),
-    ];
-    args.extend(extra.iter().map(os));
-    let mut b = Bridge::start(&args);
+    let (mut b, stats) = start_bridge(&cfg, &scratch.0, extra);
     let addr = b.address("autopilot link listening on tcp").to_string();
     (b, addr, stats)
 }

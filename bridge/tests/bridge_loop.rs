@@ -7,7 +7,7 @@ mod common;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
-use common::{packaged_fmu, read_csv, run_standin, Bridge, Scratch};
+use common::{packaged_fmu, read_csv, run_standin, start_bridge, Scratch};
 use crane_bridge::fmu_host::Fmu;
 use crane_fmu::model::actuation::ricker;
 use crane_fmu::model::Params;
@@ -38,19 +38,7 @@ fn lockstep_run(
     config: &Path,
     autopilot_args: &[&str],
 ) -> (PathBuf, serde_json::Value) {
-    let fmu = packaged_fmu();
-    let stats = dir.join("stats.json");
-    let mut bridge = Bridge::start(&[
-        os("--fmu"),
-        fmu.as_os_str(),
-        os("--config"),
-        config.as_os_str(),
-        os("--exit-when-done"),
-        os("--output"),
-        dir.as_os_str(),
-        os("--stats"),
-        stats.as_os_str(),
-    ]);
+    let (mut bridge, stats) = start_bridge(config, dir, &["--exit-when-done"]);
     let addr = bridge
         .address("autopilot link listening on tcp")
         .to_string();
@@ -191,19 +179,7 @@ listen = "127.0.0.1:0"
 mode = "drag"
 "#,
     );
-    let fmu = packaged_fmu();
-    let stats = scratch.0.join("stats.json");
-    let mut bridge = Bridge::start(&[
-        os("--fmu"),
-        fmu.as_os_str(),
-        os("--config"),
-        config.as_os_str(),
-        os("--exit-when-done"),
-        os("--output"),
-        scratch.0.as_os_str(),
-        os("--stats"),
-        stats.as_os_str(),
-    ]);
+    let (mut bridge, stats) = start_bridge(&config, &scratch.0, &["--exit-when-done"]);
     let weather = bridge
         .address("weather endpoint listening on udp")
         .to_string();

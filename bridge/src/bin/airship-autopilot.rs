@@ -13,13 +13,7 @@ use crane_bridge::standin::autopilot::{fly, Options};
 use crane_fmu::model::Params;
 
 fn command() -> Command {
-    let num = |name: &'static str, help: String| {
-        Arg::new(name)
-            .long(name)
-            .value_parser(clap::value_parser!(f64))
-            .allow_negative_numbers(true)
-            .help(help)
-    };
+    let num = crane_bridge::cli::number;
     let p = Params::default();
     Command::new("airship-autopilot")
         .about("Stand-in PX4 autopilot: flies the paper's airship law F_A = -kpA (x_A - x_Ad) - kvA v_A over PX4's simulator protocol")
@@ -40,15 +34,13 @@ fn command() -> Command {
 fn main() -> ExitCode {
     let m = command().get_matches();
     crane_bridge::logging::init(m.get_flag("log-json"));
-    let config = match m.get_one::<PathBuf>("config") {
-        Some(p) => match Config::read(p) {
-            Ok(c) => c,
-            Err(e) => {
-                eprintln!("airship-autopilot: {e}");
-                return ExitCode::from(2);
-            }
-        },
-        None => Config::default(),
+    let config = match Config::read_or_default(m.get_one::<PathBuf>("config").map(PathBuf::as_path))
+    {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("airship-autopilot: {e}");
+            return ExitCode::from(2);
+        }
     };
     let connect = m
         .get_one::<String>("connect")

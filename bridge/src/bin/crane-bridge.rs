@@ -114,10 +114,8 @@ struct Failure(u8, String);
 
 fn config(m: &clap::ArgMatches) -> Result<Config, Failure> {
     let bad = |e: String| Failure(2, e);
-    let mut c = match m.get_one::<PathBuf>("config") {
-        Some(p) => Config::read(p).map_err(bad)?,
-        None => Config::default(),
-    };
+    let mut c = Config::read_or_default(m.get_one::<PathBuf>("config").map(PathBuf::as_path))
+        .map_err(bad)?;
     if let Some(mode) = m.get_one::<String>("mode") {
         c.mode = if mode == "realtime" {
             Mode::Realtime

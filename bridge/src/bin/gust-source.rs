@@ -15,13 +15,7 @@ const DEFAULT_TO: &str = "127.0.0.1:14570";
 
 fn main() -> ExitCode {
     let p = Params::default();
-    let num = |name: &'static str, help: String| {
-        Arg::new(name)
-            .long(name)
-            .value_parser(clap::value_parser!(f64))
-            .allow_negative_numbers(true)
-            .help(help)
-    };
+    let num = crane_bridge::cli::number;
     let m = Command::new("gust-source")
         .about("Stand-in weather station: sends the scenario's Ricker gust as WIND_COV over UDP")
         .arg(Arg::new("to").long("to").value_name("ADDR").help(format!("The bridge's weather endpoint [default: weather.listen of the config, else {DEFAULT_TO}]")))
@@ -35,16 +29,14 @@ fn main() -> ExitCode {
         .arg(Arg::new("realtime").long("realtime").action(ArgAction::SetTrue).help("One sample per period on the wall clock, instead of the whole series at once"))
         .get_matches();
     crane_bridge::logging::init(m.get_flag("log-json"));
-    let mut config = match m.get_one::<PathBuf>("config") {
-        Some(path) => match Config::read(path) {
+    let mut config =
+        match Config::read_or_default(m.get_one::<PathBuf>("config").map(PathBuf::as_path)) {
             Ok(c) => c,
             Err(e) => {
                 eprintln!("gust-source: {e}");
                 return ExitCode::from(2);
             }
-        },
-        None => Config::default(),
-    };
+        };
     if let Some(mode) = m.get_one::<String>("mode") {
         config.weather.mode = if mode == "force" {
             WindMode::Force

@@ -54,6 +54,19 @@ impl Outbox {
     }
 }
 
+/// A non-blocking UDP socket on the address of a config field; logs where it listens.
+pub fn bind_udp(field: &str, addr: &str, what: &str) -> Result<std::net::UdpSocket, String> {
+    let addr = crate::config::parse_addr(field, addr)?;
+    let err = |e: std::io::Error| format!("{what} {addr}: {e}");
+    let socket = std::net::UdpSocket::bind(addr).map_err(err)?;
+    socket.set_nonblocking(true).map_err(err)?;
+    log::info!(
+        "{what} listening on udp {}",
+        socket.local_addr().map_err(err)?
+    );
+    Ok(socket)
+}
+
 /// At most this many datagrams are handled per call, so a flood cannot hold up a step.
 const MAX_DATAGRAMS_PER_POLL: usize = 256;
 

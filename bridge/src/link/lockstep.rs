@@ -79,11 +79,7 @@ impl Server {
             "autopilot link listening on tcp {}",
             listener.local_addr().map_err(|e| e.to_string())?
         );
-        let weather = if config.weather.listen.is_empty() {
-            None
-        } else {
-            Some(WeatherEndpoint::bind(&config.weather.listen)?)
-        };
+        let weather = WeatherEndpoint::from_config(config)?;
         Ok(Server {
             config: config.clone(),
             listener,

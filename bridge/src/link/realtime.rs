@@ -16,7 +16,7 @@ use crate::plant::{Plant, Record};
 use crate::signals;
 use crate::thrust;
 
-use super::frames::{drain_udp, Outbox};
+use super::frames::{bind_udp, drain_udp, Outbox};
 use super::sensor_stream::SensorStream;
 use super::weather::WeatherEndpoint;
 use super::{Outcome, Stats};
@@ -31,25 +31,13 @@ pub struct Realtime {
 
 impl Realtime {
     pub fn bind(config: &Config) -> Result<Realtime, String> {
-        let addr = parse_addr("realtime.listen", &config.realtime.listen)?;
-        let socket = UdpSocket::bind(addr).map_err(|e| format!("realtime link {addr}: {e}"))?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|e| format!("realtime link {addr}: {e}"))?;
-        log::info!(
-            "real-time link listening on udp {}",
-            socket.local_addr().map_err(|e| e.to_string())?
-        );
+        let socket = bind_udp("realtime.listen", &config.realtime.listen, "real-time link")?;
         let send_to = if config.realtime.send_to.is_empty() {
             None
         } else {
             Some(parse_addr("realtime.send_to", &config.realtime.send_to)?)
         };
-        let weather = if config.weather.listen.is_empty() {
-            None
-        } else {
-            Some(WeatherEndpoint::bind(&config.weather.listen)?)
-        };
+        let weather = WeatherEndpoint::from_config(config)?;
         Ok(Realtime {
             config: config.clone(),
             socket,

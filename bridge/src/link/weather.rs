@@ -3,10 +3,10 @@
 
 use std::net::UdpSocket;
 
-use crate::config::{parse_addr, Site};
+use crate::config::{Config, Site};
 use crate::gust::{sample, Sample};
 
-use super::frames::drain_udp;
+use super::frames::{bind_udp, drain_udp};
 use super::Stats;
 
 pub struct WeatherEndpoint {
@@ -14,17 +14,13 @@ pub struct WeatherEndpoint {
 }
 
 impl WeatherEndpoint {
-    pub fn bind(listen: &str) -> Result<WeatherEndpoint, String> {
-        let addr = parse_addr("weather.listen", listen)?;
-        let socket = UdpSocket::bind(addr).map_err(|e| format!("weather endpoint {addr}: {e}"))?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|e| format!("weather endpoint {addr}: {e}"))?;
-        log::info!(
-            "weather endpoint listening on udp {}",
-            socket.local_addr().map_err(|e| e.to_string())?
-        );
-        Ok(WeatherEndpoint { socket })
+    /// The endpoint of `weather.listen`, if the config names one.
+    pub fn from_config(config: &Config) -> Result<Option<WeatherEndpoint>, String> {
+        if config.weather.listen.is_empty() {
+            return Ok(None);
+        }
+        let socket = bind_udp("weather.listen", &config.weather.listen, "weather endpoint")?;
+        Ok(Some(WeatherEndpoint { socket }))
     }
 
     /// Every gust sample waiting on the socket.

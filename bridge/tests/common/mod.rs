@@ -150,3 +150,30 @@ pub fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
         .collect();
     (header, rows)
 }
+
+fn os<S: AsRef<std::ffi::OsStr> + ?Sized>(s: &S) -> &std::ffi::OsStr {
+    s.as_ref()
+}
+
+/// crane-bridge on the packaged FMU with `config`, writing its runs and `stats.json` into `dir`;
+/// `extra` arguments after those. Returns the bridge and the stats file's path.
+pub fn start_bridge(
+    config: &std::path::Path,
+    dir: &std::path::Path,
+    extra: &[&str],
+) -> (Bridge, PathBuf) {
+    let fmu = packaged_fmu();
+    let stats = dir.join("stats.json");
+    let mut args = vec![
+        os("--fmu"),
+        fmu.as_os_str(),
+        os("--config"),
+        config.as_os_str(),
+        os("--output"),
+        dir.as_os_str(),
+        os("--stats"),
+        stats.as_os_str(),
+    ];
+    args.extend(extra.iter().map(os));
+    (Bridge::start(&args), stats)
+}
