@@ -17,7 +17,18 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
+/// A 2 s run. The first reply may take as long as 2 s (a loaded machine may be slow to run
+/// the client) without the run starting with zero-thrust steps: the runs are deterministic.
 const SHORT: &str = r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sim]
+duration = 2.0
+startup_wait = 2.0
+"#;
+
+/// The same with the default start-up wait (one step), to see the real-time start-up phase.
+const BOOTING: &str = r#"
 [autopilot]
 listen = "127.0.0.1:0"
 [sim]
@@ -287,7 +298,7 @@ fn until_the_first_reply_the_bridge_steps_at_real_time_pace_with_zero_thrust_and
 ) {
     for armed in [true, false] {
         let scratch = Scratch::new(if armed { "boot-armed" } else { "boot-disarmed" });
-        let (bridge, addr, stats) = start(&scratch, SHORT, &["--exit-when-done"]);
+        let (bridge, addr, stats) = start(&scratch, BOOTING, &["--exit-when-done"]);
         let start = std::time::Instant::now();
         assert_eq!(booting_autopilot(&addr, 50, armed, true), 500);
         let wall = start.elapsed();

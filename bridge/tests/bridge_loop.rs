@@ -17,8 +17,11 @@ const GUST_SOURCE: &str = env!("CARGO_BIN_EXE_gust-source");
 
 /// The paper's scenario with the airship law in the autopilot and the Ricker gust coming over
 /// the autopilot link in direct-force mode, one sample per step; ODOMETRY gives the autopilot
-/// float position and velocity.
+/// float position and velocity. The first reply may take up to 2 s (a loaded machine) without
+/// zero-thrust start-up steps, so runs are deterministic.
 const LOOP: &str = r#"
+[sim]
+startup_wait = 2.0
 [autopilot]
 listen = "127.0.0.1:0"
 [sensors]
@@ -170,6 +173,8 @@ fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
     let config = scratch.file(
         "drag.toml",
         r#"
+[sim]
+startup_wait = 2.0
 [autopilot]
 listen = "127.0.0.1:0"
 [sensors]

@@ -11,7 +11,9 @@ use crate::fmi2::state::ByteWriter;
 use crate::fmi2::{ByteReader, EnumerationType, FmuModel, Variable};
 use crate::model::cdpm::{Geometry, Method};
 use crate::model::params::{Tunability, REAL_PARAMS};
-use crate::model::{Clock, CuboidEnergy, Inputs, Outputs, Params, Simulation, State, Variant};
+use crate::model::{
+    needs_crane, Clock, CuboidEnergy, Inputs, Outputs, Params, Simulation, State, Variant,
+};
 
 /// The FMU's model: the parameters as set, the held inputs, and once initialised the running
 /// simulation with a cache of its outputs.
@@ -22,6 +24,8 @@ pub struct Crane {
     start_time: f64,
     sim: Option<Simulation>,
     outputs: Option<Outputs>,
+    /// Whether `outputs` holds the crane's cables too.
+    crane_ready: bool,
 }
 
 /// The enumeration codes of `model` and `cuboidEnergy` (FMI enumerations start at 1).
@@ -193,6 +197,7 @@ impl FmuModel for Crane {
             start_time: 0.0,
             sim: None,
             outputs: None,
+            crane_ready: false,
         })
     }
 
@@ -204,13 +209,26 @@ impl FmuModel for Crane {
     }
 
     fn exit_initialization(&mut self) -> Result<(), String> {
-        self.prepare_outputs()
+        self.prepare_outputs("")
     }
 
-    fn prepare_outputs(&mut self) -> Result<(), String> {
+    /// The planar outputs at the first read after a change; the crane's cables (≈ 5 µs) only
+    /// when one of their outputs is read.
+    fn prepare_outputs(&mut self, name: &str) -> Result<(), String> {
         if self.outputs.is_none() {
-            let o = self.simulation()?.outputs().map_err(|e| e.to_string())?;
+            let o = self
+                .simulation()?
+                .planar_outputs()
+                .map_err(|e| e.to_string())?;
             self.outputs = Some(o);
+            self.crane_ready = false;
+        }
+        if !self.crane_ready && needs_crane(name) {
+            // The simulation exists: the planar outputs above came from it.
+            if let (Some(sim), Some(o)) = (self.sim.as_ref(), self.outputs.as_mut()) {
+                *o = o.with_crane(sim.model());
+            }
+            self.crane_ready = true;
         }
         Ok(())
     }
@@ -346,6 +364,7 @@ impl FmuModel for Crane {
             start_time,
             sim,
             outputs: None,
+            crane_ready: false,
         };
         Ok(())
     }

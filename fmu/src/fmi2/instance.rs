@@ -422,14 +422,14 @@ impl<M: FmuModel> Instance<M> {
         out: &mut [T],
         read: impl Fn(&Value<M>, &M) -> T,
     ) -> Outcome {
-        let mut prepared = false;
         for (vr, slot) in vrs.iter().zip(out.iter_mut()) {
             let v = self.variable(base, *vr)?;
             // Outputs are computed only when one is asked for, so parameters stay readable
             // even where the outputs cannot be computed (e.g. a singular initial state).
-            if v.causality == Causality::Output && !prepared {
-                self.model.prepare_outputs().map_err(Failure::Refused)?;
-                prepared = true;
+            if v.causality == Causality::Output {
+                self.model
+                    .prepare_outputs(v.name)
+                    .map_err(Failure::Refused)?;
             }
             *slot = read(&v.value, &self.model);
         }

@@ -46,8 +46,9 @@ pub trait FmuModel: Clone + Send + Sized + 'static {
     fn setup_experiment(&mut self, start_time: f64) -> Result<(), String>;
     /// fmi2ExitInitializationMode: the parameters are final; check them and start.
     fn exit_initialization(&mut self) -> Result<(), String>;
-    /// Called before values are read, so that outputs reflect the latest inputs.
-    fn prepare_outputs(&mut self) -> Result<(), String>;
+    /// Called before the output `name` is read, so that it reflects the latest inputs (a model
+    /// may compute only what that output needs).
+    fn prepare_outputs(&mut self, name: &str) -> Result<(), String>;
     /// The model's time, s.
     fn time(&self) -> f64;
     /// Advances by h from `time()`.

@@ -23,6 +23,6 @@ pub use actuation::{Forces, Inputs};
 pub use coefficients::Coefficients;
 pub use dynamics::Model;
 pub use error::ModelError;
-pub use outputs::{all_outputs, Outputs, OUTPUTS};
+pub use outputs::{all_outputs, needs_crane, Outputs, OUTPUTS};
 pub use params::{CuboidEnergy, Params, Variant, REAL_PARAMS};
 pub use simulation::{Clock, Simulation, SolverStats, State};

@@ -45,8 +45,6 @@ impl Outputs {
         let a_pivot = dy[4] + dy[5];
         let cable_tension = hanging * (g * c - a_pivot * s)
             + (m_l * (l + params.load_radius) + 0.5 * rho * l * l) * y[6] * y[6];
-        let weight = (params.cuboid_mass + hanging) * g;
-        let crane = params.crane.state(y[1], y[5], dy[5], forces.fc, weight);
         Outputs {
             time: t,
             y: (*y).into(),
@@ -60,9 +58,27 @@ impl Outputs {
             load_z,
             tip: l * l * y[3],
             cable_tension,
-            crane,
+            crane: CraneState::default(),
         }
     }
+
+    /// Adds the eight crane cables (CDPM.md: kinematics and tension distribution, ≈ 5 µs,
+    /// which is why [`Outputs::new`] leaves them out: most readers want the planar outputs).
+    pub fn with_crane(mut self, model: &Model) -> Outputs {
+        let p = model.params();
+        // The weight the crane carries: cuboid, load and hoisting cable.
+        let weight = (p.cuboid_mass + (p.load_mass + p.cable_rho * p.cable_length)) * p.g;
+        self.crane = p
+            .crane
+            .state(self.y[1], self.y[5], self.acc[1], self.forces.fc, weight);
+        self
+    }
+}
+
+/// Whether an output comes from the crane's cables (computed by [`Outputs::with_crane`]):
+/// the winches' and the tension distribution's.
+pub fn needs_crane(name: &str) -> bool {
+    name.starts_with("winch[") || name.starts_with("cdpm.")
 }
 
 /// One row of the output table.
@@ -155,4 +171,35 @@ pub fn all_outputs() -> impl Iterator<Item = &'static OutputSpec> {
 /// The output of that name, if any.
 pub fn output(name: &str) -> Option<&'static OutputSpec> {
     all_outputs().find(|o| o.name == name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Params, Simulation};
+
+    #[test]
+    fn needs_crane_names_exactly_the_outputs_the_crane_computes() {
+        let mut sim = Simulation::new(Params::default()).unwrap();
+        for _ in 0..2500 {
+            sim.advance(0.01).unwrap(); // into the gust response: nothing is at rest
+        }
+        let (full, planar) = (sim.outputs().unwrap(), sim.planar_outputs().unwrap());
+        let mut crane = 0;
+        for o in all_outputs() {
+            let (a, b) = ((o.get)(&full), (o.get)(&planar));
+            if needs_crane(o.name) {
+                crane += 1;
+                // Computed only with the crane: different from the empty default.
+                assert!(
+                    a.to_bits() != b.to_bits(),
+                    "{} is not from the crane",
+                    o.name
+                );
+            } else {
+                assert_eq!(a.to_bits(), b.to_bits(), "{} depends on the crane", o.name);
+            }
+        }
+        assert_eq!(crane, 8 * 4 + 3);
+    }
 }

@@ -325,6 +325,11 @@ impl Simulation {
 
     /// Every output at the current time.
     pub fn outputs(&self) -> Result<Outputs, ModelError> {
+        Ok(self.planar_outputs()?.with_crane(&self.model))
+    }
+
+    /// The outputs without the crane's cables (see [`Outputs::with_crane`]).
+    pub fn planar_outputs(&self) -> Result<Outputs, ModelError> {
         let t = self.time();
         let (dy, forces) = self.derivative(t, &self.y)?;
         Ok(Outputs::new(&self.model, t, &self.y, &dy, &forces))
