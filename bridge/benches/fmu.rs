@@ -56,6 +56,47 @@ fn bench(c: &mut Criterion) {
             b.iter(|| inst.get_real(black_box(&vrs), &mut out).unwrap())
         });
     }
+    // What a master pays per step when it reads after each step: the planar outputs (the crane's
+    // cables are then not computed), or one winch output too (they are).
+    let mut inst = fmu.instantiate("bench-read", false).unwrap();
+    let planar = inst
+        .real_refs(&["airship.x", "airship.v", "airship.a"])
+        .unwrap();
+    let with_crane = inst
+        .real_refs(&["airship.x", "airship.v", "winch[1].tension"])
+        .unwrap();
+    for (name, vrs) in [("planar_3", planar), ("with_winch_tension", with_crane)] {
+        let mut k = 10_000u64;
+        let mut out = [0.0; 3];
+        c.bench_function(
+            &format!("fmi2DoStep_10ms+fmi2GetReal_{name}/reduced"),
+            |b| {
+                b.iter_custom(|iters| {
+                    let mut total = std::time::Duration::ZERO;
+                    let mut left = iters;
+                    while left > 0 {
+                        if k == 10_000 {
+                            inst.reset().unwrap();
+                            inst.setup_experiment(0.0, None).unwrap();
+                            inst.enter_initialization_mode().unwrap();
+                            inst.exit_initialization_mode().unwrap();
+                            k = 0;
+                        }
+                        let n = left.min(10_000 - k);
+                        let start = std::time::Instant::now();
+                        for _ in 0..n {
+                            inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
+                            inst.get_real(&vrs, &mut out).unwrap();
+                            k += 1;
+                        }
+                        total += start.elapsed();
+                        left -= n;
+                    }
+                    total
+                })
+            },
+        );
+    }
 }
 
 criterion_group! {
