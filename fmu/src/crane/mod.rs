@@ -227,8 +227,8 @@ impl FmuModel for Crane {
             // The simulation exists: the planar outputs above came from it.
             if let (Some(sim), Some(o)) = (self.sim.as_ref(), self.outputs.as_mut()) {
                 *o = o.with_crane(sim.model());
+                self.crane_ready = true;
             }
-            self.crane_ready = true;
         }
         Ok(())
     }

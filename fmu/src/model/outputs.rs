@@ -28,6 +28,7 @@ pub struct Outputs {
 }
 
 impl Outputs {
+    /// The planar outputs; `crane` is left at its default (use [`Outputs::with_crane`]).
     pub fn new(model: &Model, t: f64, y: &State, dy: &State, forces: &Forces) -> Outputs {
         let x = Vec4::new(y[0], y[1], y[2], y[3]);
         let v = Vec4::new(y[4], y[5], y[6], y[7]);
