@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 
-use crane_bridge::fmu_host::Fmu;
+use crane_bridge::fmu_host::{Fmu, Instance};
 use crane_bridge::package::{build_library, default_fmu_path, write_fmu};
 
 fn fmu_path() -> std::path::PathBuf {
@@ -16,38 +16,56 @@ fn fmu_path() -> std::path::PathBuf {
     path
 }
 
+/// Times stretches of the paper's 100 s scenario from its start (so that every step is a step
+/// of the gust response; the re-initialisation is not timed): each step is `fmi2DoStep` of
+/// 10 ms followed by `after`.
+fn scenario_steps(
+    c: &mut Criterion,
+    name: &str,
+    inst: &mut Instance,
+    model: f64,
+    mut after: impl FnMut(&mut Instance),
+) {
+    let mut k = 10_000u64;
+    c.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let mut total = std::time::Duration::ZERO;
+            let mut left = iters;
+            while left > 0 {
+                if k == 10_000 {
+                    inst.reset().unwrap();
+                    inst.set_by_name("model", model).unwrap();
+                    inst.setup_experiment(0.0, None).unwrap();
+                    inst.enter_initialization_mode().unwrap();
+                    inst.exit_initialization_mode().unwrap();
+                    k = 0;
+                }
+                let n = left.min(10_000 - k);
+                let start = std::time::Instant::now();
+                for _ in 0..n {
+                    inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
+                    after(inst);
+                    k += 1;
+                }
+                total += start.elapsed();
+                left -= n;
+            }
+            total
+        })
+    });
+}
+
 fn bench(c: &mut Criterion) {
     let fmu = Fmu::load(&fmu_path()).unwrap();
     for (model, code) in [("reduced", 1.0), ("full", 2.0), ("reduced_consistent", 3.0)] {
         let mut inst = fmu.instantiate("bench", false).unwrap();
-        // Each timed stretch is (part of) the paper's 100 s scenario from its start, so that
-        // every step is a step of the gust response; the re-initialisation is not timed.
-        let mut k = 10_000u64;
-        c.bench_function(&format!("fmi2DoStep_10ms/{model}"), |b| {
-            b.iter_custom(|iters| {
-                let mut total = std::time::Duration::ZERO;
-                let mut left = iters;
-                while left > 0 {
-                    if k == 10_000 {
-                        inst.reset().unwrap();
-                        inst.set_by_name("model", code).unwrap();
-                        inst.setup_experiment(0.0, None).unwrap();
-                        inst.enter_initialization_mode().unwrap();
-                        inst.exit_initialization_mode().unwrap();
-                        k = 0;
-                    }
-                    let n = left.min(10_000 - k);
-                    let start = std::time::Instant::now();
-                    for _ in 0..n {
-                        inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
-                        k += 1;
-                    }
-                    total += start.elapsed();
-                    left -= n;
-                }
-                total
-            })
-        });
+        scenario_steps(
+            c,
+            &format!("fmi2DoStep_10ms/{model}"),
+            &mut inst,
+            code,
+            |_| {},
+        );
         let vrs = inst
             .real_refs(&["airship.x", "cuboid.x", "cable.theta", "cable.delta"])
             .unwrap();
@@ -66,35 +84,13 @@ fn bench(c: &mut Criterion) {
         .real_refs(&["airship.x", "airship.v", "winch[1].tension"])
         .unwrap();
     for (name, vrs) in [("planar_3", planar), ("with_winch_tension", with_crane)] {
-        let mut k = 10_000u64;
         let mut out = [0.0; 3];
-        c.bench_function(
+        scenario_steps(
+            c,
             &format!("fmi2DoStep_10ms+fmi2GetReal_{name}/reduced"),
-            |b| {
-                b.iter_custom(|iters| {
-                    let mut total = std::time::Duration::ZERO;
-                    let mut left = iters;
-                    while left > 0 {
-                        if k == 10_000 {
-                            inst.reset().unwrap();
-                            inst.setup_experiment(0.0, None).unwrap();
-                            inst.enter_initialization_mode().unwrap();
-                            inst.exit_initialization_mode().unwrap();
-                            k = 0;
-                        }
-                        let n = left.min(10_000 - k);
-                        let start = std::time::Instant::now();
-                        for _ in 0..n {
-                            inst.do_step(black_box(k as f64 * 0.01), 0.01).unwrap();
-                            inst.get_real(&vrs, &mut out).unwrap();
-                            k += 1;
-                        }
-                        total += start.elapsed();
-                        left -= n;
-                    }
-                    total
-                })
-            },
+            &mut inst,
+            1.0,
+            |inst| inst.get_real(&vrs, &mut out).unwrap(),
         );
     }
 }

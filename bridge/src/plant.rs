@@ -173,9 +173,4 @@ impl<'a> Plant<'a> {
         self.inst.terminate()?;
         Ok(self.record.take())
     }
-
-    /// Sets a variable by name between steps (e.g. a tuned gain).
-    pub fn set(&mut self, name: &str, value: f64) -> Result<(), HostError> {
-        self.inst.set_by_name(name, value)
-    }
 }

@@ -15,21 +15,21 @@ use crane_fmu::model::Params;
 const AUTOPILOT: &str = env!("CARGO_BIN_EXE_airship-autopilot");
 const GUST_SOURCE: &str = env!("CARGO_BIN_EXE_gust-source");
 
-/// The paper's scenario with the airship law in the autopilot and the Ricker gust coming over
-/// the autopilot link in direct-force mode, one sample per step; ODOMETRY gives the autopilot
-/// float position and velocity. The first reply may take up to 2 s (a loaded machine) without
+/// What every loop here shares: an ephemeral port, ODOMETRY for the autopilot's float position
+/// and velocity, and a first reply that may take up to 2 s (a loaded machine) without
 /// zero-thrust start-up steps, so runs are deterministic.
-const LOOP: &str = r#"
-[sim]
-startup_wait = 2.0
-[autopilot]
-listen = "127.0.0.1:0"
-[sensors]
-odometry_rate = 250.0
-[weather]
-from_autopilot = true
-mode = "force"
-"#;
+macro_rules! loop_base {
+    () => {
+        "[sim]\nstartup_wait = 2.0\n[autopilot]\nlisten = \"127.0.0.1:0\"\n[sensors]\nodometry_rate = 250.0\n"
+    };
+}
+
+/// The paper's scenario with the airship law in the autopilot and the Ricker gust coming over
+/// the autopilot link in direct-force mode, one sample per step.
+const LOOP: &str = concat!(
+    loop_base!(),
+    "[weather]\nfrom_autopilot = true\nmode = \"force\"\n"
+);
 
 fn os<S: AsRef<OsStr> + ?Sized>(s: &S) -> &OsStr {
     s.as_ref()
@@ -172,17 +172,10 @@ fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
     let scratch = Scratch::new("drag");
     let config = scratch.file(
         "drag.toml",
-        r#"
-[sim]
-startup_wait = 2.0
-[autopilot]
-listen = "127.0.0.1:0"
-[sensors]
-odometry_rate = 250.0
-[weather]
-listen = "127.0.0.1:0"
-mode = "drag"
-"#,
+        concat!(
+            loop_base!(),
+            "[weather]\nlisten = \"127.0.0.1:0\"\nmode = \"drag\"\n"
+        ),
     );
     let (mut bridge, stats) = start_bridge(&config, &scratch.0, &["--exit-when-done"]);
     let weather = bridge

@@ -105,10 +105,6 @@ impl<R: Read> Framer<R> {
         }
     }
 
-    pub fn get_ref(&self) -> &R {
-        &self.src
-    }
-
     /// The next decoded message. Blocks as the source does; its errors (timeouts:
     /// WouldBlock/TimedOut, end: UnexpectedEof) come back as they are, with the buffered bytes
     /// kept for the next call.

@@ -128,7 +128,7 @@ impl Realtime {
             sensors.push(
                 &state,
                 t_us,
-                cfg.sim.clock_start_us + t_us,
+                cfg.time_usec(plant.time()),
                 &mut out,
                 &mut self.stats,
             );
