@@ -13,7 +13,7 @@ use std::io::{ErrorKind, Read};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::{calculate_crc, MavHeader, MavlinkVersion, Message};
 
-use super::Stats;
+use super::stats::{Dropped, Stats};
 
 const V1: u8 = 0xFE;
 const V2: u8 = 0xFD;
@@ -25,8 +25,8 @@ enum Candidate {
     Incomplete,
     /// Not a frame (bad CRC, unknown id, unsupported flags): skip its first byte.
     Invalid(Reason),
-    /// A frame with a valid CRC, `len` bytes long; the message if its payload decodes.
-    Frame(usize, MavHeader, Box<Result<MavMessage, String>>),
+    /// A frame with a valid CRC, this many bytes long.
+    Frame(usize),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -37,19 +37,19 @@ enum Reason {
 }
 
 fn candidate(b: &[u8]) -> Candidate {
-    let (header, id, payload_at, incompat) = match b[0] {
+    let (header, id, incompat) = match b[0] {
         V2 => {
             if b.len() < 10 {
                 return Candidate::Incomplete;
             }
             let id = u32::from(b[7]) | u32::from(b[8]) << 8 | u32::from(b[9]) << 16;
-            (10, id, 10, b[2])
+            (10, id, b[2])
         }
         _ => {
             if b.len() < 6 {
                 return Candidate::Incomplete;
             }
-            (6, u32::from(b[5]), 6, 0)
+            (6, u32::from(b[5]), 0)
         }
     };
     if incompat & !SIGNED != 0 {
@@ -64,28 +64,73 @@ fn candidate(b: &[u8]) -> Candidate {
     if MavMessage::default_message_from_id(id).is_none() {
         return Candidate::Invalid(Reason::UnknownId);
     }
-    let crc_at = payload_at + len;
+    let crc_at = header + len;
     let crc = u16::from_le_bytes([b[crc_at], b[crc_at + 1]]);
     if calculate_crc(&b[1..crc_at], MavMessage::extra_crc(id)) != crc {
         return Candidate::Invalid(Reason::BadCrc);
     }
-    let (version, h) = if b[0] == V2 {
-        let h = MavHeader {
-            system_id: u32::from(b[5]),
-            component_id: b[6],
-            sequence: b[4],
-        };
-        (MavlinkVersion::V2, h)
-    } else {
-        let h = MavHeader {
-            system_id: u32::from(b[3]),
-            component_id: b[4],
-            sequence: b[2],
-        };
-        (MavlinkVersion::V1, h)
-    };
-    let msg = MavMessage::parse(version, id, &b[payload_at..crc_at]).map_err(|e| e.to_string());
-    Candidate::Frame(total, h, Box::new(msg))
+    Candidate::Frame(total)
+}
+
+/// One frame with a valid CRC and a message id the dialect knows, not yet decoded: the
+/// signature (if any) is the link's to check before anything acts on the content.
+#[derive(Clone, Debug)]
+pub struct RawFrame {
+    /// The whole frame, signature included.
+    pub bytes: Vec<u8>,
+}
+
+impl RawFrame {
+    pub fn version(&self) -> MavlinkVersion {
+        if self.bytes[0] == V2 {
+            MavlinkVersion::V2
+        } else {
+            MavlinkVersion::V1
+        }
+    }
+
+    fn header_len(&self) -> usize {
+        if self.bytes[0] == V2 {
+            10
+        } else {
+            6
+        }
+    }
+
+    pub fn header(&self) -> MavHeader {
+        let b = &self.bytes;
+        let (seq, sys, comp) = if b[0] == V2 { (4, 5, 6) } else { (2, 3, 4) };
+        MavHeader {
+            system_id: u32::from(b[sys]),
+            component_id: b[comp],
+            sequence: b[seq],
+        }
+    }
+
+    pub fn message_id(&self) -> u32 {
+        let b = &self.bytes;
+        if b[0] == V2 {
+            u32::from(b[7]) | u32::from(b[8]) << 8 | u32::from(b[9]) << 16
+        } else {
+            u32::from(b[5])
+        }
+    }
+
+    /// The payload as sent (MAVLink 2 trims trailing zeros).
+    pub fn payload(&self) -> &[u8] {
+        let at = self.header_len();
+        &self.bytes[at..at + usize::from(self.bytes[1])]
+    }
+
+    /// Whether it carries a MAVLink 2 signature.
+    pub fn is_signed(&self) -> bool {
+        self.bytes[0] == V2 && self.bytes[2] & SIGNED != 0
+    }
+
+    pub fn decode(&self) -> Result<MavMessage, String> {
+        MavMessage::parse(self.version(), self.message_id(), self.payload())
+            .map_err(|e| e.to_string())
+    }
 }
 
 /// A frame reader over any byte source (a TCP stream, a datagram).
@@ -107,11 +152,25 @@ impl<R: Read> Framer<R> {
 
     /// The next decoded message. Blocks as the source does; its errors (timeouts:
     /// WouldBlock/TimedOut, end: UnexpectedEof) come back as they are, with the buffered bytes
-    /// kept for the next call.
-    pub fn read(&mut self, stats: &mut Stats) -> std::io::Result<(MavHeader, MavMessage)> {
+    /// kept for the next call. Frames whose payload does not decode are counted and skipped.
+    pub fn read(&mut self, dropped: &mut Dropped) -> std::io::Result<(MavHeader, MavMessage)> {
         loop {
-            if let Some(m) = self.scan(stats) {
-                return Ok(m);
+            let f = self.read_frame(dropped)?;
+            match f.decode() {
+                Ok(m) => return Ok((f.header(), m)),
+                Err(e) => {
+                    dropped.unparseable += 1;
+                    log::warn!("skipped a frame with a valid CRC: {e}");
+                }
+            }
+        }
+    }
+
+    /// The next frame with a valid CRC, undecoded.
+    pub fn read_frame(&mut self, dropped: &mut Dropped) -> std::io::Result<RawFrame> {
+        loop {
+            if let Some(f) = self.scan(dropped) {
+                return Ok(f);
             }
             self.fill()?;
         }
@@ -147,9 +206,9 @@ impl<R: Read> Framer<R> {
         }
     }
 
-    /// The first decodable message in the buffer, consuming what comes before it and counting
-    /// why it was dropped; `None` if more bytes are needed.
-    fn scan(&mut self, stats: &mut Stats) -> Option<(MavHeader, MavMessage)> {
+    /// The first frame in the buffer, consuming what comes before it and counting why it was
+    /// dropped; `None` if more bytes are needed.
+    fn scan(&mut self, dropped: &mut Dropped) -> Option<RawFrame> {
         // Where the first incomplete candidate started: we wait there unless a complete frame
         // shows up behind it.
         let mut waiting: Option<usize> = None;
@@ -168,46 +227,57 @@ impl<R: Read> Framer<R> {
                 Candidate::Invalid(reason) => {
                     if waiting.is_none() {
                         match reason {
-                            Reason::BadCrc => stats.bad_crc += 1,
-                            Reason::UnknownId => stats.unknown_ids += 1,
+                            Reason::BadCrc => dropped.bad_crc += 1,
+                            Reason::UnknownId => dropped.unknown_ids += 1,
                             Reason::Flags => {}
                         }
                     }
                     i += 1;
                 }
-                Candidate::Frame(len, h, msg) => {
+                Candidate::Frame(len) => {
                     // Everything from `at` to here was not a frame.
-                    stats.skipped_bytes += (i - self.at) as u64;
+                    dropped.skipped_bytes += (i - self.at) as u64;
                     self.at = i + len;
-                    match *msg {
-                        Ok(m) => return Some((h, m)),
-                        Err(e) => {
-                            stats.unparseable += 1;
-                            log::warn!("skipped a frame with a valid CRC: {e}");
-                            waiting = None;
-                            i = self.at;
-                        }
-                    }
+                    return Some(RawFrame {
+                        bytes: self.buf[i..i + len].to_vec(),
+                    });
                 }
             }
         }
         // No frame: bytes before the first candidate that may still complete are garbage.
         let keep = waiting.unwrap_or(self.buf.len());
-        stats.skipped_bytes += (keep - self.at) as u64;
+        dropped.skipped_bytes += (keep - self.at) as u64;
         self.at = keep;
         None
     }
 }
 
-/// Every frame of a datagram; what is left at its end counts as skipped.
-pub fn decode_datagram(data: &[u8], stats: &mut Stats) -> Vec<(MavHeader, MavMessage)> {
+/// Every frame of a datagram, undecoded; what is left at its end counts as skipped.
+pub fn datagram_frames(data: &[u8], dropped: &mut Dropped) -> Vec<RawFrame> {
     let mut f = Framer::new(data);
     let mut out = Vec::new();
-    while let Ok(m) = f.read(stats) {
-        stats.received(m.1.message_name());
-        out.push(m);
+    while let Ok(frame) = f.read_frame(dropped) {
+        out.push(frame);
     }
-    stats.skipped_bytes += (f.buf.len() - f.at) as u64;
+    dropped.skipped_bytes += (f.buf.len() - f.at) as u64;
+    out
+}
+
+/// Every decodable message of a datagram, counted as received.
+pub fn decode_datagram(data: &[u8], stats: &mut Stats) -> Vec<(MavHeader, MavMessage)> {
+    let mut out = Vec::new();
+    for f in datagram_frames(data, &mut stats.dropped) {
+        match f.decode() {
+            Ok(m) => {
+                stats.received(m.message_name());
+                out.push((f.header(), m));
+            }
+            Err(e) => {
+                stats.dropped.unparseable += 1;
+                log::debug!("skipped a frame with a valid CRC: {e}");
+            }
+        }
+    }
     out
 }
 
@@ -236,9 +306,9 @@ mod tests {
         bytes.extend(frame(&reply()));
         let mut stats = Stats::default();
         let mut f = Framer::new(&bytes[..]);
-        let (_, m) = f.read(&mut stats).unwrap();
+        let (_, m) = f.read(&mut stats.dropped).unwrap();
         assert_eq!(m, reply());
-        assert_eq!(stats.skipped_bytes, 12);
+        assert_eq!(stats.dropped.skipped_bytes, 12);
     }
 
     #[test]
@@ -266,12 +336,15 @@ mod tests {
         }
         let mut stats = Stats::default();
         let mut f = Framer::new(Trickle(&bytes));
-        let (_, m) = f.read(&mut stats).unwrap();
+        let (_, m) = f.read(&mut stats.dropped).unwrap();
         assert!(matches!(m, MavMessage::HEARTBEAT(_)));
-        assert_eq!((stats.bad_crc, stats.unknown_ids), (1, 1));
-        assert_eq!(stats.skipped_bytes, (bad_crc.len() + unknown.len()) as u64);
+        assert_eq!((stats.dropped.bad_crc, stats.dropped.unknown_ids), (1, 1));
         assert_eq!(
-            f.read(&mut stats).unwrap_err().kind(),
+            stats.dropped.skipped_bytes,
+            (bad_crc.len() + unknown.len()) as u64
+        );
+        assert_eq!(
+            f.read(&mut stats.dropped).unwrap_err().kind(),
             ErrorKind::UnexpectedEof
         );
     }
@@ -292,6 +365,6 @@ mod tests {
         let got = decode_datagram(&d, &mut stats);
         assert_eq!(got.len(), 2);
         assert_eq!(got[1].1, reply());
-        assert_eq!(stats.skipped_bytes, 3);
+        assert_eq!(stats.dropped.skipped_bytes, 3);
     }
 }

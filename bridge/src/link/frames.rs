@@ -84,7 +84,7 @@ pub fn drain_udp(
             Ok((n, from)) => {
                 let frames = decode_datagram(&buf[..n], stats);
                 if frames.is_empty() {
-                    stats.bad_datagrams += 1;
+                    stats.dropped.bad_datagrams += 1;
                     log::debug!("a datagram of {n} bytes from {from} held no MAVLink frame");
                 }
                 for (h, m) in frames {

@@ -197,7 +197,7 @@ impl Server {
                 log::info!("stats:\n{}", self.stats);
             }
             self.poll_weather();
-            match rx.read(&mut self.stats) {
+            match rx.read(&mut self.stats.dropped) {
                 Ok((h, MavMessage::HEARTBEAT(hb))) => {
                     self.stats.received("HEARTBEAT");
                     log::info!(
@@ -330,7 +330,7 @@ impl Server {
                     let _ = tx.set_read_timeout(Some(want));
                     read_timeout = want;
                 }
-                match rx.read(&mut self.stats) {
+                match rx.read(&mut self.stats.dropped) {
                     Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
                         self.stats.received("HIL_ACTUATOR_CONTROLS");
                         let c = thrust::from_hil(&cfg.thrust, &m);

@@ -21,16 +21,9 @@ pub struct Stats {
     pub io_seconds: f64,
     pub messages_in: BTreeMap<&'static str, u64>,
     pub messages_out: BTreeMap<&'static str, u64>,
-    /// Bytes that were not part of any frame (garbage, truncated frames, dropped candidates).
-    pub skipped_bytes: u64,
-    /// Frame candidates whose CRC did not match.
-    pub bad_crc: u64,
-    /// Frame candidates with a message id the dialect does not know.
-    pub unknown_ids: u64,
-    /// CRC-valid frames whose content did not decode (unknown enum values, ...).
-    pub unparseable: u64,
-    /// Datagrams without one MAVLink frame.
-    pub bad_datagrams: u64,
+    /// Input that was not a usable frame.
+    #[serde(flatten)]
+    pub dropped: Dropped,
     /// Lockstep replies that did not come within `sim.lockstep_timeout`.
     pub lockstep_timeouts: u64,
     /// Real-time steps that finished after their deadline.
@@ -41,6 +34,35 @@ pub struct Stats {
     pub disarmed_steps: u64,
     /// Steps before the first HIL_ACTUATOR_CONTROLS (zero thrust, real-time pace).
     pub startup_steps: u64,
+}
+
+/// Input dropped by the frame reader, by reason.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Dropped {
+    /// Bytes that were not part of any frame (garbage, truncated frames, dropped candidates).
+    pub skipped_bytes: u64,
+    /// Frame candidates whose CRC did not match.
+    pub bad_crc: u64,
+    /// Frame candidates with a message id the dialect does not know.
+    pub unknown_ids: u64,
+    /// CRC-valid frames whose content did not decode (unknown enum values, ...).
+    pub unparseable: u64,
+    /// Datagrams without one MAVLink frame.
+    pub bad_datagrams: u64,
+}
+
+impl fmt::Display for Dropped {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} bytes skipped, {} bad CRC, {} unknown ids, {} unparseable frames, {} bad datagrams",
+            self.skipped_bytes,
+            self.bad_crc,
+            self.unknown_ids,
+            self.unparseable,
+            self.bad_datagrams
+        )
+    }
 }
 
 impl Stats {
@@ -80,12 +102,8 @@ impl fmt::Display for Stats {
         }
         writeln!(
             f,
-            "dropped: {} bytes skipped, {} bad CRC, {} unknown ids, {} unparseable frames, {} bad datagrams; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
-            self.skipped_bytes,
-            self.bad_crc,
-            self.unknown_ids,
-            self.unparseable,
-            self.bad_datagrams,
+            "dropped: {}; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
+            self.dropped,
             self.lockstep_timeouts,
             self.overruns,
             self.stale_commands,

@@ -115,7 +115,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
     let ch = channel(cfg);
     let mut state: Option<(f64, f64)> = None;
     loop {
-        let msg = match rx.read(&mut flight.stats) {
+        let msg = match rx.read(&mut flight.stats.dropped) {
             Ok((_, m)) => m,
             Err(e) if e.kind() == ErrorKind::UnexpectedEof => break,
             Err(e) => return Err(format!("simulator link: {e}")),
