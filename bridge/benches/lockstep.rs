@@ -93,6 +93,7 @@ fn bridge_in_process(fmu: &Fmu, duration: f64) -> Stats {
         connect_for: Duration::from_secs(5),
         system_id: 1,
         component_id: 1,
+        speed: None,
     };
     let pilot = std::thread::spawn(move || fly(&o).unwrap());
     server.serve(fmu, true, false, |_, _, _| {}).unwrap();

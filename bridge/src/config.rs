@@ -30,6 +30,7 @@ pub struct Config {
     pub thrust: Thrust,
     pub weather: Weather,
     pub fmu: FmuMap,
+    pub gcs: Gcs,
 }
 
 /// The simulated clock and one run.
@@ -202,6 +203,74 @@ pub struct FmuMap {
     pub parameters: BTreeMap<String, Value>,
 }
 
+/// The ground-station side: the crane as a MAVLink component (docs/gcs.md).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gcs {
+    /// Off: no ground-station endpoint at all.
+    pub enabled: bool,
+    /// The airship's MAVLink system id; the crane is one of its components. Not 255 or 245:
+    /// ground stations use those (QGroundControl 255/190, MAVProxy 255/230, MAVSDK 245/190).
+    pub system_id: u8,
+    /// The crane's component id: MAV_COMP_ID_WINCH.
+    pub component_id: u8,
+    /// Also present the airship as component 1 (MAV_TYPE_AIRSHIP), because QGroundControl
+    /// lists only vehicles with a component 1. Only for a bench without an autopilot: a real
+    /// autopilot owns component 1.
+    pub airship_component: bool,
+    /// UDP endpoints, each listening on its own socket and sending from it.
+    pub endpoints: Vec<GcsEndpoint>,
+    /// Telemetry rates (wall clock), Hz; 0: off until SET_MESSAGE_INTERVAL asks for it.
+    pub rates: GcsRates,
+    /// Accepted PARAM_SET values are saved here (TOML) and read back at start-up; empty: not
+    /// saved.
+    pub param_file: String,
+    pub signing: Signing,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcsEndpoint {
+    /// UDP address the endpoint listens on (port 0: any free port, logged at start-up).
+    pub listen: String,
+    /// Where heartbeats and telemetry go besides every peer that talks to the endpoint (ground
+    /// stations in `udpin` mode listen on 14550 and answer the sender's address).
+    pub send_to: Vec<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcsRates {
+    pub winch_status: f64,
+    /// NAMED_VALUE_FLOAT: θ, δ, x_C, F_C and the tip deflection.
+    pub named_values: f64,
+    /// DEBUG_FLOAT_ARRAY: the eight winch speeds, accelerations and tensions.
+    pub debug_arrays: f64,
+    /// LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of the airship.
+    pub position: f64,
+}
+
+/// MAVLink 2 signing of the ground-station link.
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Signing {
+    /// File holding the 32-byte secret key (raw, or 64 hex digits); empty: no signing, and a
+    /// warning at start-up.
+    pub key_file: String,
+    /// Link id of the bridge's signatures.
+    pub link_id: u8,
+    /// Where the last signing timestamp is kept, so timestamps only move forward across
+    /// restarts; empty: the key file's name with `.timestamp` appended.
+    pub timestamp_file: String,
+    /// Read-only messages accepted unsigned when a key is set (only HEARTBEAT,
+    /// PARAM_REQUEST_LIST and PARAM_REQUEST_READ may be listed). Everything else must be
+    /// signed with the key, and is refused (and counted by reason) otherwise.
+    pub accept_unsigned: Vec<String>,
+}
+
+/// Messages that change nothing, the only ones that may be accepted unsigned.
+pub const READ_ONLY: [&str; 3] = ["HEARTBEAT", "PARAM_REQUEST_LIST", "PARAM_REQUEST_READ"];
+
 /// A start value: a number or a boolean.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(untagged)]
@@ -231,6 +300,53 @@ impl Default for Config {
             thrust: Thrust::default(),
             weather: Weather::default(),
             fmu: FmuMap::default(),
+            gcs: Gcs::default(),
+        }
+    }
+}
+
+impl Default for Gcs {
+    fn default() -> Self {
+        Gcs {
+            enabled: true,
+            system_id: 1,
+            component_id: 169,
+            airship_component: false,
+            endpoints: vec![GcsEndpoint::default()],
+            rates: GcsRates::default(),
+            param_file: String::new(),
+            signing: Signing::default(),
+        }
+    }
+}
+
+impl Default for GcsEndpoint {
+    fn default() -> Self {
+        GcsEndpoint {
+            listen: "127.0.0.1:0".into(),
+            send_to: vec!["127.0.0.1:14550".into()],
+        }
+    }
+}
+
+impl Default for GcsRates {
+    fn default() -> Self {
+        GcsRates {
+            winch_status: 10.0,
+            named_values: 10.0,
+            debug_arrays: 10.0,
+            position: 10.0,
+        }
+    }
+}
+
+impl Default for Signing {
+    fn default() -> Self {
+        Signing {
+            key_file: String::new(),
+            link_id: 0,
+            timestamp_file: String::new(),
+            accept_unsigned: READ_ONLY.iter().map(|s| s.to_string()).collect(),
         }
     }
 }
@@ -503,9 +619,55 @@ impl Config {
         positive("weather.air_density", self.weather.air_density)?;
         positive("weather.drag_coefficient", self.weather.drag_coefficient)?;
         positive("weather.reference_area", self.weather.reference_area)?;
+        self.check_gcs()?;
         for (name, v) in &self.fmu.parameters {
             if !v.as_f64().is_finite() {
                 return Err(format!("fmu.parameters.\"{name}\": must be finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Config {
+    fn check_gcs(&self) -> Result<(), String> {
+        let g = &self.gcs;
+        if matches!(g.system_id, 0 | 245 | 255) {
+            return Err(format!(
+                "gcs.system_id = {}: must be 1…254 and not 245 (ground stations use 245 and 255)",
+                g.system_id
+            ));
+        }
+        if g.component_id == 0 || (g.airship_component && g.component_id == 1) {
+            return Err(format!(
+                "gcs.component_id = {}: must not be 0 (broadcast) or 1 with gcs.airship_component",
+                g.component_id
+            ));
+        }
+        if g.enabled && g.endpoints.is_empty() {
+            return Err("gcs.endpoints: at least one endpoint (or gcs.enabled = false)".into());
+        }
+        for (k, e) in g.endpoints.iter().enumerate() {
+            parse_addr(&format!("gcs.endpoints[{k}].listen"), &e.listen)?;
+            for to in &e.send_to {
+                parse_addr(&format!("gcs.endpoints[{k}].send_to"), to)?;
+            }
+        }
+        for (name, v) in [
+            ("gcs.rates.winch_status", g.rates.winch_status),
+            ("gcs.rates.named_values", g.rates.named_values),
+            ("gcs.rates.debug_arrays", g.rates.debug_arrays),
+            ("gcs.rates.position", g.rates.position),
+        ] {
+            if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+                return Err(format!("{name} = {v}: must be between 0 and 1000 Hz"));
+            }
+        }
+        for m in &g.signing.accept_unsigned {
+            if !READ_ONLY.contains(&m.as_str()) {
+                return Err(format!(
+                    "gcs.signing.accept_unsigned: \"{m}\" is not one of the read-only messages {READ_ONLY:?}"
+                ));
             }
         }
         Ok(())

@@ -70,6 +70,14 @@ impl GustHold {
         }
     }
 
+    /// A new drag law (from a ground station), keeping the samples.
+    pub fn set_law(&mut self, w: &Weather) {
+        self.weather.mode = w.mode;
+        self.weather.air_density = w.air_density;
+        self.weather.drag_coefficient = w.drag_coefficient;
+        self.weather.reference_area = w.reference_area;
+    }
+
     /// Queues a sample (kept in time order; samples with the same time apply in arrival
     /// order). Refused (false) when [`MAX_PENDING`] samples wait already.
     pub fn push(&mut self, s: Sample) -> bool {

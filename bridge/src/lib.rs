@@ -1,11 +1,13 @@
 //! Hosting the CHAYA-SC crane–airship model: the paper's gust scenario ([`scenario`]), the
 //! generic FMU host ([`fmu_host`]) and the MAVLink bridge to an autopilot simulation: its
 //! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`],
-//! [`thrust`], [`gust`]), the links ([`link`]) and the stand-in autopilot ([`standin`]).
+//! [`thrust`], [`gust`]), the links ([`link`]), the ground-station side ([`gcs`]) and the stand-in autopilot
+//! ([`standin`]).
 
 pub mod cli;
 pub mod config;
 pub mod fmu_host;
+pub mod gcs;
 pub mod gust;
 pub mod link;
 pub mod logging;

@@ -103,11 +103,13 @@ impl<'a> Plant<'a> {
     ) -> Result<Plant<'a>, HostError> {
         let map = &config.fmu;
         let mut inst = fmu.instantiate(name, false)?;
-        for (variable, value) in &map.parameters {
-            inst.set_by_name(variable, value.as_f64())?;
-        }
+        // The FMU's gust off first, so a start value the config (or a ground station) sets
+        // for it explicitly wins.
         if config.has_weather() {
             inst.set_by_name(&map.gust_off, 0.0)?;
+        }
+        for (variable, value) in &map.parameters {
+            inst.set_by_name(variable, value.as_f64())?;
         }
         let inputs = inst.real_refs(&[&map.thrust, &map.gust])?;
         let outputs = inst.real_refs(&[&map.position, &map.velocity, &map.acceleration])?;
@@ -152,6 +154,37 @@ impl<'a> Plant<'a> {
             v: v[1],
             a: v[2],
         })
+    }
+
+    /// Sets a (tunable) variable between steps.
+    pub fn set_by_name(&mut self, name: &str, value: f64) -> Result<(), HostError> {
+        self.inst.set_by_name(name, value)
+    }
+
+    pub fn get_by_name(&mut self, name: &str) -> Result<f64, HostError> {
+        self.inst.get_by_name(name)
+    }
+
+    pub fn real_refs(&self, names: &[&str]) -> Result<Vec<u32>, HostError> {
+        self.inst.real_refs(names)
+    }
+
+    pub fn integer_ref(&self, name: &str) -> Result<u32, HostError> {
+        self.inst.integer_ref(name)
+    }
+
+    /// Reads Real variables by value reference.
+    pub fn get_reals(&mut self, refs: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        let start = Instant::now();
+        let r = self.inst.get_real(refs, out);
+        self.busy += start.elapsed();
+        r
+    }
+
+    pub fn get_integer(&mut self, vr: u32) -> Result<i32, HostError> {
+        let mut v = [0];
+        self.inst.get_integer(&[vr], &mut v)?;
+        Ok(v[0])
     }
 
     /// One communication step with these inputs held over it.

@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 static STOP: AtomicBool = AtomicBool::new(false);
 static STATS: AtomicBool = AtomicBool::new(false);
+static GCS_STATS: AtomicBool = AtomicBool::new(false);
 
 extern "C" fn on_stop(_: libc::c_int) {
     STOP.store(true, Ordering::SeqCst);
@@ -12,6 +13,7 @@ extern "C" fn on_stop(_: libc::c_int) {
 
 extern "C" fn on_stats(_: libc::c_int) {
     STATS.store(true, Ordering::SeqCst);
+    GCS_STATS.store(true, Ordering::SeqCst);
 }
 
 /// Installs the handlers (once, at start-up).
@@ -40,4 +42,9 @@ pub fn stop_requested() -> bool {
 /// Whether stats were asked for since the last call.
 pub fn stats_requested() -> bool {
     STATS.swap(false, Ordering::SeqCst)
+}
+
+/// The same for the ground-station thread's counters.
+pub fn gcs_stats_requested() -> bool {
+    GCS_STATS.swap(false, Ordering::SeqCst)
 }

@@ -28,6 +28,7 @@ fn command() -> Command {
         .arg(num("gust-t0", format!("Time of the gust peak, s [default: {}]", p.gust.t0)))
         .arg(num("connect-for", "Keep retrying the connection this long, s [default: 30]".into()))
         .arg(Arg::new("log-json").long("log-json").action(ArgAction::SetTrue).help("Log one JSON object per line"))
+        .arg(num("speed", "Pace the replies at this many simulated seconds per wall-clock second (PX4_SIM_SPEED_FACTOR) [default: as fast as the simulator]".into()))
         .arg(Arg::new("runs").long("runs").value_parser(clap::value_parser!(u32)).help("Fly this many runs one after the other, reconnecting [default: 1]"))
 }
 
@@ -69,8 +70,13 @@ fn main() -> ExitCode {
             .unwrap_or(Duration::ZERO),
         system_id: 1,
         component_id: 1,
+        speed: m.get_one::<f64>("speed").copied(),
         config,
     };
+    if let Some(s) = o.speed.filter(|s| !(s.is_finite() && *s > 0.0)) {
+        eprintln!("airship-autopilot: --speed {s}: must be a finite number > 0");
+        return ExitCode::from(2);
+    }
     for run in 1..=m.get_one::<u32>("runs").copied().unwrap_or(1) {
         match fly(&o) {
             Ok(flight) => log::info!(

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use clap::{Arg, ArgAction, Command};
 use crane_bridge::config::{Config, Mode};
 use crane_bridge::fmu_host::Fmu;
+use crane_bridge::gcs::Gcs;
 use crane_bridge::link::lockstep::Server;
 use crane_bridge::link::realtime::Realtime;
 use crane_bridge::link::{Outcome, Stats};
@@ -187,6 +188,8 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
         .and_then(|p| p.finish())
         .map_err(|e| Failure(3, format!("the FMU refused the configuration: {e}")))?;
     signals::install();
+    let gcs = Gcs::start(&cfg, &fmu).map_err(|e| Failure(5, e))?;
+    let crane = gcs.as_ref().map(Gcs::crane).unwrap_or_default();
     let output = m.get_one::<PathBuf>("output").cloned();
     let plot = m.get_flag("plot");
     let mut save_error = None;
@@ -198,32 +201,36 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
             }
         }
     };
-    let stats = match cfg.mode {
+    // The run(s); an FMU failure still ends the ground-station side cleanly (EMERGENCY).
+    let (mut stats, result) = match cfg.mode {
         Mode::Lockstep => {
             let mut server = Server::bind(&cfg).map_err(|e| Failure(5, e))?;
+            server.crane = crane;
             let r = server.serve(
                 &fmu,
                 m.get_flag("exit-when-done"),
                 output.is_some(),
                 &mut done,
             );
-            let stats = server.stats.clone();
-            r.map_err(|e| Failure(4, e.to_string()))?;
-            stats
+            (server.stats.clone(), r)
         }
         Mode::Realtime => {
             let mut rt = Realtime::bind(&cfg).map_err(|e| Failure(5, e))?;
-            let (outcome, rec) = match rt.run(&fmu, output.is_some()) {
-                Ok(r) => r,
-                Err(e) => {
-                    eprint!("{}", rt.stats);
-                    return Err(Failure(4, e.to_string()));
-                }
-            };
-            done(1, outcome, rec);
-            rt.stats.clone()
+            rt.crane = crane;
+            let r = rt
+                .run(&fmu, output.is_some())
+                .map(|(outcome, rec)| done(1, outcome, rec));
+            (rt.stats.clone(), r)
         }
     };
+    let fmu_error = result.as_ref().err().map(|e| e.to_string());
+    if let Some(g) = gcs {
+        stats.gcs = g.finish(fmu_error);
+    }
+    if let Err(e) = result {
+        eprint!("{stats}");
+        return Err(Failure(4, e.to_string()));
+    }
     if let Some(e) = save_error {
         return Err(Failure(1, e));
     }

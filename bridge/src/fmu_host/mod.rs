@@ -564,6 +564,41 @@ impl Instance<'_> {
         }
     }
 
+    /// A variable's value by name as a number (Integer/Enumeration codes, Boolean 0 or 1).
+    pub fn get_by_name(&mut self, name: &str) -> Result<f64, HostError> {
+        let (vr, kind) = self.fmu.variable(name)?;
+        match kind {
+            VariableKind::Real(_) => {
+                let mut v = [0.0];
+                self.get_real(&[vr], &mut v)?;
+                Ok(v[0])
+            }
+            VariableKind::Integer(_) | VariableKind::Enumeration(_) => {
+                let mut v = [0];
+                self.get_integer(&[vr], &mut v)?;
+                Ok(f64::from(v[0]))
+            }
+            VariableKind::Boolean(_) => {
+                let mut v = [false];
+                self.get_boolean(&[vr], &mut v)?;
+                Ok(f64::from(u8::from(v[0])))
+            }
+            VariableKind::String(_) => {
+                Err(self.fmu.error("get", None, format!("{name} is a String")))
+            }
+        }
+    }
+
+    /// The value reference of an Integer variable, by name.
+    pub fn integer_ref(&self, name: &str) -> Result<u32, HostError> {
+        match self.fmu.variable(name)? {
+            (vr, VariableKind::Integer(_)) => Ok(vr),
+            _ => Err(self
+                .fmu
+                .error("variable lookup", None, format!("{name} is not an Integer"))),
+        }
+    }
+
     /// Value references of Real variables, by name.
     pub fn real_refs(&self, names: &[&str]) -> Result<Vec<u32>, HostError> {
         names

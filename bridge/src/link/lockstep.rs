@@ -18,6 +18,7 @@ use mavlink::Message;
 
 use crate::config::{parse_addr, Config};
 use crate::fmu_host::{Fmu, HostError};
+use crate::gcs::Crane;
 use crate::gust::{sample, GustHold};
 use crate::plant::{Plant, Record};
 use crate::signals;
@@ -64,6 +65,8 @@ pub struct Server {
     /// Whether a weather sample's clock was already warned about.
     clock_warned: bool,
     pub stats: Stats,
+    /// The ground-station side (a no-op without one).
+    pub crane: Crane,
 }
 
 impl Server {
@@ -87,6 +90,7 @@ impl Server {
             hold: GustHold::new(&config.weather),
             clock_warned: false,
             stats: Stats::default(),
+            crane: Crane::default(),
         })
     }
 
@@ -126,7 +130,10 @@ impl Server {
                     }
                 }
             };
-            let (outcome, rec) = match self.session(fmu, stream, record)? {
+            let ended = self.session(fmu, stream, record);
+            // However the session ended, its instance is gone.
+            self.crane.ended();
+            let (outcome, rec) = match ended? {
                 Some(ended) => ended,
                 None if signals::stop_requested() => return Ok(()),
                 None => {
@@ -257,7 +264,7 @@ impl Server {
             .set_write_timeout(Some(Duration::from_secs_f64(self.config.sim.link_timeout)))
             .map_err(link_error)?;
         let mut rx = Framer::new(SpinRead(stream));
-        let cfg = self.config.clone();
+        let mut cfg = self.config.clone();
         let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
         if self
@@ -268,7 +275,12 @@ impl Server {
         }
         self.stats.runs += 1;
         let run = self.stats.runs;
-        let mut plant = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{run}"), record)?;
+        self.crane.failsafe(Some(false), None);
+        // The values in force from the ground station are this run's start values.
+        self.crane.prepare(&mut cfg);
+        let started = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{run}"), record)
+            .and_then(|p| Ok((self.crane.attach(&p)?, p)));
+        let (mut tap, mut plant) = started?;
         // A simulator heartbeat, as Gazebo sends (PX4 ignores it; tools like to see one).
         out.push(
             &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -292,6 +304,8 @@ impl Server {
         let run_start = Instant::now();
         let mut read_timeout = Duration::ZERO;
         let mut outcome = Outcome::Completed;
+        // Lockstep replies stopped coming (a failsafe the ground station sees).
+        let mut replies_missing = false;
         'run: for k in 0..cfg.steps() {
             if signals::stop_requested() {
                 outcome = Outcome::Stopped;
@@ -376,10 +390,16 @@ impl Server {
                     break;
                 }
             }
+            if answered && replies_missing {
+                self.crane.failsafe(Some(false), None);
+                replies_missing = false;
+            }
             match phase {
                 Phase::Startup => self.stats.startup_steps += 1,
                 Phase::Lockstep if !answered => {
                     self.stats.lockstep_timeouts += 1;
+                    self.crane.failsafe(Some(true), None);
+                    replies_missing = true;
                     log::warn!(
                         "t = {:.3} s: no HIL_ACTUATOR_CONTROLS within {:?}; stepping on with the last thrust",
                         plant.time(),
@@ -392,13 +412,20 @@ impl Server {
                 self.stats.disarmed_steps += 1;
             }
             self.poll_weather();
+            if self.crane.between_steps(&mut plant, &mut cfg) {
+                self.hold.set_law(&cfg.weather);
+            }
             let gust = self.hold.force_at(time_usec);
             plant.step(force, gust)?;
+            self.crane.after_step(&mut plant, &mut tap)?;
             self.stats.steps += 1;
             self.stats.sim_seconds += cfg.sim.step;
         }
         // Gust samples belong to a run: the next one starts from calm.
         self.hold = GustHold::new(&cfg.weather);
+        if outcome == Outcome::Disconnected {
+            self.crane.failsafe(Some(true), None);
+        }
         // Wall time of the run = time in the FMU + MAVLink encoding, writing and waiting.
         let wall = run_start.elapsed().as_secs_f64();
         self.stats.wall_seconds += wall;

@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::{parse_addr, Config};
 use crate::fmu_host::{Fmu, HostError};
+use crate::gcs::Crane;
 use crate::gust::{sample, GustHold, Sample};
 use crate::plant::{Plant, Record};
 use crate::signals;
@@ -27,6 +28,8 @@ pub struct Realtime {
     send_to: Option<SocketAddr>,
     weather: Option<WeatherEndpoint>,
     pub stats: Stats,
+    /// The ground-station side (a no-op without one).
+    pub crane: Crane,
 }
 
 impl Realtime {
@@ -44,20 +47,28 @@ impl Realtime {
             send_to,
             weather,
             stats: Stats::default(),
+            crane: Crane::default(),
         })
     }
 
     /// One run of `sim.duration` at wall-clock pace.
     pub fn run(&mut self, fmu: &Fmu, record: bool) -> Result<(Outcome, Option<Record>), HostError> {
-        let cfg = self.config.clone();
+        let r = self.steps(fmu, record);
+        self.crane.ended();
+        r
+    }
+
+    fn steps(&mut self, fmu: &Fmu, record: bool) -> Result<(Outcome, Option<Record>), HostError> {
+        let mut cfg = self.config.clone();
+        self.crane.prepare(&mut cfg);
         let period = 1.0 / cfg.realtime.rate;
         let steps = (cfg.sim.duration * cfg.realtime.rate).round().max(1.0) as u64;
         self.stats.runs += 1;
         let mut plant = Plant::start(fmu, &cfg, period, "realtime", record)?;
+        let mut tap = self.crane.attach(&plant)?;
         let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
         let mut hold = GustHold::new(&cfg.weather);
-        let stale_after = Duration::from_secs_f64(cfg.thrust.stale_after);
         let mut peer = self.send_to;
         let mut command: Option<(f64, Instant)> = None;
         let mut stale = false;
@@ -101,10 +112,15 @@ impl Realtime {
                     let _ = hold.push(Sample { time_usec: 0, ..s });
                 });
             }
+            if self.crane.between_steps(&mut plant, &mut cfg) {
+                hold.set_law(&cfg.weather);
+            }
+            let stale_after = Duration::from_secs_f64(cfg.thrust.stale_after);
             let force = match command {
                 Some((f, at)) if at.elapsed() <= stale_after => {
                     if stale {
                         log::info!("t = {:.2} s: thruster commands back", plant.time());
+                        self.crane.failsafe(None, Some(false));
                         stale = false;
                     }
                     f
@@ -117,6 +133,7 @@ impl Realtime {
                             plant.time(),
                             stale_after
                         );
+                        self.crane.failsafe(None, Some(true));
                         stale = true;
                     }
                     0.0
@@ -139,6 +156,7 @@ impl Realtime {
                 }
             }
             plant.step(force, hold.force_at(u64::MAX))?;
+            self.crane.after_step(&mut plant, &mut tap)?;
             self.stats.steps += 1;
             self.stats.sim_seconds += period;
             // Missed: this step ended after the next one should have started.

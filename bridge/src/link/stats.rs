@@ -34,6 +34,8 @@ pub struct Stats {
     pub disarmed_steps: u64,
     /// Steps before the first HIL_ACTUATOR_CONTROLS (zero thrust, real-time pace).
     pub startup_steps: u64,
+    /// The ground-station endpoints' counters (filled in at the end).
+    pub gcs: Vec<crate::gcs::endpoint::EndpointStats>,
 }
 
 /// Input dropped by the frame reader, by reason.
@@ -113,6 +115,21 @@ impl fmt::Display for Stats {
         for (dir, map) in [("in", &self.messages_in), ("out", &self.messages_out)] {
             let list: Vec<String> = map.iter().map(|(k, v)| format!("{k} {v}")).collect();
             writeln!(f, "messages {dir}: {}", list.join(", "))?;
+        }
+        for e in &self.gcs {
+            writeln!(
+                f,
+                "ground-station endpoint {}: {} datagrams, {} frames, {} out; dropped: {}; refused: {} unsigned, {} bad signature, {} replayed; {} for others",
+                e.listen,
+                e.datagrams,
+                e.frames,
+                e.frames_out,
+                e.dropped,
+                e.refused.unsigned,
+                e.refused.bad_signature,
+                e.refused.replayed,
+                e.not_for_us
+            )?;
         }
         Ok(())
     }

@@ -38,6 +38,9 @@ pub struct Options {
     /// MAVLink ids (PX4 instance 0: 1/1).
     pub system_id: u8,
     pub component_id: u8,
+    /// Simulated seconds per wall-clock second (PX4's PX4_SIM_SPEED_FACTOR); `None`: as fast
+    /// as the simulator steps.
+    pub speed: Option<f64>,
 }
 
 /// What one flight saw.
@@ -114,6 +117,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
 
     let ch = channel(cfg);
     let mut state: Option<(f64, f64)> = None;
+    let mut paced_from: Option<Instant> = None;
     loop {
         let msg = match rx.read(&mut flight.stats.dropped) {
             Ok((_, m)) => m,
@@ -132,6 +136,14 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
             MavMessage::HIL_SENSOR(s) if s.id == 0 => {
                 let t = cfg.sim_time(s.time_usec);
                 flight.last_time = t;
+                if let Some(speed) = o.speed {
+                    // Paced: this reply is not due before t / speed of wall time.
+                    let due = *paced_from.get_or_insert_with(Instant::now)
+                        + Duration::from_secs_f64(t.max(0.0) / speed);
+                    if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    }
+                }
                 if let Some(g) = &o.gust {
                     let m = super::gust_sample(&cfg.site, &cfg.weather, g, t, s.time_usec);
                     out.push(&m, &mut flight.stats);

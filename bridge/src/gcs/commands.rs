@@ -1,0 +1,192 @@
+//! COMMAND_LONG and COMMAND_INT: read from the raw payload (the crate's typed message does not
+//! parse when the command id is one the dialect does not know, and every command still gets its
+//! one COMMAND_ACK), and what each means for the crane.
+
+use mavlink::dialects::ardupilotmega::MavResult;
+
+use crate::link::framer::RawFrame;
+
+use super::telemetry::Stream;
+
+pub const COMMAND_INT: u32 = 75;
+pub const COMMAND_LONG: u32 = 76;
+
+const MAV_CMD_DO_WINCH: u16 = 42600;
+const MAV_CMD_GET_MESSAGE_INTERVAL: u16 = 510;
+const MAV_CMD_SET_MESSAGE_INTERVAL: u16 = 511;
+const MAV_CMD_REQUEST_MESSAGE: u16 = 512;
+const MAV_CMD_REQUEST_PROTOCOL_VERSION: u16 = 519;
+const MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: u16 = 520;
+
+/// WINCH_ACTIONS (common.xml).
+const WINCH_RELAXED: f32 = 0.0;
+const WINCH_RATE_CONTROL: f32 = 2.0;
+const WINCH_HOLD: f32 = 5.0;
+
+pub const HEARTBEAT_ID: u32 = 0;
+pub const AUTOPILOT_VERSION_ID: u32 = 148;
+pub const PROTOCOL_VERSION_ID: u32 = 300;
+
+/// A command as sent, whatever its id.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command {
+    pub id: u16,
+    /// param1…param4 (the ones every command here uses).
+    pub params: [f32; 4],
+    pub target_system: u8,
+    pub target_component: u8,
+}
+
+/// The command in a COMMAND_LONG or COMMAND_INT frame (`None` for other messages).
+pub fn parse(f: &RawFrame) -> Option<Command> {
+    let id = f.message_id();
+    if id != COMMAND_LONG && id != COMMAND_INT {
+        return None;
+    }
+    // MAVLink 2 trims trailing zeros: pad back to the full length. Both messages put
+    // param1…4 first, then (after 12 more bytes) command, target_system, target_component.
+    let mut p = [0u8; 40];
+    let payload = f.payload();
+    let n = payload.len().min(p.len());
+    p[..n].copy_from_slice(&payload[..n]);
+    let float = |i: usize| f32::from_le_bytes([p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]]);
+    Some(Command {
+        id: u16::from_le_bytes([p[28], p[29]]),
+        params: [float(0), float(1), float(2), float(3)],
+        target_system: p[30],
+        target_component: p[31],
+    })
+}
+
+/// What a command asks the crane to do, once acknowledged.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    None,
+    Stabiliser(bool),
+    Send(u32),
+    SetInterval(Stream, f32),
+    ReportInterval(Stream),
+}
+
+/// The answer to a command and what follows it. `crane`: addressed to the crane (not to the
+/// airship component, which only answers for its identity).
+pub fn decide(c: &Command, crane: bool) -> (MavResult, Action) {
+    use MavResult::*;
+    let message = |id: f32| -> Option<u32> {
+        (id.is_finite() && id >= 0.0 && id.fract() == 0.0).then_some(id as u32)
+    };
+    let identity = |id: u32| {
+        matches!(
+            id,
+            HEARTBEAT_ID | AUTOPILOT_VERSION_ID | PROTOCOL_VERSION_ID
+        )
+    };
+    match c.id {
+        MAV_CMD_DO_WINCH if crane => {
+            let [instance, action, _length, rate] = c.params;
+            // Instance 1 (MAVProxy and MAVSDK count from 1) or 0: the crane has one load line.
+            if instance != 0.0 && instance != 1.0 {
+                return (MAV_RESULT_DENIED, Action::None);
+            }
+            if action == WINCH_RELAXED {
+                (MAV_RESULT_ACCEPTED, Action::Stabiliser(false))
+            } else if action == WINCH_HOLD || (action == WINCH_RATE_CONTROL && rate == 0.0) {
+                (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
+            } else {
+                // Hoisting (other rates, lengths, deliveries): the model cannot hoist yet.
+                (MAV_RESULT_UNSUPPORTED, Action::None)
+            }
+        }
+        MAV_CMD_REQUEST_MESSAGE => match message(c.params[0]) {
+            Some(id) if identity(id) => (MAV_RESULT_ACCEPTED, Action::Send(id)),
+            Some(id) if crane && Stream::from_id(id).is_some() => {
+                (MAV_RESULT_ACCEPTED, Action::Send(id))
+            }
+            _ => (MAV_RESULT_UNSUPPORTED, Action::None),
+        },
+        MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES if c.params[0] == 1.0 => {
+            (MAV_RESULT_ACCEPTED, Action::Send(AUTOPILOT_VERSION_ID))
+        }
+        MAV_CMD_REQUEST_PROTOCOL_VERSION if c.params[0] == 1.0 => {
+            (MAV_RESULT_ACCEPTED, Action::Send(PROTOCOL_VERSION_ID))
+        }
+        MAV_CMD_SET_MESSAGE_INTERVAL if crane => {
+            match message(c.params[0]).and_then(Stream::from_id) {
+                Some(s) if c.params[1] >= -1.0 && c.params[1].is_finite() => {
+                    (MAV_RESULT_ACCEPTED, Action::SetInterval(s, c.params[1]))
+                }
+                Some(_) => (MAV_RESULT_DENIED, Action::None),
+                None => (MAV_RESULT_UNSUPPORTED, Action::None),
+            }
+        }
+        MAV_CMD_GET_MESSAGE_INTERVAL if crane => {
+            match message(c.params[0]).and_then(Stream::from_id) {
+                Some(s) => (MAV_RESULT_ACCEPTED, Action::ReportInterval(s)),
+                None => (MAV_RESULT_UNSUPPORTED, Action::None),
+            }
+        }
+        _ => (MAV_RESULT_UNSUPPORTED, Action::None),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, COMMAND_LONG_DATA};
+    use mavlink::{MavHeader, Message};
+
+    fn long(cmd: MavCmd, p: [f32; 4]) -> RawFrame {
+        let mut bytes = Vec::new();
+        let msg = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            command: cmd,
+            target_system: 1,
+            target_component: 169,
+            ..Default::default()
+        });
+        mavlink::write_v2_msg(&mut bytes, MavHeader::default(), &msg).unwrap();
+        RawFrame { bytes }
+    }
+
+    #[test]
+    fn do_winch_maps_hold_relax_and_zero_rate_and_refuses_hoisting() {
+        let d = |p| decide(&parse(&long(MavCmd::MAV_CMD_DO_WINCH, p)).unwrap(), true);
+        use MavResult::*;
+        assert_eq!(
+            d([1.0, 5.0, 0.0, 0.0]),
+            (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
+        );
+        assert_eq!(
+            d([1.0, 0.0, 0.0, 0.0]),
+            (MAV_RESULT_ACCEPTED, Action::Stabiliser(false))
+        );
+        assert_eq!(
+            d([1.0, 2.0, 0.0, 0.0]),
+            (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
+        );
+        assert_eq!(d([1.0, 2.0, 0.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
+        assert_eq!(d([1.0, 1.0, 3.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
+        assert_eq!(d([2.0, 5.0, 0.0, 0.0]).0, MAV_RESULT_DENIED);
+    }
+
+    #[test]
+    fn an_unknown_command_id_is_read_from_the_raw_payload() {
+        let mut f = long(MavCmd::MAV_CMD_DO_WINCH, [0.0; 4]);
+        // Patch the command id to one no dialect has, and fix the CRC.
+        let at = 10 + 28;
+        f.bytes[at..at + 2].copy_from_slice(&31_999u16.to_le_bytes());
+        let end = f.bytes.len() - 2;
+        let crc = mavlink::calculate_crc(&f.bytes[1..end], MavMessage::extra_crc(76));
+        f.bytes[end..].copy_from_slice(&crc.to_le_bytes());
+        assert!(f.decode().is_err(), "the typed message does not parse");
+        let c = parse(&f).unwrap();
+        assert_eq!(
+            (c.id, c.target_system, c.target_component),
+            (31_999, 1, 169)
+        );
+        assert_eq!(decide(&c, true).0, MavResult::MAV_RESULT_UNSUPPORTED);
+    }
+}

@@ -1,0 +1,251 @@
+//! The ground-station side of the bridge: the crane as MAVLink component 169 (MAV_COMP_ID_WINCH)
+//! of the airship's system, seen, tuned and commanded from QGroundControl, MAVProxy or MAVSDK
+//! (docs/gcs.md). A thread of its own ([`service`]) owns the UDP endpoints, the signing and the
+//! microservices; the plant loop meets it between two steps through a [`Crane`] handle, which
+//! applies the changes asked for and hands over the crane's state for telemetry.
+
+pub mod commands;
+pub mod endpoint;
+pub mod params;
+pub mod sender;
+pub mod service;
+pub mod shared;
+pub mod signing;
+pub mod telemetry;
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use mavlink::dialects::ardupilotmega::MavSeverity;
+
+use crate::config::Config;
+use crate::fmu_host::{Fmu, HostError};
+use crate::plant::Plant;
+
+use endpoint::{Endpoint, EndpointStats};
+use params::{Param, Target};
+use shared::{Change, Shared, Snapshot};
+
+/// The FMU's switch of the crane's force law: the stabiliser (off: no crane force, since
+/// `in.FC` stays 0).
+pub const STABILISER: &str = "ctrl.craneInternal";
+
+/// The running ground-station side.
+pub struct Gcs {
+    crane: Crane,
+    thread: JoinHandle<Vec<EndpointStats>>,
+}
+
+impl Gcs {
+    /// Binds the endpoints and starts the thread; `None` when `gcs.enabled` is off. The
+    /// parameter values start as the FMU reports them under this config, then the saved ones.
+    pub fn start(config: &Config, fmu: &Fmu) -> Result<Option<Gcs>, String> {
+        if !config.gcs.enabled {
+            return Ok(None);
+        }
+        let table = params::table(config);
+        let (mut values, stabiliser) = initial_values(config, fmu, &table)?;
+        if !config.gcs.param_file.is_empty() {
+            let path = std::path::Path::new(&config.gcs.param_file);
+            for problem in params::load(path, &table, &mut values)? {
+                log::warn!("{problem}");
+            }
+        }
+        let signer = signing::Signer::from_config(&config.gcs.signing)?;
+        if signer.is_none() {
+            log::warn!(
+                "ground-station link NOT signed (no gcs.signing.key_file): anyone who reaches the endpoint can set parameters and command the crane"
+            );
+        }
+        let endpoints = config
+            .gcs
+            .endpoints
+            .iter()
+            .enumerate()
+            .map(|(k, e)| Endpoint::bind(k, e))
+            .collect::<Result<Vec<_>, _>>()?;
+        for e in &endpoints {
+            log::info!(
+                "crane is MAVLink {}/{} on udp {}",
+                config.gcs.system_id,
+                config.gcs.component_id,
+                e.stats.listen
+            );
+        }
+        let shared = Arc::new(Shared::new(values, stabiliser));
+        let table = Arc::new(table);
+        let service = service::Service::new(
+            config.clone(),
+            endpoints,
+            shared.clone(),
+            table.clone(),
+            signer,
+        );
+        let thread = std::thread::Builder::new()
+            .name("gcs".into())
+            .spawn(move || service.run())
+            .map_err(|e| format!("ground-station thread: {e}"))?;
+        Ok(Some(Gcs {
+            crane: Crane {
+                link: Some((shared, table)),
+            },
+            thread,
+        }))
+    }
+
+    /// The plant loop's handle.
+    pub fn crane(&self) -> Crane {
+        self.crane.clone()
+    }
+
+    /// Stops the thread after a last heartbeat (EMERGENCY with the FMU's error, if any) and
+    /// returns the endpoints' counters.
+    pub fn finish(self, fmu_error: Option<String>) -> Vec<EndpointStats> {
+        if let Some((shared, _)) = &self.crane.link {
+            shared.lock().fmu_error = fmu_error;
+            shared.shutdown.store(true, Ordering::Release);
+        }
+        self.thread.join().unwrap_or_default()
+    }
+}
+
+/// The values in force under `config`: an instance started as a run would start, read back.
+fn initial_values(config: &Config, fmu: &Fmu, table: &[Param]) -> Result<(Vec<f64>, bool), String> {
+    let err = |e: HostError| format!("reading the crane's parameters: {e}");
+    let mut plant = Plant::start(fmu, config, config.sim.step, "gcs", false).map_err(err)?;
+    let mut values = Vec::with_capacity(table.len());
+    for p in table {
+        values.push(match p.target {
+            Target::Fmu(var) => plant.get_by_name(var).map_err(err)?,
+            Target::Bridge(f) => f.get(config),
+        });
+    }
+    let stabiliser = plant.get_by_name(STABILISER).map_err(err)? != 0.0;
+    plant.finish().map_err(err)?;
+    Ok((values, stabiliser))
+}
+
+/// The plant loop's side of the ground-station link (does nothing when there is none).
+#[derive(Clone, Default)]
+pub struct Crane {
+    link: Option<(Arc<Shared>, Arc<Vec<Param>>)>,
+}
+
+/// Value references a run's snapshots read.
+pub struct Tap {
+    reals: Vec<u32>,
+    status: Option<u32>,
+    buf: Vec<f64>,
+}
+
+impl Crane {
+    /// Before a run's instance starts: the values in force go into its config.
+    pub fn prepare(&self, config: &mut Config) {
+        if let Some((shared, table)) = &self.link {
+            shared.set_running(true);
+            shared.overlay(table, STABILISER, config);
+        }
+    }
+
+    /// After the instance started: what the snapshots read.
+    pub fn attach(&self, plant: &Plant) -> Result<Tap, HostError> {
+        if self.link.is_none() {
+            return Ok(Tap {
+                reals: vec![],
+                status: None,
+                buf: vec![],
+            });
+        }
+        let names = telemetry::variables();
+        let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+        let reals = plant.real_refs(&refs)?;
+        let status = Some(plant.integer_ref(telemetry::CDPM_STATUS)?);
+        Ok(Tap {
+            buf: vec![0.0; reals.len()],
+            reals,
+            status,
+        })
+    }
+
+    /// Between two steps: applies the changes asked for (to the FMU and the loop's config);
+    /// whether any came.
+    pub fn between_steps(&self, plant: &mut Plant, config: &mut Config) -> bool {
+        let Some((shared, table)) = &self.link else {
+            return false;
+        };
+        shared.apply_pending(|c| match c {
+            Change::Param(i, v) => match table[i].target {
+                Target::Fmu(var) => plant.set_by_name(var, v).map_err(|e| e.to_string()),
+                Target::Bridge(f) => {
+                    f.set(config, v);
+                    Ok(())
+                }
+            },
+            Change::Stabiliser(on) => plant
+                .set_by_name(STABILISER, f64::from(u8::from(on)))
+                .map_err(|e| e.to_string()),
+        })
+    }
+
+    /// After a step: a snapshot for telemetry, when the ground-station thread wants one.
+    pub fn after_step(&self, plant: &mut Plant, tap: &mut Tap) -> Result<(), HostError> {
+        let Some((shared, _)) = &self.link else {
+            return Ok(());
+        };
+        if !shared.snapshot_wanted.swap(false, Ordering::AcqRel) {
+            return Ok(());
+        }
+        let airship = plant.state()?;
+        plant.get_reals(&tap.reals, &mut tap.buf)?;
+        let cdpm_status = match tap.status {
+            Some(vr) => plant.get_integer(vr)?,
+            None => 0,
+        };
+        shared.lock().snapshot = Some(Snapshot {
+            time: plant.time(),
+            airship,
+            values: tap.buf.clone(),
+            cdpm_status,
+        });
+        Ok(())
+    }
+
+    /// A run ended (or never started).
+    pub fn ended(&self) {
+        if let Some((shared, _)) = &self.link {
+            shared.set_running(false);
+        }
+    }
+
+    /// Sets or clears a failsafe flag, with a STATUSTEXT when it changes.
+    pub fn failsafe(&self, link_lost: Option<bool>, stale_thrust: Option<bool>) {
+        if let Some((shared, _)) = &self.link {
+            let mut s = shared.lock();
+            if let Some(v) = link_lost {
+                if s.failsafe.link_lost != v {
+                    s.failsafe.link_lost = v;
+                    let text = if v {
+                        "Autopilot link lost"
+                    } else {
+                        "Autopilot link back"
+                    };
+                    s.notices
+                        .push((MavSeverity::MAV_SEVERITY_CRITICAL, text.into()));
+                }
+            }
+            if let Some(v) = stale_thrust {
+                if s.failsafe.stale_thrust != v {
+                    s.failsafe.stale_thrust = v;
+                    let text = if v {
+                        "Thrust commands stale: thrust 0"
+                    } else {
+                        "Thrust commands back"
+                    };
+                    s.notices
+                        .push((MavSeverity::MAV_SEVERITY_CRITICAL, text.into()));
+                }
+            }
+        }
+    }
+}

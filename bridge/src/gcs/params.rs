@@ -1,0 +1,296 @@
+//! The crane's MAVLink parameters: the mapping table from MAVLink names (at most 16
+//! characters, all MAV_PARAM_TYPE_REAL32) to the FMU's tunable parameters and the bridge's own
+//! settings, with the range each may take. docs/gcs.md repeats this table (a test keeps the two
+//! equal). Switches (the stabiliser) are commands, not parameters.
+
+use std::path::Path;
+
+use crate::config::Config;
+
+/// What a parameter sets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    /// A tunable parameter of the FMU, by name: set between steps of a running instance.
+    Fmu(&'static str),
+    /// A field of the bridge's configuration.
+    Bridge(Field),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    /// `thrust.channels[k].newtons`.
+    ChannelNewtons(usize),
+    PwmCentre,
+    PwmMax,
+    StaleAfter,
+    AirDensity,
+    DragCoefficient,
+    ReferenceArea,
+}
+
+impl Field {
+    pub fn get(self, c: &Config) -> f64 {
+        match self {
+            Field::ChannelNewtons(k) => c.thrust.channels[k].newtons,
+            Field::PwmCentre => c.thrust.pwm_centre,
+            Field::PwmMax => c.thrust.pwm_max,
+            Field::StaleAfter => c.thrust.stale_after,
+            Field::AirDensity => c.weather.air_density,
+            Field::DragCoefficient => c.weather.drag_coefficient,
+            Field::ReferenceArea => c.weather.reference_area,
+        }
+    }
+
+    pub fn set(self, c: &mut Config, v: f64) {
+        match self {
+            Field::ChannelNewtons(k) => c.thrust.channels[k].newtons = v,
+            Field::PwmCentre => c.thrust.pwm_centre = v,
+            Field::PwmMax => c.thrust.pwm_max = v,
+            Field::StaleAfter => c.thrust.stale_after = v,
+            Field::AirDensity => c.weather.air_density = v,
+            Field::DragCoefficient => c.weather.drag_coefficient = v,
+            Field::ReferenceArea => c.weather.reference_area = v,
+        }
+    }
+}
+
+/// One MAVLink parameter.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Param {
+    pub name: String,
+    pub target: Target,
+    pub min: f64,
+    pub max: f64,
+    /// Only whole numbers (an enumeration's codes).
+    pub whole: bool,
+    pub unit: &'static str,
+}
+
+/// The fixed rows: (MAVLink name, FMU variable, min, max, whole, unit). The crane's gains are
+/// non-negative (a negative gain feeds the swing); the airship's own gains (`ctrl.kpA`, ...) are
+/// left out: in the bridge the autopilot flies the airship.
+const FMU_PARAMS: [(&str, &str, f64, f64, bool, &str); 11] = [
+    ("CTRL_KP_THETA", "ctrl.kpTheta", 0.0, 2000.0, false, "N/rad"),
+    (
+        "CTRL_KV_THETA",
+        "ctrl.kvTheta",
+        0.0,
+        1500.0,
+        false,
+        "N.s/rad",
+    ),
+    ("CTRL_KP_DELTA", "ctrl.kpDelta", 0.0, 2000.0, false, "N.m"),
+    ("CTRL_KV_DELTA", "ctrl.kvDelta", 0.0, 1500.0, false, "N.m.s"),
+    ("CTRL_KP_XC", "ctrl.kpC", 0.0, 1000.0, false, "N/m"),
+    ("CTRL_KV_XC", "ctrl.kvC", 0.0, 1000.0, false, "N.s/m"),
+    ("CTRL_XC_SP", "ctrl.xCd", -1.0, 1.0, false, "m"),
+    ("GUST_AMP", "gust.A", -2000.0, 2000.0, false, "N"),
+    ("GUST_FREQ", "gust.f", 0.005, 1.0, false, "Hz"),
+    ("GUST_T0", "gust.t0", 0.0, 10000.0, false, "s"),
+    ("CDPM_METHOD", "cdpm.method", 1.0, 4.0, true, "1"),
+];
+
+/// The bridge's rows after the per-channel thrust map.
+const BRIDGE_PARAMS: [(&str, Field, f64, f64, &str); 6] = [
+    ("THR_PWM_MID", Field::PwmCentre, 500.0, 3000.0, "us"),
+    ("THR_PWM_MAX", Field::PwmMax, 500.0, 3000.0, "us"),
+    ("THR_STALE_S", Field::StaleAfter, 0.01, 10.0, "s"),
+    ("WX_RHO", Field::AirDensity, 0.3, 2.0, "kg/m3"),
+    ("WX_CD", Field::DragCoefficient, 0.01, 2.0, "1"),
+    ("WX_AREA", Field::ReferenceArea, 1.0, 500.0, "m2"),
+];
+
+/// Every parameter, in `param_index` order: the FMU's, the thrust map's `THR_CH<k>_N` (one
+/// per configured channel, 0…5000 N), then the bridge's.
+pub fn table(config: &Config) -> Vec<Param> {
+    let mut t: Vec<Param> = FMU_PARAMS
+        .iter()
+        .map(|&(name, var, min, max, whole, unit)| Param {
+            name: name.into(),
+            target: Target::Fmu(var),
+            min,
+            max,
+            whole,
+            unit,
+        })
+        .collect();
+    for k in 0..config.thrust.channels.len() {
+        t.push(Param {
+            name: format!("THR_CH{}_N", k + 1),
+            target: Target::Bridge(Field::ChannelNewtons(k)),
+            min: 0.0,
+            max: 5000.0,
+            whole: false,
+            unit: "N",
+        });
+    }
+    t.extend(
+        BRIDGE_PARAMS
+            .iter()
+            .map(|&(name, f, min, max, unit)| Param {
+                name: name.into(),
+                target: Target::Bridge(f),
+                min,
+                max,
+                whole: false,
+                unit,
+            }),
+    );
+    t
+}
+
+impl Param {
+    /// Why `v` is refused, if it is (non-finite, out of range, not whole).
+    pub fn refuse(&self, v: f64) -> Option<String> {
+        if !v.is_finite() {
+            return Some(format!("{}: {v} is not a finite number", self.name));
+        }
+        if v < self.min || v > self.max {
+            return Some(format!(
+                "{}: {v} not in [{}, {}]",
+                self.name, self.min, self.max
+            ));
+        }
+        if self.whole && v.fract() != 0.0 {
+            return Some(format!("{}: {v} must be a whole number", self.name));
+        }
+        None
+    }
+}
+
+/// Cross-parameter rules that one value alone cannot show: the PWM map needs max > centre.
+pub fn refuse_together(table: &[Param], values: &[f64]) -> Option<String> {
+    let value = |f: Field| {
+        table
+            .iter()
+            .position(|p| p.target == Target::Bridge(f))
+            .map(|i| values[i])
+    };
+    match (value(Field::PwmCentre), value(Field::PwmMax)) {
+        (Some(c), Some(m)) if m <= c => Some(format!(
+            "THR_PWM_MAX ({m}) must stay above THR_PWM_MID ({c})"
+        )),
+        _ => None,
+    }
+}
+
+/// Values saved by an earlier run (TOML: name = value); unknown names and refused values are
+/// reported and skipped.
+pub fn load(path: &Path, table: &[Param], values: &mut [f64]) -> Result<Vec<String>, String> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(format!("{}: {e}", path.display())),
+    };
+    let saved: std::collections::BTreeMap<String, f64> =
+        toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut problems = Vec::new();
+    for (name, v) in saved {
+        match table.iter().position(|p| p.name == name) {
+            None => problems.push(format!("{}: unknown parameter {name}", path.display())),
+            Some(i) => match table[i].refuse(v) {
+                Some(why) => problems.push(format!("{}: {why}", path.display())),
+                None => values[i] = v,
+            },
+        }
+    }
+    if let Some(why) = refuse_together(table, values) {
+        return Err(format!("{}: {why}", path.display()));
+    }
+    Ok(problems)
+}
+
+/// Saves every value (write to a temporary file, then rename: a crash leaves the old file).
+pub fn save(path: &Path, table: &[Param], values: &[f64]) -> std::io::Result<()> {
+    let mut text = String::from("# Crane parameters set from a ground station (crane-bridge).\n");
+    for (p, v) in table.iter().zip(values) {
+        text.push_str(&format!("{} = {v:?}\n", p.name));
+    }
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crane_fmu::model::params::{Params, REAL_PARAMS};
+
+    fn default_of(var: &str) -> Option<f64> {
+        let p = Params::default();
+        REAL_PARAMS
+            .iter()
+            .find(|r| r.name == var)
+            .map(|r| (r.get)(&p))
+    }
+
+    #[test]
+    fn names_fit_mavlink_and_ranges_allow_tuning_by_half_either_way() {
+        let c = Config::default();
+        let t = table(&c);
+        let mut names: Vec<_> = t.iter().map(|p| p.name.as_str()).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), t.len(), "duplicate names");
+        for p in &t {
+            assert!(p.name.len() <= 16 && p.name.is_ascii(), "{}", p.name);
+            let default = match p.target {
+                Target::Fmu(_) if p.whole => continue,
+                Target::Fmu(var) => default_of(var).unwrap_or_else(|| panic!("{var} unknown")),
+                Target::Bridge(f) => f.get(&c),
+            };
+            assert!(p.refuse(default).is_none(), "{}: default refused", p.name);
+            if default != 0.0 {
+                for v in [0.5 * default, 1.5 * default] {
+                    assert!(p.refuse(v).is_none(), "{}: {v} refused", p.name);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn non_finite_out_of_range_and_inconsistent_values_are_refused() {
+        let c = Config::default();
+        let t = table(&c);
+        let kp = t.iter().find(|p| p.name == "CTRL_KP_THETA").unwrap();
+        assert!(kp.refuse(f64::NAN).unwrap().contains("finite"));
+        assert!(kp.refuse(1e6).unwrap().contains("not in [0, 2000]"));
+        let method = t.iter().find(|p| p.name == "CDPM_METHOD").unwrap();
+        assert!(method.refuse(2.5).is_some());
+        let mut values: Vec<f64> = t
+            .iter()
+            .map(|p| match p.target {
+                Target::Bridge(f) => f.get(&c),
+                Target::Fmu(_) => 0.0,
+            })
+            .collect();
+        assert!(refuse_together(&t, &values).is_none());
+        let mid = t.iter().position(|p| p.name == "THR_PWM_MID").unwrap();
+        values[mid] = 2100.0;
+        assert!(refuse_together(&t, &values)
+            .unwrap()
+            .contains("THR_PWM_MAX"));
+    }
+
+    #[test]
+    fn saved_values_come_back_and_bad_entries_are_reported() {
+        let c = Config::default();
+        let t = table(&c);
+        let dir = std::env::temp_dir().join(format!("crane-params-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("params.toml");
+        let mut values: Vec<f64> = t.iter().map(|p| p.min).collect();
+        values[0] = 321.5;
+        let max = t.iter().position(|p| p.name == "THR_PWM_MAX").unwrap();
+        values[max] = 2000.0;
+        save(&path, &t, &values).unwrap();
+        let mut back = vec![0.0; t.len()];
+        assert!(load(&path, &t, &mut back).unwrap().is_empty());
+        assert_eq!(back, values);
+        std::fs::write(&path, "NO_SUCH = 1.0\nCTRL_KP_THETA = -5.0\n").unwrap();
+        let problems = load(&path, &t, &mut back).unwrap();
+        assert_eq!(problems.len(), 2, "{problems:?}");
+        assert_eq!(back[0], 321.5, "a refused value leaves the old one");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

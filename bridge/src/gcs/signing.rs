@@ -1,0 +1,251 @@
+//! MAVLink 2 message signing (mavlink.io/en/guide/message_signing.html): the secret key and link
+//! id of the ground-station link, timestamps (10 µs since 2015-01-01) that only move forward,
+//! also across restarts, and the check of incoming signatures with replay protection per
+//! stream (link id, system, component). The SHA-256 signature itself is the crate's.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use mavlink::MAVLinkV2MessageRaw;
+
+use crate::config::Signing;
+use crate::link::framer::RawFrame;
+
+/// What the signature of an incoming frame says.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    /// Signed with the key, newer than anything seen on its stream.
+    Good,
+    /// No signature (or MAVLink 1).
+    Unsigned,
+    /// A signature that does not match the key.
+    BadSignature,
+    /// A valid signature with a timestamp not after its stream's last one (or a new stream more
+    /// than a minute behind the clock).
+    Replayed,
+}
+
+/// A minute in signing timestamp units (10 µs).
+const MINUTE: u64 = 60 * 100_000;
+
+/// After a restart timestamps resume this far beyond the last saved one: saves happen once a
+/// second, so a crash between two saves cannot reuse a timestamp.
+const RESTART_MARGIN: u64 = 2 * 100_000;
+
+pub struct Signer {
+    key: [u8; 32],
+    link_id: u8,
+    /// The next outgoing timestamp.
+    timestamp: u64,
+    file: PathBuf,
+    saved_at: Instant,
+    streams: HashMap<(u8, u8, u8), u64>,
+}
+
+fn now_timestamp() -> u64 {
+    let since_unix = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros())
+        .unwrap_or(0);
+    (since_unix.saturating_sub(1_420_070_400_000_000) / 10) as u64
+}
+
+/// A key file: 32 raw bytes, or 64 hex digits (with optional surrounding white space).
+pub fn read_key(path: &Path) -> Result<[u8; 32], String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if let Ok(k) = <[u8; 32]>::try_from(bytes.as_slice()) {
+        return Ok(k);
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let hex = text.trim();
+    if hex.len() == 64 && hex.bytes().all(|b| b.is_ascii_hexdigit()) {
+        let mut k = [0u8; 32];
+        for (i, byte) in k.iter_mut().enumerate() {
+            *byte = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).expect("hex digits");
+        }
+        return Ok(k);
+    }
+    Err(format!(
+        "{}: a signing key must be 32 bytes, or 64 hex digits (this file has {} bytes)",
+        path.display(),
+        bytes.len()
+    ))
+}
+
+impl Signer {
+    /// The signer of the config, `None` without a key file.
+    pub fn from_config(c: &Signing) -> Result<Option<Signer>, String> {
+        if c.key_file.is_empty() {
+            return Ok(None);
+        }
+        let key = read_key(Path::new(&c.key_file))?;
+        let file = if c.timestamp_file.is_empty() {
+            PathBuf::from(format!("{}.timestamp", c.key_file))
+        } else {
+            PathBuf::from(&c.timestamp_file)
+        };
+        let saved = match std::fs::read_to_string(&file) {
+            Ok(t) => t.trim().parse::<u64>().map_err(|_| {
+                format!(
+                    "{}: not a signing timestamp (a whole number)",
+                    file.display()
+                )
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
+            Err(e) => return Err(format!("{}: {e}", file.display())),
+        };
+        let s = Signer {
+            key,
+            link_id: c.link_id,
+            timestamp: now_timestamp().max(saved + RESTART_MARGIN),
+            file,
+            saved_at: Instant::now(),
+            streams: HashMap::new(),
+        };
+        s.save()?;
+        Ok(Some(s))
+    }
+
+    /// The next outgoing timestamp (for tests and logs).
+    pub fn timestamp(&self) -> u64 {
+        self.timestamp
+    }
+
+    /// Writes the last timestamp used (at most once a second unless `force`).
+    pub fn persist(&mut self, force: bool) {
+        if force || self.saved_at.elapsed().as_secs_f64() >= 1.0 {
+            if let Err(e) = self.save() {
+                log::warn!("signing timestamp: {e}");
+            }
+            self.saved_at = Instant::now();
+        }
+    }
+
+    fn save(&self) -> Result<(), String> {
+        let tmp = self.file.with_extension("tmp");
+        std::fs::write(&tmp, format!("{}\n", self.timestamp))
+            .and_then(|_| std::fs::rename(&tmp, &self.file))
+            .map_err(|e| format!("{}: {e}", self.file.display()))
+    }
+
+    /// Appends link id, timestamp and signature to an unsigned MAVLink 2 frame whose
+    /// incompatibility flags already say "signed" (the CRC covers them).
+    pub fn sign(&mut self, frame: &mut Vec<u8>) {
+        self.timestamp = self.timestamp.max(now_timestamp());
+        frame.push(self.link_id);
+        frame.extend_from_slice(&self.timestamp.to_le_bytes()[..6]);
+        frame.extend_from_slice(&[0; 6]);
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.as_mut_slice()[..frame.len()].copy_from_slice(frame);
+        let mut signature = [0u8; 6];
+        raw.calculate_signature(&self.key, &mut signature);
+        let n = frame.len();
+        frame[n - 6..].copy_from_slice(&signature);
+        self.timestamp += 1;
+    }
+
+    /// Checks an incoming frame's signature and, if good, moves its stream's timestamp on.
+    pub fn check(&mut self, f: &RawFrame) -> Verdict {
+        if !f.is_signed() {
+            return Verdict::Unsigned;
+        }
+        let b = &f.bytes;
+        let n = b.len();
+        let link = b[n - 13];
+        let mut ts = [0u8; 8];
+        ts[..6].copy_from_slice(&b[n - 12..n - 6]);
+        let ts = u64::from_le_bytes(ts);
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.as_mut_slice()[..n].copy_from_slice(b);
+        let mut signature = [0u8; 6];
+        raw.calculate_signature(&self.key, &mut signature);
+        if signature != b[n - 6..] {
+            return Verdict::BadSignature;
+        }
+        let stream = (link, b[5], b[6]);
+        let fresh = match self.streams.get(&stream) {
+            Some(&last) => ts > last,
+            None => ts + MINUTE >= self.timestamp.max(now_timestamp()),
+        };
+        if !fresh {
+            return Verdict::Replayed;
+        }
+        self.streams.insert(stream, ts);
+        Verdict::Good
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::ardupilotmega::{MavMessage, HEARTBEAT_DATA};
+    use mavlink::MavHeader;
+
+    fn signed_frame(s: &mut Signer) -> RawFrame {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.serialize_message_for_signing(
+            MavHeader::default(),
+            &MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()),
+        );
+        let mut bytes = raw.raw_bytes().to_vec();
+        bytes.truncate(bytes.len() - 13);
+        s.sign(&mut bytes);
+        RawFrame { bytes }
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("crane-signing-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn config(dir: &Path, key: &[u8]) -> Signing {
+        let key_file = dir.join("key");
+        std::fs::write(&key_file, key).unwrap();
+        Signing {
+            key_file: key_file.display().to_string(),
+            ..Signing::default()
+        }
+    }
+
+    #[test]
+    fn own_signatures_verify_once_and_replays_and_other_keys_are_refused() {
+        let dir = scratch("verify");
+        let mut a = Signer::from_config(&config(&dir, &[7; 32]))
+            .unwrap()
+            .unwrap();
+        let mut b = Signer::from_config(&config(&dir, &[7; 32]))
+            .unwrap()
+            .unwrap();
+        let f = signed_frame(&mut a);
+        assert_eq!(b.check(&f), Verdict::Good);
+        assert_eq!(b.check(&f), Verdict::Replayed);
+        let hex: String = (0..32).map(|_| "08").collect();
+        let mut other = Signer::from_config(&config(&dir, hex.as_bytes()))
+            .unwrap()
+            .unwrap();
+        assert_eq!(other.key, [8; 32]);
+        assert_eq!(other.check(&signed_frame(&mut a)), Verdict::BadSignature);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn timestamps_move_forward_across_restarts_even_when_the_clock_does_not() {
+        let dir = scratch("restart");
+        let c = config(&dir, &[1; 32]);
+        let far = now_timestamp() + 1_000_000_000;
+        std::fs::write(format!("{}.timestamp", c.key_file), format!("{far}\n")).unwrap();
+        let mut s = Signer::from_config(&c).unwrap().unwrap();
+        assert!(s.timestamp() > far);
+        let _ = signed_frame(&mut s);
+        let used = s.timestamp();
+        s.persist(true);
+        drop(s);
+        let s = Signer::from_config(&c).unwrap().unwrap();
+        assert!(s.timestamp() > used);
+        std::fs::write(&c.key_file, b"short").unwrap();
+        assert!(Signer::from_config(&c).err().unwrap().contains("32 bytes"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
