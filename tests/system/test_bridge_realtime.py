@@ -8,19 +8,15 @@ into the drag-law force, and fall back to zero thrust once the commands are stal
 
 import json
 import os
-import pathlib
-import subprocess
-import threading
 import time
 
 import numpy as np
-import pytest
 
 os.environ["MAVLINK20"] = "1"  # before importing mavutil: MAVLink 2 framing
 os.environ["MAVLINK_DIALECT"] = "common"
 from pymavlink import mavutil  # noqa: E402
 
-from conftest import ROOT  # noqa: E402
+from bridge_process import Bridge  # noqa: E402
 
 CONFIG = """
 mode = "realtime"
@@ -37,45 +33,6 @@ stale_after = 0.5
 
 # The drag law's defaults (bridge.toml): F = 0.5 rho C_d A |v| v.
 RHO, CD, AREA = 1.225, 0.3, 60.0
-
-
-def bridge_binary():
-    path = pathlib.Path(os.environ.get("CRANE_BRIDGE", ROOT / "target" / "debug" / "crane-bridge"))
-    if not path.is_file():
-        pytest.fail(f"{path} does not exist: run `cargo build -p bridge` (tests/run.sh does)")
-    return str(path)
-
-
-class Bridge:
-    """crane-bridge as a child process, its log lines collected by a thread."""
-
-    def __init__(self, args):
-        self.proc = subprocess.Popen([bridge_binary(), *args], stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, "RUST_LOG": "info"})
-        self.lines = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):
-        for line in self.proc.stderr:
-            self.lines.append(line.rstrip("\n"))
-
-    def address(self, marker, timeout=30):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for line in list(self.lines):
-                if marker in line:
-                    host, port = line.split(marker)[1].split()[0].rsplit(":", 1)
-                    return host, int(port)
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.01)
-        pytest.fail(f"no '{marker}' in the bridge's log:\n" + "\n".join(self.lines))
-
-    def wait(self, timeout=60):
-        code = self.proc.wait(timeout=timeout)
-        self.reader.join(timeout=5)
-        return code, "\n".join(self.lines)
 
 
 def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_stale(fmu_path, tmp_path):
