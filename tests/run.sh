@@ -3,8 +3,8 @@
 #   1. packages the FMU (release build) into target/fmu/CraneAirship.fmu;
 #   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands,
 #      the MAVLink bridge with its stand-in autopilot over loopback);
-#   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU and
-#      pymavlink driving crane-bridge, and crane-sweep on a Dask LocalCluster, from a Python venv this script makes in tests/.venv with
+#   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU,
+#      pymavlink, MAVProxy and MAVSDK driving crane-bridge, and crane-sweep on a Dask LocalCluster, from a Python venv this script makes in tests/.venv with
 #      the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,13 +24,16 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 echo "== Rust tests"
 cargo test --workspace --locked
 
-echo "== system tests (fmpy, libcosim, fmutool, pymavlink, crane-sweep on Dask)"
+echo "== system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, crane-sweep on Dask)"
 # The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
 export CRANE_BRIDGE="$PWD/target/debug/crane-bridge"
 if [ ! -x tests/.venv/bin/python ]; then
   python3 -m venv tests/.venv
 fi
 tests/.venv/bin/python -m pip install -q --disable-pip-version-check -r tests/requirements.txt
+# MAVProxy headless: without --no-deps pip would pull opencv and vtk (~650 MB) for its map and
+# camera modules, which the tests never load.
+tests/.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps MAVProxy==1.8.75
 # The sweep tool as users install it (its dependencies are pinned above).
 tests/.venv/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps ./sweep
 tests/.venv/bin/python -m pytest -q tests/system

@@ -101,6 +101,13 @@ class Station:
                 out.append(m)
         return out
 
+    def text(self, part, timeout=3.0):
+        """A STATUSTEXT containing `part`, already received or within `timeout`."""
+        for m in self.received("STATUSTEXT"):
+            if part in m.text:
+                return m
+        return self.recv("STATUSTEXT", timeout, lambda m: part in m.text)
+
     def received(self, kind):
         return [m for m in self.seen if m.get_type() == kind]
 
@@ -252,7 +259,7 @@ def test_a_lost_autopilot_link_shows_as_critical_and_changes_persist_across_runs
     pilot.proc.kill()
     hb = station.recv("HEARTBEAT", 5, lambda h: h.system_status == mavlink2.MAV_STATE_CRITICAL)
     assert hb is not None, bridge.log()
-    assert station.recv("STATUSTEXT", 3, lambda m: "link lost" in m.text) is not None
+    assert station.text("Autopilot link lost") is not None
     code, log = bridge.stop()
     assert code == 0, log
     assert "CTRL_XC_SP = 0.25" in params.read_text()
@@ -397,6 +404,7 @@ def test_signing_right_key_works_both_ways_and_unsigned_wrong_key_or_replayed_ch
     s = json.loads(stats.read_text())["gcs"][0]["refused"]
     assert s["unsigned"] == 2 and s["bad_signature"] == 2 and s["replayed"] == 2, s
     stamp = int((tmp_path / "key.timestamp").read_text())
+    good.collect(None, 0.5)  # the stopped bridge's last frames
     # Timestamps only move forward: a restart signs beyond the saved one.
     bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
     hb = good.recv("HEARTBEAT")
@@ -450,9 +458,14 @@ def lockstep_run(fmu_path, tmp_path, name, flood):
                 sent += 1
             except (BlockingIOError, OSError):
                 time.sleep(0.001)
-        # The crane still answers.
-        station.m.mav.param_request_read_send(1, CRANE, b"GUST_T0", -1)
-        assert station.param("GUST_T0", 5) is not None
+        # The crane still answers (the request may be lost while the socket's buffer is full).
+        answer = None
+        for _ in range(20):
+            request = station.m.mav.param_request_read_encode(1, CRANE, b"GUST_T0", -1)
+            sock.sendto(request.pack(station.m.mav), (host, port))
+            if (answer := station.param("GUST_T0", 0.5)) is not None:
+                break
+        assert answer is not None
     code, log = bridge.wait(120)
     pilot.wait(30)
     assert code == 0, log
