@@ -34,6 +34,7 @@ pub const STABILISER: &str = "ctrl.craneInternal";
 /// The running ground-station side.
 pub struct Gcs {
     crane: Crane,
+    addresses: Vec<std::net::SocketAddr>,
     thread: JoinHandle<Vec<EndpointStats>>,
 }
 
@@ -73,6 +74,10 @@ impl Gcs {
                 e.stats.listen
             );
         }
+        let addresses = endpoints
+            .iter()
+            .filter_map(|e| e.socket.local_addr().ok())
+            .collect();
         let shared = Arc::new(Shared::new(values, stabiliser));
         let table = Arc::new(table);
         let service = service::Service::new(
@@ -90,8 +95,14 @@ impl Gcs {
             crane: Crane {
                 link: Some((shared, table)),
             },
+            addresses,
             thread,
         }))
+    }
+
+    /// Where the endpoints listen.
+    pub fn endpoints(&self) -> &[std::net::SocketAddr] {
+        &self.addresses
     }
 
     /// The plant loop's handle.

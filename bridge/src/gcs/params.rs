@@ -28,7 +28,30 @@ pub enum Field {
     ReferenceArea,
 }
 
+impl Target {
+    /// What the parameter sets, as docs/gcs.md names it.
+    pub fn describe(self) -> String {
+        match self {
+            Target::Fmu(var) => format!("FMU `{var}`"),
+            Target::Bridge(f) => format!("bridge `{}`", f.config_name()),
+        }
+    }
+}
+
 impl Field {
+    /// The config field, as bridge.toml names it.
+    pub fn config_name(self) -> String {
+        match self {
+            Field::ChannelNewtons(k) => format!("thrust.channels[{k}].newtons"),
+            Field::PwmCentre => "thrust.pwm_centre".into(),
+            Field::PwmMax => "thrust.pwm_max".into(),
+            Field::StaleAfter => "thrust.stale_after".into(),
+            Field::AirDensity => "weather.air_density".into(),
+            Field::DragCoefficient => "weather.drag_coefficient".into(),
+            Field::ReferenceArea => "weather.reference_area".into(),
+        }
+    }
+
     pub fn get(self, c: &Config) -> f64 {
         match self {
             Field::ChannelNewtons(k) => c.thrust.channels[k].newtons,
@@ -245,6 +268,29 @@ mod tests {
                     assert!(p.refuse(v).is_none(), "{}: {v} refused", p.name);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn the_documented_mapping_table_is_this_table() {
+        let doc = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/gcs.md"),
+        )
+        .unwrap();
+        let section = doc.split("## Parameters").nth(1).unwrap();
+        let rows: Vec<Vec<String>> = section
+            .lines()
+            .take_while(|l| !l.starts_with("## "))
+            .filter(|l| l.starts_with("| `"))
+            .map(|l| l.split('|').map(|c| c.trim().to_string()).collect())
+            .collect();
+        let t = table(&Config::default());
+        assert_eq!(rows.len(), t.len(), "{rows:?}");
+        for (row, p) in rows.iter().zip(&t) {
+            assert_eq!(row[1], format!("`{}`", p.name));
+            assert_eq!(row[2], p.target.describe(), "{}", p.name);
+            assert_eq!(row[3], format!("{} … {}", p.min, p.max), "{}", p.name);
+            assert_eq!(row[4], p.unit, "{}", p.name);
         }
     }
 

@@ -142,6 +142,8 @@ impl Service {
                 .schedule
                 .next_due()
                 .map_or(self.next_heartbeat, |t| t.min(self.next_heartbeat));
+            // Blocking, not spinning: ground stations block on their sockets too, and a
+            // blocked pair hands over fastest here (docs/performance.md, the gcs bench).
             let wait = next
                 .saturating_duration_since(now)
                 .min(Duration::from_millis(50));
@@ -178,7 +180,8 @@ impl Service {
                 revents: 0,
             })
             .collect();
-        let ms = wait.as_millis().min(1000) as libc::c_int;
+        // Rounded up: a wait below 1 ms must not become a busy poll.
+        let ms = wait.as_micros().div_ceil(1000).min(1000) as libc::c_int;
         // SAFETY: `fds` is a valid array of `fds.len()` pollfd structures.
         let n = unsafe { libc::poll(fds.as_mut_ptr(), fds.len() as libc::nfds_t, ms) };
         if n <= 0 {
@@ -557,14 +560,17 @@ impl Service {
     /// Heartbeat, status changes and notices, and the telemetry that is due.
     fn tick(&mut self) {
         let now = Instant::now();
+        let due = self.schedule.due(now);
         let (status, text, notices, snap, stabiliser) = {
             let mut s = self.shared.lock();
             let status = system_status(&s);
+            let changed = self.last_status != Some(status);
             (
                 status,
-                status_text(status, &s),
+                changed.then(|| status_text(status, &s)).unwrap_or_default(),
                 std::mem::take(&mut s.notices),
-                s.snapshot.clone(),
+                // Only when something is due: a copy of the crane's state.
+                (!due.is_empty()).then(|| s.snapshot.clone()).flatten(),
                 s.stabiliser,
             )
         };
@@ -591,7 +597,6 @@ impl Service {
                 s.persist(false);
             }
         }
-        let due = self.schedule.due(now);
         if due.is_empty() {
             return;
         }
