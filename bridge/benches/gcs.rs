@@ -83,7 +83,8 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 /// The anchor: a thread that reads each datagram with rust-mavlink and answers PARAM_VALUE.
 fn bare_echo() -> (std::net::SocketAddr, Arc<AtomicBool>) {
     let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-    s.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(100)))
+        .unwrap();
     let addr = s.local_addr().unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let done = stop.clone();

@@ -15,6 +15,7 @@ import numpy as np
 os.environ["MAVLINK20"] = "1"  # before importing mavutil: MAVLink 2 framing
 os.environ["MAVLINK_DIALECT"] = "common"
 from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from bridge_process import Bridge  # noqa: E402
 
@@ -36,8 +37,11 @@ RHO, CD, AREA = 1.225, 0.3, 60.0
 
 
 def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_stale(fmu_path, tmp_path):
+    # A ground station watches: the stale commands are a failsafe it must see.
+    station = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190)
+    gcs_port = station.port.getsockname()[1]
     config = tmp_path / "realtime.toml"
-    config.write_text(CONFIG)
+    config.write_text(CONFIG + f'[[gcs.endpoints]]\nlisten = "127.0.0.1:0"\nsend_to = ["127.0.0.1:{gcs_port}"]\n')
     out, stats = tmp_path / "out", tmp_path / "stats.json"
     bridge = Bridge(["--fmu", fmu_path, "--config", str(config), "--output", str(out), "--stats", str(stats)])
     rt = bridge.address("real-time link listening on udp ")
@@ -47,7 +51,7 @@ def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_sta
     weather = mavutil.mavlink_connection(f"udpout:{wx[0]}:{wx[1]}", source_system=1, source_component=158)
     plan = [(1.2, 0.3), (2.5, -0.2)]  # until wall time s since start: actuator[0]
     start = time.monotonic()
-    sensors = []
+    sensors, seen = [], []
     while True:
         now = time.monotonic() - start
         if now >= plan[-1][0]:
@@ -61,10 +65,22 @@ def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_sta
         while (m := pilot.recv_match(blocking=False)) is not None:
             if m.get_type() == "HIL_SENSOR":
                 sensors.append(m)
+        while (m := station.recv_match(blocking=False)) is not None:
+            seen.append(m)
         time.sleep(0.02)
     # Silence: the bridge goes on alone until its 5 s are up.
+    end = time.monotonic() + 30
+    while bridge.proc.poll() is None and time.monotonic() < end:
+        while (m := station.recv_match(blocking=False)) is not None:
+            seen.append(m)
+        time.sleep(0.02)
     code, log = bridge.wait()
     assert code == 0, log
+    while (m := station.recv_match(blocking=False)) is not None:
+        seen.append(m)
+    texts = [m.text for m in seen if m.get_type() == "STATUSTEXT"]
+    assert "Thrust commands stale: thrust 0" in texts, texts
+    assert any(m.get_type() == "HEARTBEAT" and m.system_status == mavlink2.MAV_STATE_CRITICAL for m in seen)
 
     # The bridge answered with PX4's sensor stream, to the sender's address.
     assert len(sensors) > 100, f"only {len(sensors)} HIL_SENSOR"

@@ -273,10 +273,9 @@ mod tests {
 
     #[test]
     fn the_documented_mapping_table_is_this_table() {
-        let doc = std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/gcs.md"),
-        )
-        .unwrap();
+        let doc =
+            std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/gcs.md"))
+                .unwrap();
         let section = doc.split("## Parameters").nth(1).unwrap();
         let rows: Vec<Vec<String>> = section
             .lines()
