@@ -567,7 +567,11 @@ impl Service {
             let changed = self.last_status != Some(status);
             (
                 status,
-                changed.then(|| status_text(status, &s)).unwrap_or_default(),
+                if changed {
+                    status_text(status, &s)
+                } else {
+                    String::new()
+                },
                 std::mem::take(&mut s.notices),
                 // Only when something is due: a copy of the crane's state.
                 (!due.is_empty()).then(|| s.snapshot.clone()).flatten(),
