@@ -37,7 +37,7 @@ GAINS = ["CTRL_KP_THETA", "CTRL_KV_THETA", "CTRL_KP_DELTA", "CTRL_KV_DELTA", "CT
 GUST_T0 = 100.0
 
 
-def config(tmp_path, gcs_port, duration=2000.0, extra=""):
+def config(tmp_path, gcs_port, duration=2000.0, extra="", parameters=""):
     path = tmp_path / "bridge.toml"
     path.write_text(f"""
 [sim]
@@ -48,6 +48,7 @@ listen = "127.0.0.1:0"
 [fmu.parameters]
 "ctrl.airshipInternal" = false
 "gust.t0" = {GUST_T0}
+{parameters}
 [[gcs.endpoints]]
 listen = "127.0.0.1:0"
 send_to = ["127.0.0.1:{gcs_port}"]
@@ -485,3 +486,55 @@ def test_a_flood_of_malformed_datagrams_changes_nothing_in_the_lockstep_run(fmu_
     assert g["bad_datagrams"] > 30_000 and g["skipped_bytes"] > 1e6, g
     assert dropped > 30_000, g
     assert math.isfinite(s["real_time_factor"])
+
+
+def test_an_fmu_failure_mid_run_is_an_emergency_for_the_ground_station(fmu_path, tmp_path):
+    station = Station()
+    # One internal step allowed per 4 ms step: the FMU refuses the first doStep.
+    cfg = config(tmp_path, station.port, parameters='"solver.maxSteps" = 1')
+    bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
+    assert station.recv("HEARTBEAT").system_status == mavlink2.MAV_STATE_ACTIVE
+    pilot = Autopilot(bridge, cfg)
+    code, log = bridge.wait(30)
+    pilot.wait(30)
+    assert code == 4, log
+    hb = station.recv("HEARTBEAT", 2, lambda h: h.system_status == mavlink2.MAV_STATE_EMERGENCY)
+    assert hb is not None, log
+    assert station.text("Crane bridge stopped: FMU error") is not None
+
+
+def test_two_endpoints_and_the_airship_component_for_qgroundcontrol(fmu_path, tmp_path):
+    a, b = Station(), Station()
+    cfg = config(tmp_path, a.port, extra=f"""[[gcs.endpoints]]
+listen = "127.0.0.1:0"
+send_to = ["127.0.0.1:{b.port}"]
+[gcs]
+airship_component = true
+""")
+    bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
+    pilot = Autopilot(bridge, cfg, "--speed", "10")
+    # Both endpoints send; the airship shows as component 1 (QGroundControl lists only those).
+    for s in (a, b):
+        assert s.recv("HEARTBEAT") is not None
+    airship = []
+    end = time.monotonic() + 5
+    while time.monotonic() < end and not {"HEARTBEAT", "GLOBAL_POSITION_INT"} <= {m.get_type() for m in airship}:
+        m = b.m.recv_match(blocking=True, timeout=0.2)
+        if m is not None and m.get_srcComponent() == 1:
+            airship.append(m)
+    hb = next(m for m in airship if m.get_type() == "HEARTBEAT")
+    assert (hb.type, hb.autopilot) == (mavlink2.MAV_TYPE_AIRSHIP, mavlink2.MAV_AUTOPILOT_INVALID)
+    assert any(m.get_type() == "GLOBAL_POSITION_INT" for m in airship)
+    # The airship answers for its identity; a command to component 0 gets one ACK, the crane's.
+    b.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, target=(1, 1))
+    b.command(DO_WINCH, 1, 5, target=(1, 0))
+    acks = []
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        m = b.m.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+        if m is not None:
+            acks.append((m.get_srcComponent(), m.command, m.result))
+    assert sorted(acks) == [(1, 512, mavlink2.MAV_RESULT_ACCEPTED), (CRANE, DO_WINCH, mavlink2.MAV_RESULT_ACCEPTED)], acks
+    pilot.proc.kill()
+    code, log = bridge.stop()
+    assert code == 0, log
