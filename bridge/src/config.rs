@@ -659,8 +659,10 @@ impl Config {
             ("gcs.rates.debug_arrays", g.rates.debug_arrays),
             ("gcs.rates.position", g.rates.position),
         ] {
-            if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
-                return Err(format!("{name} = {v}: must be between 0 and 1000 Hz"));
+            if !(v == 0.0 || (v.is_finite() && (1e-3..=1000.0).contains(&v))) {
+                return Err(format!(
+                    "{name} = {v}: must be 0 (off) or between 0.001 and 1000 Hz"
+                ));
             }
         }
         for m in &g.signing.accept_unsigned {
@@ -700,6 +702,13 @@ mod tests {
         assert!(c.check().unwrap_err().contains("weather.listen"));
         let c: Config = toml::from_str("[thrust]\nchannels = []\n").unwrap();
         assert!(c.check().unwrap_err().contains("thrust.channels"));
+        let c: Config = toml::from_str("[gcs.rates]\nwinch_status = 1e-30\n").unwrap();
+        assert!(c.check().unwrap_err().contains("gcs.rates.winch_status"));
+        let c: Config = toml::from_str("[gcs]\nsystem_id = 255\n").unwrap();
+        assert!(c.check().unwrap_err().contains("gcs.system_id"));
+        let c: Config =
+            toml::from_str("[gcs.signing]\naccept_unsigned = [\"PARAM_SET\"]\n").unwrap();
+        assert!(c.check().unwrap_err().contains("PARAM_SET"));
     }
 
     #[test]

@@ -6,7 +6,7 @@ use mavlink::dialects::ardupilotmega::MavResult;
 
 use crate::link::framer::RawFrame;
 
-use super::telemetry::Stream;
+use super::telemetry::{Stream, MAX_INTERVAL_US};
 
 pub const COMMAND_INT: u32 = 75;
 pub const COMMAND_LONG: u32 = 76;
@@ -112,7 +112,7 @@ pub fn decide(c: &Command, crane: bool) -> (MavResult, Action) {
         }
         MAV_CMD_SET_MESSAGE_INTERVAL if crane => {
             match message(c.params[0]).and_then(Stream::from_id) {
-                Some(s) if c.params[1] >= -1.0 && c.params[1].is_finite() => {
+                Some(s) if (-1.0..=MAX_INTERVAL_US).contains(&c.params[1]) => {
                     (MAV_RESULT_ACCEPTED, Action::SetInterval(s, c.params[1]))
                 }
                 Some(_) => (MAV_RESULT_DENIED, Action::None),
@@ -170,6 +170,23 @@ mod tests {
         assert_eq!(d([1.0, 2.0, 0.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
         assert_eq!(d([1.0, 1.0, 3.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
         assert_eq!(d([2.0, 5.0, 0.0, 0.0]).0, MAV_RESULT_DENIED);
+    }
+
+    #[test]
+    fn message_intervals_beyond_the_longest_or_not_finite_are_denied() {
+        let d = |p| {
+            decide(
+                &parse(&long(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p)).unwrap(),
+                true,
+            )
+        };
+        use MavResult::*;
+        assert_eq!(d([9005.0, 20_000.0, 0.0, 0.0]).0, MAV_RESULT_ACCEPTED);
+        assert_eq!(d([9005.0, -1.0, 0.0, 0.0]).0, MAV_RESULT_ACCEPTED);
+        for bad in [1e30, 1e25, f32::NAN, f32::INFINITY, -2.0] {
+            assert_eq!(d([9005.0, bad, 0.0, 0.0]).0, MAV_RESULT_DENIED, "{bad}");
+        }
+        assert_eq!(d([12345.0, 1000.0, 0.0, 0.0]).0, MAV_RESULT_UNSUPPORTED);
     }
 
     #[test]

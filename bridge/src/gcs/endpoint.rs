@@ -44,6 +44,8 @@ pub struct EndpointStats {
     pub messages_in: BTreeMap<&'static str, u64>,
     pub frames_out: u64,
     pub send_errors: u64,
+    /// Frames whose handling failed inside the bridge (a bug; logged, the thread goes on).
+    pub internal_errors: u64,
 }
 
 pub struct Endpoint {

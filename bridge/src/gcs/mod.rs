@@ -47,11 +47,14 @@ impl Gcs {
         }
         let table = params::table(config);
         let (mut values, stabiliser) = initial_values(config, fmu, &table)?;
+        let mut changed = std::collections::BTreeSet::new();
         if !config.gcs.param_file.is_empty() {
             let path = std::path::Path::new(&config.gcs.param_file);
-            for problem in params::load(path, &table, &mut values)? {
+            let loaded = params::load(path, &table, &mut values)?;
+            for problem in &loaded.problems {
                 log::warn!("{problem}");
             }
+            changed = loaded.indices;
         }
         let signer = signing::Signer::from_config(&config.gcs.signing)?;
         if signer.is_none() {
@@ -86,6 +89,7 @@ impl Gcs {
             shared.clone(),
             table.clone(),
             signer,
+            changed,
         );
         let thread = std::thread::Builder::new()
             .name("gcs".into())
@@ -117,7 +121,10 @@ impl Gcs {
             shared.lock().fmu_error = fmu_error;
             shared.shutdown.store(true, Ordering::Release);
         }
-        self.thread.join().unwrap_or_default()
+        self.thread.join().unwrap_or_else(|_| {
+            log::error!("the ground-station thread failed; its counters are lost");
+            Vec::new()
+        })
     }
 }
 

@@ -3,6 +3,7 @@
 //! settings, with the range each may take. docs/gcs.md repeats this table (a test keeps the two
 //! equal). Switches (the stabiliser) are commands, not parameters.
 
+use std::collections::BTreeSet;
 use std::path::Path;
 
 use crate::config::Config;
@@ -197,37 +198,57 @@ pub fn refuse_together(table: &[Param], values: &[f64]) -> Option<String> {
     }
 }
 
+/// What [`load`] found.
+#[derive(Debug, Default)]
+pub struct Loaded {
+    /// Indices of the values taken from the file.
+    pub indices: BTreeSet<usize>,
+    /// Unknown names and refused values, skipped.
+    pub problems: Vec<String>,
+}
+
 /// Values saved by an earlier run (TOML: name = value); unknown names and refused values are
 /// reported and skipped.
-pub fn load(path: &Path, table: &[Param], values: &mut [f64]) -> Result<Vec<String>, String> {
+pub fn load(path: &Path, table: &[Param], values: &mut [f64]) -> Result<Loaded, String> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Loaded::default()),
         Err(e) => return Err(format!("{}: {e}", path.display())),
     };
     let saved: std::collections::BTreeMap<String, f64> =
         toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut problems = Vec::new();
+    let mut found = Loaded::default();
     for (name, v) in saved {
         match table.iter().position(|p| p.name == name) {
-            None => problems.push(format!("{}: unknown parameter {name}", path.display())),
+            None => found
+                .problems
+                .push(format!("{}: unknown parameter {name}", path.display())),
             Some(i) => match table[i].refuse(v) {
-                Some(why) => problems.push(format!("{}: {why}", path.display())),
-                None => values[i] = v,
+                Some(why) => found.problems.push(format!("{}: {why}", path.display())),
+                None => {
+                    values[i] = v;
+                    found.indices.insert(i);
+                }
             },
         }
     }
     if let Some(why) = refuse_together(table, values) {
         return Err(format!("{}: {why}", path.display()));
     }
-    Ok(problems)
+    Ok(found)
 }
 
-/// Saves every value (write to a temporary file, then rename: a crash leaves the old file).
-pub fn save(path: &Path, table: &[Param], values: &[f64]) -> std::io::Result<()> {
+/// Saves the values a ground station set (`changed`), so edits of bridge.toml still apply to
+/// the others. Written to a temporary file, then renamed: a crash leaves the old file.
+pub fn save(
+    path: &Path,
+    table: &[Param],
+    values: &[f64],
+    changed: &BTreeSet<usize>,
+) -> std::io::Result<()> {
     let mut text = String::from("# Crane parameters set from a ground station (crane-bridge).\n");
-    for (p, v) in table.iter().zip(values) {
-        text.push_str(&format!("{} = {v:?}\n", p.name));
+    for &i in changed {
+        text.push_str(&format!("{} = {:?}\n", table[i].name, values[i]));
     }
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, text)?;
@@ -328,12 +349,24 @@ mod tests {
         values[0] = 321.5;
         let max = t.iter().position(|p| p.name == "THR_PWM_MAX").unwrap();
         values[max] = 2000.0;
-        save(&path, &t, &values).unwrap();
+        let all: BTreeSet<usize> = (0..t.len()).collect();
+        save(&path, &t, &values, &all).unwrap();
         let mut back = vec![0.0; t.len()];
-        assert!(load(&path, &t, &mut back).unwrap().is_empty());
+        let loaded = load(&path, &t, &mut back).unwrap();
+        assert!(loaded.problems.is_empty() && loaded.indices == all);
         assert_eq!(back, values);
+        // Only what was changed is saved: the rest keeps coming from the config.
+        save(&path, &t, &values, &BTreeSet::from([0])).unwrap();
+        let mut fresh = values.clone();
+        fresh[0] = 1.0;
+        fresh[1] = 7.0;
+        assert_eq!(
+            load(&path, &t, &mut fresh).unwrap().indices,
+            BTreeSet::from([0])
+        );
+        assert_eq!((fresh[0], fresh[1]), (321.5, 7.0));
         std::fs::write(&path, "NO_SUCH = 1.0\nCTRL_KP_THETA = -5.0\n").unwrap();
-        let problems = load(&path, &t, &mut back).unwrap();
+        let problems = load(&path, &t, &mut back).unwrap().problems;
         assert_eq!(problems.len(), 2, "{problems:?}");
         assert_eq!(back[0], 321.5, "a refused value leaves the old one");
         std::fs::remove_dir_all(&dir).unwrap();

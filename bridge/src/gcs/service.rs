@@ -3,8 +3,10 @@
 //! heartbeats, telemetry and STATUSTEXT. It never touches the FMU: changes go to the plant loop
 //! through [`Shared`].
 
+use std::collections::BTreeSet;
 use std::net::SocketAddr;
 use std::os::fd::AsRawFd;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -50,6 +52,8 @@ pub struct Service {
     schedule: Schedule,
     next_heartbeat: Instant,
     last_status: Option<MavState>,
+    /// Parameters set by a ground station (or loaded from the file): the ones saved.
+    changed: BTreeSet<usize>,
 }
 
 /// Who a frame is for.
@@ -61,10 +65,12 @@ enum Addressee {
 
 /// The component's state in a HEARTBEAT.
 pub fn system_status(s: &State) -> MavState {
+    // 0 ok and 2 (closed form fell back to a valid distribution) are fine; 1 infeasible,
+    // 3 singular, 4 invalid input are not.
     let infeasible = s
         .snapshot
         .as_ref()
-        .is_some_and(|x| matches!(x.cdpm_status, 1 | 3));
+        .is_some_and(|x| !matches!(x.cdpm_status, 0 | 2));
     if s.fmu_error.is_some() {
         MavState::MAV_STATE_EMERGENCY
     } else if s.failsafe.link_lost || s.failsafe.stale_thrust || infeasible {
@@ -87,8 +93,13 @@ fn status_text(status: MavState, s: &State) -> String {
             if s.failsafe.stale_thrust {
                 w.push("thrust commands stale");
             }
-            if w.is_empty() {
-                w.push("no feasible cable tensions");
+            let mut w: Vec<String> = w.into_iter().map(String::from).collect();
+            if let Some(x) = s
+                .snapshot
+                .as_ref()
+                .filter(|x| !matches!(x.cdpm_status, 0 | 2))
+            {
+                w.push(format!("no feasible cable tensions ({})", x.cdpm_status));
             }
             w.join(", ")
         }
@@ -118,6 +129,7 @@ impl Service {
         shared: Arc<Shared>,
         table: Arc<Vec<Param>>,
         signer: Option<Signer>,
+        changed: BTreeSet<usize>,
     ) -> Service {
         let schedule = Schedule::new(&config.gcs.rates);
         Service {
@@ -130,6 +142,7 @@ impl Service {
             schedule,
             next_heartbeat: Instant::now(),
             last_status: None,
+            changed,
         }
     }
 
@@ -150,7 +163,10 @@ impl Service {
             for k in self.ready(wait) {
                 self.drain(k, &mut buf);
             }
-            self.tick();
+            // A bug here must not silence the crane: it is logged, and the thread goes on.
+            if catch_unwind(AssertUnwindSafe(|| self.tick())).is_err() {
+                log::error!("ground-station thread: a heartbeat or telemetry round failed");
+            }
             if signals::gcs_stats_requested() {
                 for e in &self.endpoints {
                     log::info!("ground-station endpoint {}: {:?}", e.stats.listen, e.stats);
@@ -210,7 +226,10 @@ impl Service {
             }
             for f in frames {
                 self.endpoints[k].stats.frames += 1;
-                self.frame(k, from, &f);
+                if catch_unwind(AssertUnwindSafe(|| self.frame(k, from, &f))).is_err() {
+                    self.endpoints[k].stats.internal_errors += 1;
+                    log::error!("ground-station thread: a frame from {from} could not be handled");
+                }
             }
         }
     }
@@ -219,9 +238,14 @@ impl Service {
     fn frame(&mut self, k: usize, from: SocketAddr, f: &RawFrame) {
         let name =
             MavMessage::default_message_from_id(f.message_id()).map_or("?", |m| m.message_name());
+        // With a key, only correctly signed frames make their sender a peer (unsigned
+        // read-only ones from many ports must not push the ground stations off the list).
+        let mut trusted = true;
         if let Some(signer) = self.signer.as_mut() {
             let refused = &mut self.endpoints[k].stats.refused;
-            match signer.check(f) {
+            let verdict = signer.check(f);
+            trusted = verdict == Verdict::Good;
+            match verdict {
                 Verdict::Good => {}
                 Verdict::Unsigned
                     if self
@@ -252,7 +276,9 @@ impl Service {
         let requester = (h.system_id as u8, h.component_id);
         if let Some(c) = commands::parse(f) {
             *self.endpoints[k].stats.messages_in.entry(name).or_default() += 1;
-            self.endpoints[k].touch(from);
+            if trusted {
+                self.endpoints[k].touch(from);
+            }
             match self.addressee(c.target_system, c.target_component) {
                 Some(who) => self.command(k, from, requester, who, &c),
                 None => self.endpoints[k].stats.not_for_us += 1,
@@ -268,7 +294,9 @@ impl Service {
             }
         };
         *self.endpoints[k].stats.messages_in.entry(name).or_default() += 1;
-        self.endpoints[k].touch(from);
+        if trusted {
+            self.endpoints[k].touch(from);
+        }
         let target = (msg.target_system_id(), msg.target_component_id());
         let crane = match target {
             (Some(s), Some(c)) => self.addressee(s, c) == Some(Addressee::Crane),
@@ -362,6 +390,7 @@ impl Service {
             );
         } else {
             log::info!("parameter {id} = {v}");
+            self.changed.insert(i);
             self.save_params();
         }
         // The value in force, to everyone (the parameter protocol broadcasts changes).
@@ -383,7 +412,12 @@ impl Service {
             return;
         }
         let values = self.shared.lock().values.clone();
-        if let Err(e) = params::save(std::path::Path::new(file), &self.table, &values) {
+        if let Err(e) = params::save(
+            std::path::Path::new(file),
+            &self.table,
+            &values,
+            &self.changed,
+        ) {
             log::warn!("{file}: {e}");
         }
     }
@@ -401,7 +435,7 @@ impl Service {
             Addressee::Crane => self.config.gcs.component_id,
             Addressee::Airship => AIRSHIP,
         };
-        let mut follow: Option<MavMessage> = None;
+        let mut follow: Vec<MavMessage> = Vec::new();
         match action {
             Action::None => {}
             Action::Stabiliser(on) => {
@@ -414,13 +448,19 @@ impl Service {
                     );
                 }
             }
-            Action::Send(id) => follow = self.message(id, component),
+            Action::Send(id) => {
+                follow = self.message(id, component);
+                if follow.is_empty() {
+                    // A telemetry message before the first run: nothing to send yet.
+                    result = MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+            }
             Action::SetInterval(s, us) => self.schedule.set_interval(s, us),
             Action::ReportInterval(s) => {
-                follow = Some(MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
+                follow = vec![MavMessage::MESSAGE_INTERVAL(MESSAGE_INTERVAL_DATA {
                     interval_us: self.schedule.interval_us(s),
                     message_id: s.message_id() as u16,
-                }))
+                })]
             }
         }
         if result == MavResult::MAV_RESULT_UNSUPPORTED {
@@ -430,7 +470,7 @@ impl Service {
             .sender
             .ack(component, c.id, result, requester, self.signer.as_mut());
         self.endpoints[k].send_to(from, &ack);
-        if let Some(m) = follow {
+        for m in follow {
             let bytes = self.sender.frame(component, &m, self.signer.as_mut());
             self.endpoints[k].send_to(from, &bytes);
         }
@@ -440,35 +480,38 @@ impl Service {
         }
     }
 
-    /// A message asked for by REQUEST_MESSAGE; `None` when there is no data for it yet.
+    /// The message(s) asked for by REQUEST_MESSAGE (all of a stream: NAMED_VALUE_FLOAT and
+    /// DEBUG_FLOAT_ARRAY are several); none when there is no data for them yet.
     /// PROTOCOL_VERSION is deprecated in the dialect, but ground stations still ask for it to
     /// decide to speak MAVLink 2.
     #[allow(deprecated)]
-    fn message(&mut self, id: u32, component: u8) -> Option<MavMessage> {
+    fn message(&mut self, id: u32, component: u8) -> Vec<MavMessage> {
         match id {
-            HEARTBEAT_ID => Some(self.heartbeat_message(component)),
-            AUTOPILOT_VERSION_ID => Some(MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+            HEARTBEAT_ID => vec![self.heartbeat_message(component)],
+            AUTOPILOT_VERSION_ID => vec![MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
                 capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
                     | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
                     | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
                 flight_sw_version: version_number(),
                 uid: u64::from(self.config.gcs.system_id) << 8 | u64::from(component),
                 ..Default::default()
-            })),
-            PROTOCOL_VERSION_ID => Some(MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
+            })],
+            PROTOCOL_VERSION_ID => vec![MavMessage::PROTOCOL_VERSION(PROTOCOL_VERSION_DATA {
                 version: 200,
                 min_version: 100,
                 max_version: 200,
                 spec_version_hash: [0; 8],
                 library_version_hash: [0; 8],
-            })),
+            })],
             _ => {
-                let s = Stream::from_id(id)?;
-                let snap = self.shared.lock().snapshot.clone()?;
-                let stabiliser = self.shared.lock().stabiliser;
-                self.stream_messages(s, &snap, stabiliser)
-                    .into_iter()
-                    .next()
+                let (snap, stabiliser) = {
+                    let s = self.shared.lock();
+                    (s.snapshot.clone(), s.stabiliser)
+                };
+                match (Stream::from_id(id), snap) {
+                    (Some(s), Some(snap)) => self.stream_messages(s, &snap, stabiliser),
+                    _ => Vec::new(),
+                }
             }
         }
     }
@@ -597,6 +640,9 @@ impl Service {
         if now >= self.next_heartbeat {
             self.heartbeat();
             self.next_heartbeat = now + Duration::from_secs(1);
+            // The failsafe of the tension distribution needs the crane's state even with every
+            // telemetry stream off.
+            self.shared.snapshot_wanted.store(true, Ordering::Release);
             if let Some(s) = self.signer.as_mut() {
                 s.persist(false);
             }

@@ -73,9 +73,10 @@ pub struct Shared {
 }
 
 /// How long a PARAM_SET or command waits for the loop to apply it. In lockstep a step takes
-/// microseconds, in real time at most one period; a stalled loop (waiting for its autopilot)
-/// gets the change at its next step, and the answer says the value the next step will use.
-const APPLY_WAIT: Duration = Duration::from_millis(500);
+/// microseconds, in real time at most one period; a loop stalled longer (waiting for its
+/// autopilot) does not get the change: it is withdrawn and refused, so what the ground station
+/// is told is always what is in force.
+const APPLY_WAIT: Duration = Duration::from_millis(250);
 
 impl Shared {
     pub fn new(values: Vec<f64>, stabiliser: bool) -> Shared {
@@ -132,9 +133,13 @@ impl Shared {
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
-                log::warn!("the loop did not take {c:?} within {APPLY_WAIT:?}; it applies at its next step");
-                record(&mut s, c);
-                return Ok(());
+                // The loop applies under this lock, so the change is either done (seen above)
+                // or still waiting: withdrawn, nothing changed.
+                s.pending.retain(|(t, _)| *t != ticket);
+                return Err(format!(
+                    "not applied: the simulation did not step within {} ms",
+                    APPLY_WAIT.as_millis()
+                ));
             }
             s = self
                 .applied
@@ -181,14 +186,6 @@ impl Shared {
         self.applied.notify_all();
     }
 
-    pub fn set_failsafe(&self, f: impl FnOnce(&mut Failsafe)) {
-        f(&mut self.lock().failsafe);
-    }
-
-    pub fn notice(&self, severity: MavSeverity, text: impl Into<String>) {
-        self.lock().notices.push((severity, text.into()));
-    }
-
     /// The config of a run with the values in force: bridge fields set, FMU parameters and the
     /// stabiliser as start values.
     pub fn overlay(&self, table: &[Param], stabiliser_var: &str, config: &mut Config) {
@@ -215,5 +212,58 @@ fn record(s: &mut State, c: Change) {
     match c {
         Change::Param(i, v) => s.values[i] = v,
         Change::Stabiliser(on) => s.stabiliser = on,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    /// A plant loop in a thread: applies what is pending every 100 µs, refusing negative values.
+    fn looping(shared: &Arc<Shared>) -> std::thread::JoinHandle<()> {
+        let s = shared.clone();
+        std::thread::spawn(move || {
+            while !s.shutdown.load(Ordering::Acquire) {
+                s.apply_pending(|c| match c {
+                    Change::Param(_, v) if v < 0.0 => Err("negative".into()),
+                    _ => Ok(()),
+                });
+                std::thread::sleep(Duration::from_micros(100));
+            }
+        })
+    }
+
+    #[test]
+    fn changes_are_answered_once_the_loop_applied_them_and_refusals_change_nothing() {
+        let shared = Arc::new(Shared::new(vec![1.0, 2.0], true));
+        // No run: applies at once, as a start value.
+        shared.change(Change::Param(0, 5.0)).unwrap();
+        assert_eq!(shared.lock().values, [5.0, 2.0]);
+        shared.set_running(true);
+        let l = looping(&shared);
+        shared.change(Change::Param(1, 3.0)).unwrap();
+        shared.change(Change::Stabiliser(false)).unwrap();
+        assert!(shared.change(Change::Param(1, -1.0)).is_err());
+        let s = shared.lock();
+        assert_eq!(
+            (s.values.as_slice(), s.stabiliser),
+            (&[5.0, 3.0][..], false)
+        );
+        assert!(s.applied.is_empty() && s.pending.is_empty());
+        drop(s);
+        shared.shutdown.store(true, Ordering::Release);
+        l.join().unwrap();
+    }
+
+    #[test]
+    fn a_stalled_loop_gets_no_change_and_the_asker_is_told() {
+        let shared = Shared::new(vec![1.0], true);
+        shared.set_running(true);
+        let e = shared.change(Change::Param(0, 9.0)).unwrap_err();
+        assert!(e.contains("did not step"), "{e}");
+        // The loop wakes up later: nothing is left to apply.
+        shared.apply_pending(|_| panic!("a withdrawn change was applied"));
+        assert_eq!(shared.lock().values, [1.0]);
     }
 }

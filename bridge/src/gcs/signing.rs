@@ -40,6 +40,8 @@ pub struct Signer {
     timestamp: u64,
     file: PathBuf,
     saved_at: Instant,
+    /// The timestamp last written to the file.
+    saved: u64,
     streams: HashMap<(u8, u8, u8), u64>,
 }
 
@@ -95,15 +97,17 @@ impl Signer {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
             Err(e) => return Err(format!("{}: {e}", file.display())),
         };
-        let s = Signer {
+        let mut s = Signer {
             key,
             link_id: c.link_id,
             timestamp: now_timestamp().max(saved + RESTART_MARGIN),
             file,
             saved_at: Instant::now(),
+            saved: 0,
             streams: HashMap::new(),
         };
         s.save()?;
+        s.saved = s.timestamp;
         Ok(Some(s))
     }
 
@@ -112,11 +116,15 @@ impl Signer {
         self.timestamp
     }
 
-    /// Writes the last timestamp used (at most once a second unless `force`).
+    /// Writes the last timestamp used: once a second, or sooner when timestamps ran ahead of
+    /// the clock by half the restart margin (more than 100,000 frames a second), or when
+    /// `force`d.
     pub fn persist(&mut self, force: bool) {
-        if force || self.saved_at.elapsed().as_secs_f64() >= 1.0 {
-            if let Err(e) = self.save() {
-                log::warn!("signing timestamp: {e}");
+        let ahead = self.timestamp.saturating_sub(self.saved) > RESTART_MARGIN / 2;
+        if force || ahead || self.saved_at.elapsed().as_secs_f64() >= 1.0 {
+            match self.save() {
+                Ok(()) => self.saved = self.timestamp,
+                Err(e) => log::warn!("signing timestamp: {e}"),
             }
             self.saved_at = Instant::now();
         }
@@ -143,6 +151,9 @@ impl Signer {
         let n = frame.len();
         frame[n - 6..].copy_from_slice(&signature);
         self.timestamp += 1;
+        if self.timestamp.saturating_sub(self.saved) > RESTART_MARGIN / 2 {
+            self.persist(false);
+        }
     }
 
     /// Checks an incoming frame's signature and, if good, moves its stream's timestamp on.
@@ -152,6 +163,10 @@ impl Signer {
         }
         let b = &f.bytes;
         let n = b.len();
+        // Header, CRC and signature at least (the frame reader guarantees more).
+        if n < 10 + 2 + 13 {
+            return Verdict::BadSignature;
+        }
         let link = b[n - 13];
         let mut ts = [0u8; 8];
         ts[..6].copy_from_slice(&b[n - 12..n - 6]);
@@ -172,6 +187,8 @@ impl Signer {
             return Verdict::Replayed;
         }
         self.streams.insert(stream, ts);
+        // The signing spec: our own timestamp never falls behind a good one we received.
+        self.timestamp = self.timestamp.max(ts + 1);
         Verdict::Good
     }
 }

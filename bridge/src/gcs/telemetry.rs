@@ -114,8 +114,15 @@ pub struct Schedule {
     defaults: Vec<Option<Duration>>,
 }
 
+/// The longest interval a stream may have (SET_MESSAGE_INTERVAL asks in µs).
+pub const MAX_INTERVAL_US: f32 = 1e8;
+
 fn interval(rate: f64) -> Option<Duration> {
-    (rate > 0.0).then(|| Duration::from_secs_f64(1.0 / rate))
+    if rate > 0.0 {
+        Duration::try_from_secs_f64(1.0 / rate).ok()
+    } else {
+        None
+    }
 }
 
 impl Schedule {
@@ -131,7 +138,8 @@ impl Schedule {
         }
     }
 
-    /// SET_MESSAGE_INTERVAL: µs > 0, −1 off, 0 back to the default.
+    /// SET_MESSAGE_INTERVAL: µs > 0 (at most [`MAX_INTERVAL_US`]), −1 off, 0 back to the
+    /// default.
     pub fn set_interval(&mut self, s: Stream, interval_us: f32) {
         let i = s as usize;
         self.slots[i].0 = if interval_us < 0.0 {
@@ -139,7 +147,8 @@ impl Schedule {
         } else if interval_us == 0.0 {
             self.defaults[i]
         } else {
-            Some(Duration::from_secs_f64(f64::from(interval_us) * 1e-6))
+            let us = f64::from(interval_us.min(MAX_INTERVAL_US));
+            Duration::try_from_secs_f64(us * 1e-6).ok()
         };
         self.slots[i].1 = Instant::now();
     }
@@ -159,7 +168,12 @@ impl Schedule {
                 if now >= due {
                     out.push(*s);
                     // Behind by more than one interval (a stall): no burst to catch up.
-                    slot.1 = if now > due + d { now + d } else { due + d };
+                    let next = due.checked_add(d).unwrap_or(now);
+                    slot.1 = if now > next {
+                        now.checked_add(d).unwrap_or(now)
+                    } else {
+                        next
+                    };
                 }
             }
         }

@@ -278,6 +278,7 @@ impl Server {
         self.crane.failsafe(Some(false), None);
         // The values in force from the ground station are this run's start values.
         self.crane.prepare(&mut cfg);
+        self.hold.set_law(&cfg.weather);
         let started = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{run}"), record)
             .and_then(|p| Ok((self.crane.attach(&p)?, p)));
         let (mut tap, mut plant) = started?;
