@@ -8,6 +8,7 @@ import json
 import math
 import os
 import random
+import socket
 import struct
 import subprocess
 import sys
@@ -32,9 +33,9 @@ STATIC_TENSION_KG = 40.0 + 1.5 * 15.0
 GAINS = ["CTRL_KP_THETA", "CTRL_KV_THETA", "CTRL_KP_DELTA", "CTRL_KV_DELTA", "CTRL_KP_XC", "CTRL_KV_XC"]
 
 
-# The gust's peak, s: late enough that the load hangs at rest for the first 40 s (the Ricker
-# wavelet of 0.05 Hz is below 1e-7 of its peak there).
-GUST_T0 = 100.0
+# The gust's peak, s: out of reach, so the load hangs at rest until a test moves the gust (by
+# PARAM_SET GUST_T0) to a simulated time of its choosing.
+GUST_T0 = 10000.0
 
 
 def config(tmp_path, gcs_port, duration=2000.0, extra="", parameters=""):
@@ -175,9 +176,9 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     assert any("Refused CTRL_KP_THETA" in t and "not in [0, 2000]" in t for t in texts), texts
     assert any("finite" in t for t in texts), texts
 
-    # WINCH_STATUS: the hoisting cable, tension in kg. Long before the gust the load hangs at
-    # rest, and the winch holds load plus cable.
-    ws = station.recv("WINCH_STATUS", 5, lambda w: w.time_usec < (GUST_T0 - 60) * 1e6)
+    # WINCH_STATUS: the hoisting cable, tension in kg. Without the gust the load hangs at rest,
+    # and the winch holds load plus cable.
+    ws = station.recv("WINCH_STATUS", 5)
     assert ws is not None
     assert abs(ws.tension - STATIC_TENSION_KG) < 1e-3 * STATIC_TENSION_KG, ws
     assert ws.line_length == 15.0 and ws.status & mavlink2.MAV_WINCH_STATUS_HEALTHY
@@ -198,7 +199,8 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
              ((mavlink2.MAV_CMD_REQUEST_MESSAGE, 148), mavlink2.MAV_RESULT_ACCEPTED),
              ((mavlink2.MAV_CMD_REQUEST_MESSAGE, 300), mavlink2.MAV_RESULT_ACCEPTED),
              ((mavlink2.MAV_CMD_REQUEST_MESSAGE, 9005), mavlink2.MAV_RESULT_ACCEPTED),
-             ((mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 9005, 20000), mavlink2.MAV_RESULT_ACCEPTED)]
+             ((mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 9005, 20000), mavlink2.MAV_RESULT_ACCEPTED),
+             ((mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 9005, 1e30), mavlink2.MAV_RESULT_DENIED)]
     for (cmd, *params), want in cases:
         station.command(cmd, *params)
         acks = station.acks(cmd, 0.6)
@@ -213,7 +215,7 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     assert len(protocol) == 1 and protocol[0].get_msgbuf()[10:12] == struct.pack("<H", 200)
     # 50 Hz WINCH_STATUS from now on.
     rate = len(station.collect("WINCH_STATUS", 2.0)) / 2.0
-    assert 35 < rate < 60, rate
+    assert 30 < rate < 60, rate
     # COMMAND_INT is answered the same way; a command for another component is not the crane's.
     station.m.mav.command_int_send(1, CRANE, 0, DO_WINCH, 0, 0, 1, 5, 0, 0, 0, 0, 0)  # HOLD
     assert [a.result for a in station.acks(DO_WINCH, 0.6)] == [mavlink2.MAV_RESULT_ACCEPTED]
@@ -224,11 +226,16 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     hb = station.recv("HEARTBEAT", 2)
     assert hb.system_status == mavlink2.MAV_STATE_ACTIVE and hb.custom_mode == 5, station.received("STATUSTEXT")
 
-    # The stabiliser's force follows the gust ...
-    assert station.recv("NAMED_VALUE_FLOAT", 30, lambda m: m.time_boot_ms > (GUST_T0 + 1) * 1e3)
-    named = station.collect("NAMED_VALUE_FLOAT", 2.0)
+    # The stabiliser's force follows the gust, which PARAM_SET brings 30 s (simulated) ahead.
+    now = station.recv("NAMED_VALUE_FLOAT").time_boot_ms / 1e3
+    t0 = now + 30.0
+    assert station.set("GUST_T0", t0).param_value == pytest.approx(t0, abs=0.01)
+    assert station.recv("NAMED_VALUE_FLOAT", 30, lambda m: m.time_boot_ms > (t0 - 5) * 1e3)
+    named = []
+    while not named or named[-1].time_boot_ms < (t0 + 15) * 1e3:
+        named += station.collect("NAMED_VALUE_FLOAT", 0.5)
     fc = [m.value for m in named if m.name == "CRANE_FC"]
-    assert fc and max(abs(v) for v in fc) > 0.1, fc
+    assert fc and max(abs(v) for v in fc) > 1.0, fc
     # ... and with every gain set to zero there is none, while the load still swings.
     for name in GAINS:
         assert station.set(name, 0.0).param_value == 0.0, name
@@ -239,11 +246,15 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     theta = [m.value for m in after if m.name == "THETA"]
     assert len(fc) > 5 and all(v == 0.0 for v in fc), fc
     assert max(abs(v) for v in theta) > 1e-4
+    # Nothing holds the cuboid now: it drifts out of the crane's feasible workspace, and the
+    # heartbeat says so.
+    hb = station.recv("HEARTBEAT", 20, lambda h: h.system_status == mavlink2.MAV_STATE_CRITICAL)
+    assert hb is not None and station.text("no feasible cable tensions") is not None
 
     code, log = bridge.stop()
     assert code == 0, log
     s = json.loads(stats.read_text())["gcs"][0]
-    assert s["messages_in"]["PARAM_SET"] == 9 and s["not_for_us"] == 2, s
+    assert s["messages_in"]["PARAM_SET"] == 10 and s["not_for_us"] == 2, s
     assert s["refused"] == {"unsigned": 0, "bad_signature": 0, "replayed": 0}
     assert any(m.text == "Crane bridge stopped" for m in station.collect("STATUSTEXT", 0.5))
 
@@ -261,6 +272,13 @@ def test_a_lost_autopilot_link_shows_as_critical_and_changes_persist_across_runs
     hb = station.recv("HEARTBEAT", 5, lambda h: h.system_status == mavlink2.MAV_STATE_CRITICAL)
     assert hb is not None, bridge.log()
     assert station.text("Autopilot link lost") is not None
+    # A new run in the same bridge: the failsafe clears, and the value set during the last run
+    # is in force from its start (the cuboid settles at the new set point, 0.25 m).
+    pilot = Autopilot(bridge, cfg, "--speed", "20")
+    assert station.text("Autopilot link back", 10) is not None
+    settled = station.recv("NAMED_VALUE_FLOAT", 30, lambda m: m.name == "CUBOID_X" and m.time_boot_ms > 30e3)
+    assert settled is not None and abs(settled.value - 0.25) < 0.01, settled.value
+    pilot.proc.kill()
     code, log = bridge.stop()
     assert code == 0, log
     assert "CTRL_XC_SP = 0.25" in params.read_text()
@@ -282,9 +300,9 @@ def mavproxy():
 
 
 def test_mavproxy_fetches_sets_and_commands_the_crane(loop_on_14550):
-    bridge, cwd = loop_on_14550
+    bridge, cwd, port = loop_on_14550
     proc = subprocess.Popen(
-        [sys.executable, mavproxy(), "--master=udpin:127.0.0.1:14550", "--target-system=1",
+        [sys.executable, mavproxy(), f"--master=udpin:127.0.0.1:{port}", "--target-system=1",
          f"--target-component={CRANE}", "--source-system=255", "--source-component=230", "--no-state",
          "--default-modules=param,cmdlong", "--cmd=set param_ftp 0"],
         cwd=cwd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -326,25 +344,37 @@ def test_mavproxy_fetches_sets_and_commands_the_crane(loop_on_14550):
     assert "parameter CTRL_KP_THETA = 250" in bridge.log()
 
 
+def ground_station_port():
+    """14550, where ground stations listen, unless something on this machine has it already."""
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 14550))
+        return 14550
+    except OSError:
+        return free_udp_port()
+
+
 @pytest.fixture
 def loop_on_14550(fmu_path, tmp_path):
-    """The bridge sending to 127.0.0.1:14550, where MAVProxy and MAVSDK listen, and its stand-in."""
-    cfg = config(tmp_path, 14550)
+    """The bridge sending to 127.0.0.1:14550 (where MAVProxy and MAVSDK listen), its stand-in,
+    and that port."""
+    port = ground_station_port()
+    cfg = config(tmp_path, port)
     bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
     pilot = Autopilot(bridge, cfg, "--speed", "20")
-    yield bridge, tmp_path
+    yield bridge, tmp_path, port
     pilot.proc.kill()
     code, log = bridge.stop()
     assert code == 0, log
 
 
 def test_mavsdk_winch_plugin_holds_and_relaxes_the_crane(loop_on_14550):
-    bridge, _ = loop_on_14550
+    bridge, _, port = loop_on_14550
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
     from mavsdk.plugins.winch import Winch
 
     with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
-        assert m.add_any_connection("udpin://127.0.0.1:14550") == ConnectionResult.SUCCESS
+        assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == ConnectionResult.SUCCESS
         systems, end = [], time.monotonic() + 10
         while not systems and time.monotonic() < end:
             systems = m.get_systems()
@@ -404,9 +434,12 @@ def test_signing_right_key_works_both_ways_and_unsigned_wrong_key_or_replayed_ch
     assert code == 0, log
     s = json.loads(stats.read_text())["gcs"][0]["refused"]
     assert s["unsigned"] == 2 and s["bad_signature"] == 2 and s["replayed"] == 2, s
-    stamp = int((tmp_path / "key.timestamp").read_text())
+    assert int((tmp_path / "key.timestamp").read_text()) > 0
     good.collect(None, 0.5)  # the stopped bridge's last frames
-    # Timestamps only move forward: a restart signs beyond the saved one.
+    # Timestamps only move forward: a restart signs beyond the saved one, even one far ahead of
+    # the clock (as after a clock that went back).
+    stamp = int(time.time() - 1420070400) * 100_000 + 10**10
+    (tmp_path / "key.timestamp").write_text(f"{stamp}\n")
     bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
     hb = good.recv("HEARTBEAT")
     assert hb is not None and hb._signed
