@@ -149,20 +149,27 @@ impl Service {
     /// Serves until the bridge shuts down; then a last heartbeat and the counters.
     pub fn run(mut self) -> Vec<EndpointStats> {
         let mut buf = vec![0u8; 65536];
+        // State changes of the loop (failsafes, the FMU's status) are looked at this often.
+        let check = Duration::from_millis(50);
+        let mut next_check = Instant::now();
         while !self.shared.shutdown.load(Ordering::Acquire) {
             let now = Instant::now();
             let next = self
                 .schedule
                 .next_due()
-                .map_or(self.next_heartbeat, |t| t.min(self.next_heartbeat));
+                .map_or(self.next_heartbeat, |t| t.min(self.next_heartbeat))
+                .min(next_check);
             // Blocking, not spinning: ground stations block on their sockets too, and a
-            // blocked pair hands over fastest here (docs/performance.md, the gcs bench).
-            let wait = next
-                .saturating_duration_since(now)
-                .min(Duration::from_millis(50));
-            for k in self.ready(wait) {
+            // blocked pair hands over fastest here (docs/gcs.md, the gcs bench).
+            for k in self.ready(next.saturating_duration_since(now)) {
                 self.drain(k, &mut buf);
             }
+            // Only when something is due: right after a reply the thread goes back to waiting,
+            // so the scheduler runs the woken ground station at once.
+            if Instant::now() < next {
+                continue;
+            }
+            next_check = Instant::now() + check;
             // A bug here must not silence the crane: it is logged, and the thread goes on.
             if catch_unwind(AssertUnwindSafe(|| self.tick())).is_err() {
                 log::error!("ground-station thread: a heartbeat or telemetry round failed");
