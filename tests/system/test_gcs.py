@@ -75,24 +75,10 @@ class Station:
         self.port = self.m.port.getsockname()[1]
         self.seen = []
 
-    def recv(self, types=None, timeout=5.0, where=lambda m: True):
-        """The next message of these types from the crane that satisfies `where` (every message
-        from the crane is kept in `seen`)."""
+    def messages(self, types, seconds):
+        """The crane's messages of these types (None: all) as they come, for `seconds`; every
+        message from the crane is kept in `seen`."""
         types = [types] if isinstance(types, str) else types
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            m = self.m.recv_match(blocking=True, timeout=0.2)
-            if m is None or m.get_type() == "BAD_DATA" or source(m) != CRANE:
-                continue
-            self.seen.append(m)
-            if (types is None or m.get_type() in types) and where(m):
-                return m
-        return None
-
-    def collect(self, types, seconds):
-        """Every message from the crane for `seconds` (all kept in `seen`); those of `types`."""
-        types = [types] if isinstance(types, str) else types
-        out = []
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             m = self.m.recv_match(blocking=True, timeout=0.1)
@@ -100,8 +86,15 @@ class Station:
                 continue
             self.seen.append(m)
             if types is None or m.get_type() in types:
-                out.append(m)
-        return out
+                yield m
+
+    def recv(self, types=None, timeout=5.0, where=lambda m: True):
+        """The next message of these types from the crane that satisfies `where`."""
+        return next((m for m in self.messages(types, timeout) if where(m)), None)
+
+    def collect(self, types, seconds):
+        """Every message of these types from the crane for `seconds`."""
+        return list(self.messages(types, seconds))
 
     def text(self, part, timeout=3.0):
         """A STATUSTEXT containing `part`, already received or within `timeout`."""
@@ -533,7 +526,7 @@ def test_an_fmu_failure_mid_run_is_an_emergency_for_the_ground_station(fmu_path,
     assert code == 4, log
     hb = station.recv("HEARTBEAT", 2, lambda h: h.system_status == mavlink2.MAV_STATE_EMERGENCY)
     assert hb is not None, log
-    assert station.text("Crane bridge stopped: FMU error") is not None
+    assert station.text("Crane bridge stopped: CraneAirship: fmi2DoStep") is not None
 
 
 def test_two_endpoints_and_the_airship_component_for_qgroundcontrol(fmu_path, tmp_path):

@@ -25,7 +25,7 @@ use crate::plant::Plant;
 
 use endpoint::{Endpoint, EndpointStats};
 use params::{Param, Target};
-use shared::{Change, Shared, Snapshot};
+use shared::{Change, Shared, Snapshot, State};
 
 /// The FMU's switch of the crane's force law: the stabiliser (off: no crane force, since
 /// `in.FC` stays 0).
@@ -116,9 +116,9 @@ impl Gcs {
 
     /// Stops the thread after a last heartbeat (EMERGENCY with the FMU's error, if any) and
     /// returns the endpoints' counters.
-    pub fn finish(self, fmu_error: Option<String>) -> Vec<EndpointStats> {
+    pub fn finish(self, run_error: Option<String>) -> Vec<EndpointStats> {
         if let Some((shared, _)) = &self.crane.link {
-            shared.lock().fmu_error = fmu_error;
+            shared.lock().run_error = run_error;
             shared.shutdown.store(true, Ordering::Release);
         }
         self.thread.join().unwrap_or_else(|_| {
@@ -238,31 +238,29 @@ impl Crane {
 
     /// Sets or clears a failsafe flag, with a STATUSTEXT when it changes.
     pub fn failsafe(&self, link_lost: Option<bool>, stale_thrust: Option<bool>) {
-        if let Some((shared, _)) = &self.link {
-            let mut s = shared.lock();
-            if let Some(v) = link_lost {
-                if s.failsafe.link_lost != v {
-                    s.failsafe.link_lost = v;
-                    let text = if v {
-                        "Autopilot link lost"
-                    } else {
-                        "Autopilot link back"
-                    };
-                    s.notices
-                        .push((MavSeverity::MAV_SEVERITY_CRITICAL, text.into()));
-                }
-            }
-            if let Some(v) = stale_thrust {
-                if s.failsafe.stale_thrust != v {
-                    s.failsafe.stale_thrust = v;
-                    let text = if v {
-                        "Thrust commands stale: thrust 0"
-                    } else {
-                        "Thrust commands back"
-                    };
-                    s.notices
-                        .push((MavSeverity::MAV_SEVERITY_CRITICAL, text.into()));
-                }
+        let Some((shared, _)) = &self.link else {
+            return;
+        };
+        let mut s = shared.lock();
+        let State {
+            failsafe, notices, ..
+        } = &mut *s;
+        for (new, flag, texts) in [
+            (
+                link_lost,
+                &mut failsafe.link_lost,
+                ["Autopilot link lost", "Autopilot link back"],
+            ),
+            (
+                stale_thrust,
+                &mut failsafe.stale_thrust,
+                ["Thrust commands stale: thrust 0", "Thrust commands back"],
+            ),
+        ] {
+            if let Some(v) = new.filter(|v| v != flag) {
+                *flag = v;
+                let text = if v { texts[0] } else { texts[1] };
+                notices.push((MavSeverity::MAV_SEVERITY_CRITICAL, text.into()));
             }
         }
     }

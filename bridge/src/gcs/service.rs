@@ -71,7 +71,7 @@ pub fn system_status(s: &State) -> MavState {
         .snapshot
         .as_ref()
         .is_some_and(|x| !matches!(x.cdpm_status, 0 | 2));
-    if s.fmu_error.is_some() {
+    if s.run_error.is_some() {
         MavState::MAV_STATE_EMERGENCY
     } else if s.failsafe.link_lost || s.failsafe.stale_thrust || infeasible {
         MavState::MAV_STATE_CRITICAL
@@ -84,7 +84,7 @@ pub fn system_status(s: &State) -> MavState {
 
 fn status_text(status: MavState, s: &State) -> String {
     let why = match status {
-        MavState::MAV_STATE_EMERGENCY => "FMU error".to_string(),
+        MavState::MAV_STATE_EMERGENCY => "the run failed".to_string(),
         MavState::MAV_STATE_CRITICAL => {
             let mut w = Vec::new();
             if s.failsafe.link_lost {
@@ -181,8 +181,8 @@ impl Service {
             }
         }
         self.heartbeat();
-        let text = match &self.shared.lock().fmu_error {
-            Some(e) => format!("Crane bridge stopped: FMU error: {e}"),
+        let text = match &self.shared.lock().run_error {
+            Some(e) => format!("Crane bridge stopped: {e}"),
             None => "Crane bridge stopped".into(),
         };
         self.statustext(MavSeverity::MAV_SEVERITY_NOTICE, &text, None);

@@ -56,7 +56,7 @@ pub struct State {
     pub snapshot: Option<Snapshot>,
     pub failsafe: Failsafe,
     /// The FMU failed: the bridge stops.
-    pub fmu_error: Option<String>,
+    pub run_error: Option<String>,
     /// Announcements for the ground station.
     pub notices: Vec<(MavSeverity, String)>,
 }
@@ -90,7 +90,7 @@ impl Shared {
                 running: false,
                 snapshot: None,
                 failsafe: Failsafe::default(),
-                fmu_error: None,
+                run_error: None,
                 notices: Vec::new(),
             }),
             applied: Condvar::new(),
