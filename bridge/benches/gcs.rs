@@ -3,7 +3,7 @@
 //!      the anchor of a bare rust-mavlink echo of the same exchange;
 //!   2. the CPU share of the whole bridge (plant loop, FMU, ground-station thread with its
 //!      default 10 Hz telemetry) in real-time mode at 250 Hz;
-//!   3. telemetry throughput: every stream asked for as fast as it can go.
+//!   3. telemetry throughput: every stream at its highest rate (1 kHz).
 //!
 //! Run: `cargo bench -p bridge --bench gcs` (needs the packaged FMU).
 
@@ -163,7 +163,7 @@ fn realtime_run(fmu: &Fmu, seconds: f64, fast: bool) -> (f64, f64) {
         for id in [9005u32, 251, 350, 32, 33, 30] {
             let m = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
                 param1: id as f32,
-                param2: 1.0, // 1 µs: as fast as it goes
+                param2: 1.0, // raised to the shortest interval, 1 ms
                 command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
                 target_system: 1,
                 target_component: 169,
@@ -221,7 +221,7 @@ fn main() {
     );
     let (share, rate) = realtime_run(&fmu, 5.0, true);
     println!(
-        "real time at 250 Hz, every stream as fast as it goes: {rate:.0} telemetry datagrams/s, CPU {:.1} % of one core",
+        "real time at 250 Hz, every stream at 1 kHz: {rate:.0} telemetry datagrams/s, CPU {:.1} % of one core",
         100.0 * share
     );
 }

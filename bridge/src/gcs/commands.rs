@@ -112,7 +112,10 @@ pub fn decide(c: &Command, crane: bool) -> (MavResult, Action) {
         }
         MAV_CMD_SET_MESSAGE_INTERVAL if crane => {
             match message(c.params[0]).and_then(Stream::from_id) {
-                Some(s) if (-1.0..=MAX_INTERVAL_US).contains(&c.params[1]) => {
+                // −1 off, 0 the default, else µs (above 1 kHz raised to it).
+                Some(s)
+                    if c.params[1] == -1.0 || (0.0..=MAX_INTERVAL_US).contains(&c.params[1]) =>
+                {
                     (MAV_RESULT_ACCEPTED, Action::SetInterval(s, c.params[1]))
                 }
                 Some(_) => (MAV_RESULT_DENIED, Action::None),
@@ -183,7 +186,7 @@ mod tests {
         use MavResult::*;
         assert_eq!(d([9005.0, 20_000.0, 0.0, 0.0]).0, MAV_RESULT_ACCEPTED);
         assert_eq!(d([9005.0, -1.0, 0.0, 0.0]).0, MAV_RESULT_ACCEPTED);
-        for bad in [1e30, 1e25, f32::NAN, f32::INFINITY, -2.0] {
+        for bad in [1e30, 1e25, f32::NAN, f32::INFINITY, -2.0, -0.5] {
             assert_eq!(d([9005.0, bad, 0.0, 0.0]).0, MAV_RESULT_DENIED, "{bad}");
         }
         assert_eq!(d([12345.0, 1000.0, 0.0, 0.0]).0, MAV_RESULT_UNSUPPORTED);

@@ -81,7 +81,13 @@ impl Gcs {
             .iter()
             .filter_map(|e| e.socket.local_addr().ok())
             .collect();
-        let shared = Arc::new(Shared::new(values, stabiliser));
+        // In real time the loop takes a change at its next step: up to one period away.
+        let period = match config.mode {
+            crate::config::Mode::Realtime => 1.5 / config.realtime.rate,
+            crate::config::Mode::Lockstep => 0.0,
+        };
+        let apply_wait = std::time::Duration::try_from_secs_f64(period).unwrap_or_default();
+        let shared = Arc::new(Shared::new(values, stabiliser, apply_wait));
         let table = Arc::new(table);
         let service = service::Service::new(
             config.clone(),
@@ -158,7 +164,8 @@ pub struct Tap {
 }
 
 impl Crane {
-    /// Before a run's instance starts: the values in force go into its config.
+    /// Before a run's instance starts: the values in force go into its config. Changes from
+    /// here on wait for the loop (which takes them at its first step).
     pub fn prepare(&self, config: &mut Config) {
         if let Some((shared, table)) = &self.link {
             shared.set_running(true);

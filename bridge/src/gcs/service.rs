@@ -645,8 +645,9 @@ impl Service {
             self.statustext(severity, &text, None);
         }
         if now >= self.next_heartbeat {
-            self.heartbeat();
+            // Moved on first: a failure while sending must not make every round a heartbeat.
             self.next_heartbeat = now + Duration::from_secs(1);
+            self.heartbeat();
             // The failsafe of the tension distribution needs the crane's state even with every
             // telemetry stream off.
             self.shared.snapshot_wanted.store(true, Ordering::Release);

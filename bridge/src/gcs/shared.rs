@@ -30,7 +30,7 @@ pub struct Snapshot {
     pub airship: AxisState,
     /// The values of [`super::telemetry::SIGNALS`], in order.
     pub values: Vec<f64>,
-    /// `cdpm.status`: 0 ok, 1 infeasible, 2 closed form fell back, 3 singular.
+    /// `cdpm.status`: 0 ok, 1 infeasible, 2 closed form fell back, 3 singular, 4 invalid input.
     pub cdpm_status: i32,
 }
 
@@ -64,6 +64,8 @@ pub struct State {
 pub struct Shared {
     state: Mutex<State>,
     applied: Condvar,
+    /// How long a change waits for the loop (at least [`APPLY_WAIT`]).
+    apply_wait: Duration,
     /// Set by the ground-station thread when it wants a fresh snapshot.
     pub snapshot_wanted: AtomicBool,
     /// Changes wait (saves a lock per step).
@@ -72,14 +74,14 @@ pub struct Shared {
     pub shutdown: AtomicBool,
 }
 
-/// How long a PARAM_SET or command waits for the loop to apply it. In lockstep a step takes
-/// microseconds, in real time at most one period; a loop stalled longer (waiting for its
-/// autopilot) does not get the change: it is withdrawn and refused, so what the ground station
-/// is told is always what is in force.
-const APPLY_WAIT: Duration = Duration::from_millis(250);
+/// How long a PARAM_SET or command waits for the loop to apply it, at least. In lockstep a step
+/// takes microseconds, in real time at most one period (the wait is then 1.5 periods if that is
+/// longer); a loop stalled longer (waiting for its autopilot) does not get the change: it is
+/// withdrawn and refused, so what the ground station is told is always what is in force.
+pub const APPLY_WAIT: Duration = Duration::from_millis(250);
 
 impl Shared {
-    pub fn new(values: Vec<f64>, stabiliser: bool) -> Shared {
+    pub fn new(values: Vec<f64>, stabiliser: bool, apply_wait: Duration) -> Shared {
         Shared {
             state: Mutex::new(State {
                 values,
@@ -94,6 +96,7 @@ impl Shared {
                 notices: Vec::new(),
             }),
             applied: Condvar::new(),
+            apply_wait: apply_wait.max(APPLY_WAIT),
             snapshot_wanted: AtomicBool::new(false),
             has_pending: AtomicBool::new(false),
             shutdown: AtomicBool::new(false),
@@ -119,7 +122,7 @@ impl Shared {
         s.next_ticket += 1;
         s.pending.push((ticket, c));
         self.has_pending.store(true, Ordering::Release);
-        let deadline = Instant::now() + APPLY_WAIT;
+        let deadline = Instant::now() + self.apply_wait;
         loop {
             if let Some(i) = s.applied.iter().position(|(t, _)| *t == ticket) {
                 let (_, error) = s.applied.swap_remove(i);
@@ -138,7 +141,7 @@ impl Shared {
                 s.pending.retain(|(t, _)| *t != ticket);
                 return Err(format!(
                     "not applied: the simulation did not step within {} ms",
-                    APPLY_WAIT.as_millis()
+                    self.apply_wait.as_millis()
                 ));
             }
             s = self
@@ -236,7 +239,7 @@ mod tests {
 
     #[test]
     fn changes_are_answered_once_the_loop_applied_them_and_refusals_change_nothing() {
-        let shared = Arc::new(Shared::new(vec![1.0, 2.0], true));
+        let shared = Arc::new(Shared::new(vec![1.0, 2.0], true, APPLY_WAIT));
         // No run: applies at once, as a start value.
         shared.change(Change::Param(0, 5.0)).unwrap();
         assert_eq!(shared.lock().values, [5.0, 2.0]);
@@ -258,7 +261,7 @@ mod tests {
 
     #[test]
     fn a_stalled_loop_gets_no_change_and_the_asker_is_told() {
-        let shared = Shared::new(vec![1.0], true);
+        let shared = Shared::new(vec![1.0], true, APPLY_WAIT);
         shared.set_running(true);
         let e = shared.change(Change::Param(0, 9.0)).unwrap_err();
         assert!(e.contains("did not step"), "{e}");

@@ -116,16 +116,18 @@ impl Signer {
         self.timestamp
     }
 
-    /// Writes the last timestamp used: once a second, or sooner when timestamps ran ahead of
-    /// the clock by half the restart margin (more than 100,000 frames a second), or when
+    /// Writes the last timestamp used: once a second, or sooner when it moved on by half the
+    /// restart margin since the last save (more than 100,000 frames a second), or when
     /// `force`d.
     pub fn persist(&mut self, force: bool) {
         let ahead = self.timestamp.saturating_sub(self.saved) > RESTART_MARGIN / 2;
         if force || ahead || self.saved_at.elapsed().as_secs_f64() >= 1.0 {
-            match self.save() {
-                Ok(()) => self.saved = self.timestamp,
-                Err(e) => log::warn!("signing timestamp: {e}"),
+            if let Err(e) = self.save() {
+                log::warn!("signing timestamp: {e}");
             }
+            // Also after a failure: the next attempt comes a second or a margin later, not at
+            // every frame.
+            self.saved = self.timestamp;
             self.saved_at = Instant::now();
         }
     }
@@ -187,8 +189,11 @@ impl Signer {
             return Verdict::Replayed;
         }
         self.streams.insert(stream, ts);
-        // The signing spec: our own timestamp never falls behind a good one we received.
-        self.timestamp = self.timestamp.max(ts + 1);
+        // The signing spec: our own timestamp never falls behind a good one we received; but
+        // a peer whose clock is more than a minute ahead does not drag ours along.
+        if ts < now_timestamp() + MINUTE {
+            self.timestamp = self.timestamp.max(ts + 1);
+        }
         Verdict::Good
     }
 }

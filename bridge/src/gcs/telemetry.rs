@@ -114,8 +114,10 @@ pub struct Schedule {
     defaults: Vec<Option<Duration>>,
 }
 
-/// The longest interval a stream may have (SET_MESSAGE_INTERVAL asks in µs).
+/// The longest interval a stream may have (SET_MESSAGE_INTERVAL asks in µs) ...
 pub const MAX_INTERVAL_US: f32 = 1e8;
+/// ... and the shortest: 1 kHz, the config's limit too (shorter would only busy the thread).
+pub const MIN_INTERVAL_US: f32 = 1000.0;
 
 fn interval(rate: f64) -> Option<Duration> {
     if rate > 0.0 {
@@ -138,8 +140,8 @@ impl Schedule {
         }
     }
 
-    /// SET_MESSAGE_INTERVAL: µs > 0 (at most [`MAX_INTERVAL_US`]), −1 off, 0 back to the
-    /// default.
+    /// SET_MESSAGE_INTERVAL: µs > 0 (raised to [`MIN_INTERVAL_US`], at most
+    /// [`MAX_INTERVAL_US`]), −1 off, 0 back to the default.
     pub fn set_interval(&mut self, s: Stream, interval_us: f32) {
         let i = s as usize;
         self.slots[i].0 = if interval_us < 0.0 {
@@ -147,7 +149,7 @@ impl Schedule {
         } else if interval_us == 0.0 {
             self.defaults[i]
         } else {
-            let us = f64::from(interval_us.min(MAX_INTERVAL_US));
+            let us = f64::from(interval_us.clamp(MIN_INTERVAL_US, MAX_INTERVAL_US));
             Duration::try_from_secs_f64(us * 1e-6).ok()
         };
         self.slots[i].1 = Instant::now();
@@ -333,6 +335,8 @@ mod tests {
         assert_eq!(sch.interval_us(Stream::WinchStatus), -1);
         sch.set_interval(Stream::WinchStatus, 20_000.0);
         assert_eq!(sch.interval_us(Stream::WinchStatus), 20_000);
+        sch.set_interval(Stream::WinchStatus, 1.0);
+        assert_eq!(sch.interval_us(Stream::WinchStatus), 1000, "1 kHz at most");
         sch.set_interval(Stream::WinchStatus, 0.0);
         assert_eq!(sch.interval_us(Stream::WinchStatus), 100_000);
         let now = Instant::now();
