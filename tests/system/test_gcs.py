@@ -242,7 +242,8 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     # Nothing holds the cuboid now: it drifts out of the crane's feasible workspace, and the
     # heartbeat says so.
     hb = station.recv("HEARTBEAT", 20, lambda h: h.system_status == mavlink2.MAV_STATE_CRITICAL)
-    assert hb is not None and station.text("no feasible cable tensions") is not None
+    assert hb is not None
+    assert station.text("no feasible cable tensions") is not None, [m.text for m in station.received("STATUSTEXT")]
 
     code, log = bridge.stop()
     assert code == 0, log

@@ -523,9 +523,35 @@ impl Service {
         }
     }
 
-    fn heartbeat_message(&self, component: u8) -> MavMessage {
+    /// The state in force, announced by STATUSTEXT when it changed: every heartbeat goes
+    /// through here, so none shows a state the ground station was not told of.
+    fn refresh_status(&mut self) -> MavState {
+        let (status, text) = {
+            let s = self.shared.lock();
+            let status = system_status(&s);
+            let text = (self.last_status != Some(status)).then(|| status_text(status, &s));
+            (status, text)
+        };
+        if let Some(text) = text {
+            if self.last_status.is_some() {
+                let severity = match status {
+                    MavState::MAV_STATE_EMERGENCY => MavSeverity::MAV_SEVERITY_EMERGENCY,
+                    MavState::MAV_STATE_CRITICAL => MavSeverity::MAV_SEVERITY_CRITICAL,
+                    _ => MavSeverity::MAV_SEVERITY_INFO,
+                };
+                log::info!("{text}");
+                self.statustext(severity, &text, None);
+            }
+            self.last_status = Some(status);
+            // The new state in a heartbeat at once.
+            self.next_heartbeat = Instant::now();
+        }
+        status
+    }
+
+    fn heartbeat_message(&mut self, component: u8) -> MavMessage {
+        let status = self.refresh_status();
         let s = self.shared.lock();
-        let status = system_status(&s);
         let (mavtype, custom_mode, mut base_mode) = if component == AIRSHIP {
             (MavType::MAV_TYPE_AIRSHIP, 0, MavModeFlag::empty())
         } else if s.stabiliser {
@@ -611,36 +637,16 @@ impl Service {
     fn tick(&mut self) {
         let now = Instant::now();
         let due = self.schedule.due(now);
-        let (status, text, notices, snap, stabiliser) = {
+        self.refresh_status();
+        let (notices, snap, stabiliser) = {
             let mut s = self.shared.lock();
-            let status = system_status(&s);
-            let changed = self.last_status != Some(status);
             (
-                status,
-                if changed {
-                    status_text(status, &s)
-                } else {
-                    String::new()
-                },
                 std::mem::take(&mut s.notices),
                 // Only when something is due: a copy of the crane's state.
                 (!due.is_empty()).then(|| s.snapshot.clone()).flatten(),
                 s.stabiliser,
             )
         };
-        if self.last_status != Some(status) {
-            if self.last_status.is_some() {
-                let severity = match status {
-                    MavState::MAV_STATE_EMERGENCY => MavSeverity::MAV_SEVERITY_EMERGENCY,
-                    MavState::MAV_STATE_CRITICAL => MavSeverity::MAV_SEVERITY_CRITICAL,
-                    _ => MavSeverity::MAV_SEVERITY_INFO,
-                };
-                log::info!("{text}");
-                self.statustext(severity, &text, None);
-            }
-            self.last_status = Some(status);
-            self.next_heartbeat = now;
-        }
         for (severity, text) in notices {
             self.statustext(severity, &text, None);
         }
