@@ -43,11 +43,11 @@ const MODE_RELAXED: u32 = 0;
 const MODE_HOLD: u32 = 5;
 
 pub struct Service {
-    pub config: Config,
-    pub endpoints: Vec<Endpoint>,
-    pub shared: Arc<Shared>,
-    pub table: Arc<Vec<Param>>,
-    pub signer: Option<Signer>,
+    config: Config,
+    endpoints: Vec<Endpoint>,
+    shared: Arc<Shared>,
+    table: Arc<Vec<Param>>,
+    signer: Option<Signer>,
     sender: Sender,
     schedule: Schedule,
     next_heartbeat: Instant,
@@ -65,12 +65,7 @@ enum Addressee {
 
 /// The component's state in a HEARTBEAT.
 pub fn system_status(s: &State) -> MavState {
-    // 0 ok and 2 (closed form fell back to a valid distribution) are fine; 1 infeasible,
-    // 3 singular, 4 invalid input are not.
-    let infeasible = s
-        .snapshot
-        .as_ref()
-        .is_some_and(|x| !matches!(x.cdpm_status, 0 | 2));
+    let infeasible = s.snapshot.as_ref().is_some_and(|x| !x.tensions_feasible());
     if s.run_error.is_some() {
         MavState::MAV_STATE_EMERGENCY
     } else if s.failsafe.link_lost || s.failsafe.stale_thrust || infeasible {
@@ -86,19 +81,14 @@ fn status_text(status: MavState, s: &State) -> String {
     let why = match status {
         MavState::MAV_STATE_EMERGENCY => "the run failed".to_string(),
         MavState::MAV_STATE_CRITICAL => {
-            let mut w = Vec::new();
+            let mut w: Vec<String> = Vec::new();
             if s.failsafe.link_lost {
-                w.push("autopilot link lost");
+                w.push("autopilot link lost".into());
             }
             if s.failsafe.stale_thrust {
-                w.push("thrust commands stale");
+                w.push("thrust commands stale".into());
             }
-            let mut w: Vec<String> = w.into_iter().map(String::from).collect();
-            if let Some(x) = s
-                .snapshot
-                .as_ref()
-                .filter(|x| !matches!(x.cdpm_status, 0 | 2))
-            {
+            if let Some(x) = s.snapshot.as_ref().filter(|x| !x.tensions_feasible()) {
                 w.push(format!("no feasible cable tensions ({})", x.cdpm_status));
             }
             w.join(", ")
@@ -282,10 +272,7 @@ impl Service {
         let h = f.header();
         let requester = (h.system_id as u8, h.component_id);
         if let Some(c) = commands::parse(f) {
-            *self.endpoints[k].stats.messages_in.entry(name).or_default() += 1;
-            if trusted {
-                self.endpoints[k].touch(from);
-            }
+            self.accepted(k, from, name, trusted);
             match self.addressee(c.target_system, c.target_component) {
                 Some(who) => self.command(k, from, requester, who, &c),
                 None => self.endpoints[k].stats.not_for_us += 1,
@@ -300,10 +287,7 @@ impl Service {
                 return;
             }
         };
-        *self.endpoints[k].stats.messages_in.entry(name).or_default() += 1;
-        if trusted {
-            self.endpoints[k].touch(from);
-        }
+        self.accepted(k, from, name, trusted);
         let target = (msg.target_system_id(), msg.target_component_id());
         let crane = match target {
             (Some(s), Some(c)) => self.addressee(s, c) == Some(Addressee::Crane),
@@ -340,6 +324,15 @@ impl Service {
                 self.param_set(k, from, &id, f64::from(p.param_value));
             }
             _ => {}
+        }
+    }
+
+    /// A frame passed the policy and was read: counted, and its sender (if `trusted`) a peer.
+    fn accepted(&mut self, k: usize, from: SocketAddr, name: &'static str, trusted: bool) {
+        let e = &mut self.endpoints[k];
+        *e.stats.messages_in.entry(name).or_default() += 1;
+        if trusted {
+            e.touch(from);
         }
     }
 

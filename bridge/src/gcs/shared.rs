@@ -34,6 +34,14 @@ pub struct Snapshot {
     pub cdpm_status: i32,
 }
 
+impl Snapshot {
+    /// Whether the cables have a valid tension distribution: `cdpm.status` 0, or 2 (the closed
+    /// form fell back to a valid one).
+    pub fn tensions_feasible(&self) -> bool {
+        matches!(self.cdpm_status, 0 | 2)
+    }
+}
+
 /// Failsafe states of the loop, shown in the HEARTBEAT and announced by STATUSTEXT.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Failsafe {

@@ -139,6 +139,15 @@ impl Signer {
             .map_err(|e| format!("{}: {e}", self.file.display()))
     }
 
+    /// The signature of a whole signed frame (its last 6 bytes are not part of it).
+    fn signature(&self, frame: &[u8]) -> [u8; 6] {
+        let mut raw = MAVLinkV2MessageRaw::new();
+        raw.as_mut_slice()[..frame.len()].copy_from_slice(frame);
+        let mut signature = [0u8; 6];
+        raw.calculate_signature(&self.key, &mut signature);
+        signature
+    }
+
     /// Appends link id, timestamp and signature to an unsigned MAVLink 2 frame whose
     /// incompatibility flags already say "signed" (the CRC covers them).
     pub fn sign(&mut self, frame: &mut Vec<u8>) {
@@ -146,10 +155,7 @@ impl Signer {
         frame.push(self.link_id);
         frame.extend_from_slice(&self.timestamp.to_le_bytes()[..6]);
         frame.extend_from_slice(&[0; 6]);
-        let mut raw = MAVLinkV2MessageRaw::new();
-        raw.as_mut_slice()[..frame.len()].copy_from_slice(frame);
-        let mut signature = [0u8; 6];
-        raw.calculate_signature(&self.key, &mut signature);
+        let signature = self.signature(frame);
         let n = frame.len();
         frame[n - 6..].copy_from_slice(&signature);
         self.timestamp += 1;
@@ -173,11 +179,7 @@ impl Signer {
         let mut ts = [0u8; 8];
         ts[..6].copy_from_slice(&b[n - 12..n - 6]);
         let ts = u64::from_le_bytes(ts);
-        let mut raw = MAVLinkV2MessageRaw::new();
-        raw.as_mut_slice()[..n].copy_from_slice(b);
-        let mut signature = [0u8; 6];
-        raw.calculate_signature(&self.key, &mut signature);
-        if signature != b[n - 6..] {
+        if self.signature(b) != b[n - 6..] {
             return Verdict::BadSignature;
         }
         let stream = (link, b[5], b[6]);

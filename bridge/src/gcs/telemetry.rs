@@ -205,7 +205,7 @@ fn time_us(t: f64) -> u64 {
 /// tension distribution is feasible, CLUTCH_ENGAGED while the stabiliser holds the load.
 pub fn winch_status(s: &Snapshot, stabiliser: bool) -> MavMessage {
     let mut status = MavWinchStatusFlag::empty();
-    if matches!(s.cdpm_status, 0 | 2) {
+    if s.tensions_feasible() {
         status |= MavWinchStatusFlag::MAV_WINCH_STATUS_HEALTHY;
     }
     if stabiliser {
