@@ -17,6 +17,7 @@ use crane_bridge::config::{Config, GcsEndpoint, Mode};
 use crane_bridge::fmu_host::Fmu;
 use crane_bridge::gcs::Gcs;
 use crane_bridge::link::realtime::Realtime;
+use crane_bridge::plant::Plant;
 use mavlink::dialects::ardupilotmega::{
     MavCmd, MavMessage, MavParamType, COMMAND_LONG_DATA, PARAM_REQUEST_READ_DATA, PARAM_VALUE_DATA,
 };
@@ -111,6 +112,14 @@ fn bare_echo() -> (std::net::SocketAddr, Arc<AtomicBool>) {
     (addr, stop)
 }
 
+/// The ground-station side of `cfg`, its values read from an instance as the bridge does.
+fn start(cfg: &Config, fmu: &Fmu) -> Gcs {
+    let mut check = Plant::start(fmu, cfg, cfg.sim.step, "bench", false).unwrap();
+    let gcs = Gcs::start(cfg, &mut check).unwrap().unwrap();
+    check.finish().unwrap();
+    gcs
+}
+
 fn endpoint_of(gcs_log_addr: &Gcs) -> std::net::SocketAddr {
     gcs_log_addr.endpoints()[0]
 }
@@ -157,7 +166,7 @@ fn realtime_run(fmu: &Fmu, seconds: f64, fast: bool) -> (f64, f64) {
         listen: "127.0.0.1:0".into(),
         send_to: vec![sock.local_addr().unwrap().to_string()],
     }];
-    let gcs = Gcs::start(&cfg, fmu).unwrap().unwrap();
+    let gcs = start(&cfg, fmu);
     if fast {
         let to = endpoint_of(&gcs);
         for id in [9005u32, 251, 350, 32, 33, 30] {
@@ -210,7 +219,7 @@ fn main() {
         listen: "127.0.0.1:0".into(),
         send_to: vec![],
     }];
-    let gcs = Gcs::start(&cfg, &fmu).unwrap().unwrap();
+    let gcs = start(&cfg, &fmu);
     latency("crane-bridge", endpoint_of(&gcs));
     gcs.finish(None);
 

@@ -183,12 +183,15 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
     let path = m.get_one::<PathBuf>("fmu").expect("required");
     let fmu = Fmu::load(path).map_err(|e| Failure(3, e.to_string()))?;
     log::info!("loaded {} ({})", fmu.name(), path.display());
-    // Every name and start value of the config checked against the FMU before anyone connects.
-    Plant::start(&fmu, &cfg, cfg.sim.step, "check", false)
-        .and_then(|p| p.finish())
-        .map_err(|e| Failure(3, format!("the FMU refused the configuration: {e}")))?;
+    // Every name and start value of the config checked against the FMU before anyone connects;
+    // the same instance tells the ground-station side the values in force.
+    let refused = |e: crane_bridge::fmu_host::HostError| {
+        Failure(3, format!("the FMU refused the configuration: {e}"))
+    };
+    let mut check = Plant::start(&fmu, &cfg, cfg.sim.step, "check", false).map_err(refused)?;
     signals::install();
-    let gcs = Gcs::start(&cfg, &fmu).map_err(|e| Failure(5, e))?;
+    let gcs = Gcs::start(&cfg, &mut check).map_err(|e| Failure(5, e))?;
+    check.finish().map_err(refused)?;
     let crane = gcs.as_ref().map(Gcs::crane).unwrap_or_default();
     let output = m.get_one::<PathBuf>("output").cloned();
     let plot = m.get_flag("plot");

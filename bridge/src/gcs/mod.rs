@@ -20,7 +20,7 @@ use std::thread::JoinHandle;
 use mavlink::dialects::ardupilotmega::MavSeverity;
 
 use crate::config::Config;
-use crate::fmu_host::{Fmu, HostError};
+use crate::fmu_host::HostError;
 use crate::plant::Plant;
 
 use endpoint::{Endpoint, EndpointStats};
@@ -40,13 +40,14 @@ pub struct Gcs {
 
 impl Gcs {
     /// Binds the endpoints and starts the thread; `None` when `gcs.enabled` is off. The
-    /// parameter values start as the FMU reports them under this config, then the saved ones.
-    pub fn start(config: &Config, fmu: &Fmu) -> Result<Option<Gcs>, String> {
+    /// parameter values start as `started` (an instance initialised under this config, as a
+    /// run's would be) reports them, then the saved ones.
+    pub fn start(config: &Config, started: &mut Plant) -> Result<Option<Gcs>, String> {
         if !config.gcs.enabled {
             return Ok(None);
         }
         let table = params::table(config);
-        let (mut values, stabiliser) = initial_values(config, fmu, &table)?;
+        let (mut values, stabiliser) = initial_values(config, started, &table)?;
         let mut changed = std::collections::BTreeSet::new();
         if !config.gcs.param_file.is_empty() {
             let path = std::path::Path::new(&config.gcs.param_file);
@@ -134,10 +135,13 @@ impl Gcs {
     }
 }
 
-/// The values in force under `config`: an instance started as a run would start, read back.
-fn initial_values(config: &Config, fmu: &Fmu, table: &[Param]) -> Result<(Vec<f64>, bool), String> {
+/// The values in force under `config`, read back from an instance started under it.
+fn initial_values(
+    config: &Config,
+    plant: &mut Plant,
+    table: &[Param],
+) -> Result<(Vec<f64>, bool), String> {
     let err = |e: HostError| format!("reading the crane's parameters: {e}");
-    let mut plant = Plant::start(fmu, config, config.sim.step, "gcs", false).map_err(err)?;
     let mut values = Vec::with_capacity(table.len());
     for p in table {
         values.push(match p.target {
@@ -146,7 +150,6 @@ fn initial_values(config: &Config, fmu: &Fmu, table: &[Param]) -> Result<(Vec<f6
         });
     }
     let stabiliser = plant.get_by_name(STABILISER).map_err(err)? != 0.0;
-    plant.finish().map_err(err)?;
     Ok((values, stabiliser))
 }
 
