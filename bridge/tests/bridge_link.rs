@@ -10,7 +10,7 @@ use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::time::Duration;
 
-use common::{packaged_fmu, read_csv, run_standin, start_bridge, Bridge, Scratch};
+use common::{packaged_fmu, read_csv, read_stats, run_standin, start_bridge, Bridge, Scratch};
 use mavlink::dialects::ardupilotmega::{
     HilActuatorControlsFlags, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
     HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
@@ -177,8 +177,7 @@ fn garbage_truncated_frames_and_unknown_ids_do_not_break_lockstep() {
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "{log}");
     assert_eq!(replies, 500);
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    let s = read_stats(&stats);
     assert_eq!(s["steps"], 500);
     assert_eq!(s["lockstep_timeouts"], 0, "every reply was found in time");
     assert_eq!(s["messages_in"]["HIL_ACTUATOR_CONTROLS"], 500);
@@ -234,8 +233,7 @@ fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cle
         log.contains("runs 3, steps 1100"),
         "final stats on exit:\n{log}"
     );
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    let s = read_stats(&stats);
     assert_eq!(s["runs"], 3);
     // The interrupted run left its partial record; the two full runs are fresh and identical.
     let (_, r1) = read_csv(&scratch.0.join("run_1.csv"));
@@ -304,8 +302,7 @@ fn until_the_first_reply_the_bridge_steps_at_real_time_pace_with_zero_thrust_and
         let wall = start.elapsed();
         let (code, log) = bridge.wait();
         assert_eq!(code, 0, "{log}");
-        let s: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+        let s = read_stats(&stats);
         // 50 unanswered steps, each waiting one step period (4 ms) for the reply.
         assert_eq!(s["startup_steps"], 50);
         assert_eq!(s["lockstep_timeouts"], 0);
@@ -332,8 +329,7 @@ fn replies_without_the_lockstep_flag_run_at_wall_clock_pace() {
     // 2 s simulated at 4 ms steps, each waited out: at least 2 s of wall clock.
     assert!(wall >= Duration::from_millis(1990), "{wall:?}");
     assert!(log.contains("Free from now on"), "{log}");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    let s = read_stats(&stats);
     assert_eq!(s["lockstep_timeouts"], 0);
     let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
     let fa = header.iter().position(|h| h == "force.FA").unwrap();
@@ -360,8 +356,7 @@ fn real_time_steps_that_miss_their_deadline_are_counted_as_overruns() {
     ]);
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "{log}");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(stats).unwrap()).unwrap();
+    let s = read_stats(&stats);
     assert_eq!(s["steps"], 2000);
     assert!(s["overruns"].as_u64().unwrap() >= 1000, "{s}");
     assert!(log.contains("overruns"), "{log}");

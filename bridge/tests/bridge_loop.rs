@@ -7,7 +7,7 @@ mod common;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
-use common::{packaged_fmu, read_csv, run_standin, start_bridge, Scratch};
+use common::{packaged_fmu, read_csv, read_stats, run_standin, start_bridge, Scratch};
 use crane_bridge::fmu_host::Fmu;
 use crane_fmu::model::actuation::ricker;
 use crane_fmu::model::Params;
@@ -56,7 +56,7 @@ fn lockstep_run(
     assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "crane-bridge failed:\n{log}");
-    let stats = serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let stats = read_stats(&stats);
     (dir.join("run_1.csv"), stats)
 }
 
@@ -201,8 +201,7 @@ fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
     assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "{log}");
-    let stats: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    let stats = read_stats(&stats);
     assert_eq!(
         stats["messages_in"]["WIND_COV"], 5001,
         "every sample arrived"

@@ -140,6 +140,12 @@ pub fn run_standin(exe: &str, args: &[&std::ffi::OsStr]) -> (i32, String) {
     )
 }
 
+/// The bridge's `--stats` file.
+pub fn read_stats(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
 /// A CSV of the bridge or the scenario command: the header and the rows.
 pub fn read_csv(path: &std::path::Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
