@@ -45,14 +45,7 @@ impl Sender {
     ) -> Vec<u8> {
         let mut payload = [0u8; 255];
         let n = msg.ser(MavlinkVersion::V2, &mut payload);
-        let id = msg.message_id();
-        self.assemble(
-            component,
-            id,
-            MavMessage::extra_crc(id),
-            &payload[..n],
-            signer,
-        )
+        self.assemble(component, msg.message_id(), &payload[..n], signer)
     }
 
     /// A COMMAND_ACK for any command id, known to the dialect or not.
@@ -76,21 +69,14 @@ impl Sender {
         ack.ser(MavlinkVersion::V2, &mut payload);
         // Wire order: command (u16) first.
         payload[..2].copy_from_slice(&command.to_le_bytes());
-        let n = 10;
-        self.assemble(
-            component,
-            COMMAND_ACK_ID,
-            MavMessage::extra_crc(COMMAND_ACK_ID),
-            &payload[..n],
-            signer,
-        )
+        self.assemble(component, COMMAND_ACK_ID, &payload[..10], signer)
     }
 
+    /// One frame of message `id` with this payload (as the dialect encodes it).
     fn assemble(
         &mut self,
         component: u8,
         id: u32,
-        extra_crc: u8,
         payload: &[u8],
         signer: Option<&mut Signer>,
     ) -> Vec<u8> {
@@ -102,7 +88,7 @@ impl Sender {
         f.extend_from_slice(&[0xFD, len as u8, signed, 0, seq, self.system_id, component]);
         f.extend_from_slice(&id.to_le_bytes()[..3]);
         f.extend_from_slice(&payload[..len]);
-        let crc = calculate_crc(&f[1..], extra_crc);
+        let crc = calculate_crc(&f[1..], MavMessage::extra_crc(id));
         f.extend_from_slice(&crc.to_le_bytes());
         if let Some(s) = signer {
             s.sign(&mut f);
