@@ -5,17 +5,24 @@ use mavlink::dialects::ardupilotmega::{
     HilActuatorControlsFlags, MavMessage, MavModeFlag, HIL_ACTUATOR_CONTROLS_DATA,
 };
 
-use crate::config::{Thrust, ThrustSource, ThrustUnits};
+use crate::config::{Channel, Thrust, ThrustSource, ThrustUnits};
 
-/// F_A = Σ newtons · clamp(control[index], −1, 1); a missing or non-finite control counts 0.
+/// F_A = Σ newtons · clamp((u − zero)/(full − zero), −1, 1) over the channels; a missing or
+/// non-finite control is no thrust.
 pub fn force(t: &Thrust, controls: impl Fn(usize) -> Option<f64>) -> f64 {
     t.channels
         .iter()
-        .map(|c| {
-            let u = controls(c.index).filter(|u| u.is_finite()).unwrap_or(0.0);
-            c.newtons * u.clamp(-1.0, 1.0)
+        .map(|c| match controls(c.index).filter(|u| u.is_finite()) {
+            Some(u) => c.newtons * ((u - c.zero) / (c.full - c.zero)).clamp(-1.0, 1.0),
+            None => 0.0,
         })
         .sum()
+}
+
+/// The control that gives `force` on channel `c` (the inverse of [`force`] for one channel, within
+/// its range).
+pub fn control(c: &Channel, force: f64) -> f64 {
+    c.zero + (c.full - c.zero) * (force / c.newtons).clamp(-1.0, 1.0)
 }
 
 /// A PWM pulse (µs) as a control in −1…1.
@@ -98,7 +105,6 @@ pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Channel;
     use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, SERVO_OUTPUT_RAW_DATA};
 
     #[test]
@@ -108,10 +114,14 @@ mod tests {
                 Channel {
                     index: 0,
                     newtons: 500.0,
+                    zero: 0.0,
+                    full: 1.0,
                 },
                 Channel {
                     index: 2,
                     newtons: -100.0,
+                    zero: 0.0,
+                    full: 1.0,
                 },
             ],
             ..Thrust::default()
@@ -119,6 +129,37 @@ mod tests {
         let c = [0.5, 9.0, 2.0];
         assert_eq!(force(&t, |i| c.get(i).copied()), 250.0 - 100.0);
         assert_eq!(force(&t, |_| Some(f64::NAN)), 0.0);
+    }
+
+    #[test]
+    fn px4_reversible_motors_give_no_thrust_at_one_half_and_their_sum_from_two_channels() {
+        // PX4's cloudship: MAIN1 and MAIN2 in 0…1 with 0.5 stopped (thrust = 2u − 1).
+        let half = |index| Channel {
+            index,
+            newtons: 250.0,
+            zero: 0.5,
+            full: 1.0,
+        };
+        let t = Thrust {
+            channels: vec![half(0), half(1)],
+            ..Thrust::default()
+        };
+        let f = |u0: f64, u1: f64| force(&t, |i| [u0, u1].get(i).copied());
+        assert_eq!(f(0.5, 0.5), 0.0);
+        assert_eq!(f(1.0, 1.0), 500.0);
+        assert_eq!(f(0.0, 0.0), -500.0);
+        assert_eq!(f(0.75, 0.5), 125.0);
+        // Beyond the range: clamped to full thrust.
+        assert_eq!(f(2.0, -3.0), 0.0);
+        // The stand-in's inverse gives back the force on one channel.
+        assert_eq!(control(&half(0), 125.0), 0.75);
+        assert_eq!(control(&half(0), -250.0), 0.0);
+        assert_eq!(
+            force(&t, |i| (i == 0)
+                .then(|| control(&half(0), 60.0))
+                .or(Some(0.5))),
+            60.0
+        );
     }
 
     #[test]

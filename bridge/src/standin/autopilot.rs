@@ -77,8 +77,9 @@ fn channel(config: &Config) -> Channel {
     config.thrust.channels[0]
 }
 
-/// Flies one run: returns when the bridge closes the link. An error if the link closed before
-/// `sim.duration` or failed.
+/// Flies one run: from the connection until the sensors' clock reaches `sim.duration`, then
+/// closes the link (the bridge keeps the link open between runs: closing it is the autopilot's
+/// choice). An error if the bridge closed the link before that or the link failed.
 pub fn fly(o: &Options) -> Result<Flight, String> {
     let cfg = &o.config;
     let stream = connect(o)?;
@@ -135,6 +136,10 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
             }
             MavMessage::HIL_SENSOR(s) if s.id == 0 => {
                 let t = cfg.sim_time(s.time_usec);
+                // The run is over: the sensors of its last step were answered.
+                if t >= cfg.sim.duration - 0.5 * cfg.sim.step {
+                    break;
+                }
                 flight.last_time = t;
                 if let Some(speed) = o.speed {
                     // Paced: this reply is not due before t / speed of wall time.
@@ -150,7 +155,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
                 }
                 let force = state.map_or(0.0, |(x, v)| -o.kp * (x - o.x_set) - o.kv * v);
                 let mut controls = [0.0f32; 16];
-                controls[ch.index] = (force / ch.newtons) as f32;
+                controls[ch.index] = crate::thrust::control(&ch, force) as f32;
                 out.push(
                     &MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
                         time_usec: s.time_usec,
