@@ -361,3 +361,118 @@ fn real_time_steps_that_miss_their_deadline_are_counted_as_overruns() {
     assert!(s["overruns"].as_u64().unwrap() >= 1000, "{s}");
     assert!(log.contains("overruns"), "{log}");
 }
+
+/// A PX4-like client that answers each HIL_SENSOR by a script of (steps, armed): armed or not,
+/// lockstep flag on, controls[0] = 0.5; then closes the link. Returns the `time_usec` of every
+/// HIL_SENSOR it answered.
+fn scripted_autopilot(addr: &str, script: &[(u64, bool)]) -> Vec<u64> {
+    let s = TcpStream::connect(addr).unwrap();
+    s.set_nodelay(true).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut tx = s.try_clone().unwrap();
+    let mut rx = MavlinkReader::new(s);
+    tx.write_all(&frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), 0))
+        .unwrap();
+    let mut plan = script
+        .iter()
+        .flat_map(|&(n, armed)| std::iter::repeat_n(armed, n as usize));
+    let mut times = Vec::new();
+    while let Ok((_, m)) = rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+        let MavMessage::HIL_SENSOR(s) = m else {
+            continue;
+        };
+        let Some(armed) = plan.next() else { break };
+        times.push(s.time_usec);
+        let mut controls = [0.0; 16];
+        controls[0] = 0.5;
+        let reply = MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+            time_usec: s.time_usec,
+            controls,
+            flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            mode: MavModeFlag::from_bits_retain(if armed { 129 } else { 1 }),
+        });
+        tx.write_all(&frame(&reply, 1)).unwrap();
+    }
+    times
+}
+
+/// Runs that follow the autopilot's arming: 2 s each, from arming.
+const ARMED: &str = r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sim]
+duration = 2.0
+startup_wait = 2.0
+start = "armed"
+"#;
+
+#[test]
+fn with_start_armed_runs_follow_arming_and_the_link_stays_open_with_its_clock_going_on() {
+    let scratch = Scratch::new("armed");
+    let (bridge, addr, stats) = start(&scratch, ARMED, &[]);
+    // Rests 100 steps disarmed; run 1 for 300 steps until a disarm; rests 50; run 2 for its whole
+    // 500 steps (2 s), still armed for 20 more (no new run without a disarm); disarmed 10, armed
+    // 30: run 3, cut short when the autopilot leaves.
+    let script = [
+        (100, false),
+        (300, true),
+        (50, false),
+        (520, true),
+        (10, false),
+        (30, true),
+    ];
+    let times = scripted_autopilot(&addr, &script);
+    assert_eq!(times.len(), 1010);
+    // One link for every run: its clock moves on by one step each HIL_SENSOR, from the start.
+    assert!(times
+        .iter()
+        .enumerate()
+        .all(|(k, &t)| t == 1_000_000 + 4000 * k as u64));
+    std::thread::sleep(Duration::from_millis(300));
+    bridge.signal(libc::SIGTERM);
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    for line in [
+        "run 1 started at time_usec 1400000 (armed)",
+        "run 1 ended: disarmed",
+        "run 2 started at time_usec 2800000 (armed)",
+        "run 2 completed",
+        "run 3 started at time_usec 4920000 (armed)",
+        "autopilot link lost during run 3",
+    ] {
+        assert!(log.contains(line), "no '{line}' in:\n{log}");
+    }
+    let s = read_stats(&stats);
+    assert_eq!(s["runs"], 3);
+    assert_eq!(s["steps"], 300 + 500 + 30);
+    assert_eq!(s["rest_steps"], 100 + 50 + 20 + 10);
+    assert_eq!(s["disarmed_steps"], 0);
+    let rows = |n: u32| read_csv(&scratch.0.join(format!("run_{n}.csv"))).1;
+    let (r1, r2, r3) = (rows(1), rows(2), rows(3));
+    assert_eq!((r1.len(), r2.len(), r3.len()), (301, 501, 31));
+    // Each run starts from the initial state at t = 0, with the autopilot's thrust (0.5 × 500 N)
+    // from its first step: runs 1 and 2 are the same trajectory as far as both go.
+    assert_eq!(r1[0][0], 0.0);
+    assert!(
+        r1[..].iter().zip(&r2[..]).all(|(a, b)| a == b),
+        "runs 1 and 2 differ"
+    );
+}
+
+#[test]
+fn sim_speed_paces_lockstep_on_the_wall_clock() {
+    let scratch = Scratch::new("paced");
+    let config = format!("{SHORT}speed = 4.0\n");
+    let (bridge, addr, stats) = start(&scratch, &config, &["--exit-when-done"]);
+    let begin = std::time::Instant::now();
+    let times = scripted_autopilot(&addr, &[(600, true)]);
+    let wall = begin.elapsed().as_secs_f64();
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    // 2 s simulated at 4× real time: 0.5 s of wall clock for the run's 500 steps.
+    assert_eq!(times.len(), 500);
+    assert!((0.5..0.6).contains(&wall), "{wall} s");
+    let s = read_stats(&stats);
+    let pace = s["real_time_factor"].as_f64().unwrap();
+    assert!((pace - 4.0).abs() < 0.2, "pace {pace}");
+}

@@ -176,6 +176,14 @@ impl Crane {
         }
     }
 
+    /// The values in force as start values of `config`, without starting a run (the resting
+    /// plant between runs).
+    pub fn overlay(&self, config: &mut Config) {
+        if let Some((shared, table)) = &self.link {
+            shared.overlay(table, STABILISER, config);
+        }
+    }
+
     /// After the instance started: what the snapshots read.
     pub fn attach(&self, plant: &Plant) -> Result<Tap, HostError> {
         if self.link.is_none() {

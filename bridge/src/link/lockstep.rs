@@ -2,10 +2,16 @@
 //! TCP_NODELAY, that waits for the autopilot's HEARTBEAT, then each step sends the sensor
 //! messages of the airship's state and applies the one HIL_ACTUATOR_CONTROLS that answers them.
 //!
+//! The link has its own clock (`time_usec` of HIL_SENSOR, which PX4 takes as its clock): it
+//! only moves forward, over every run of the connection. A run starts at the connection
+//! (`sim.start = "connect"`) or when the autopilot arms (`"armed"`); between runs the plant
+//! rests at the initial state of a fresh FMU instance while the sensors stream and lockstep
+//! goes on, so the autopilot never loses its simulator. The link is closed only on exit.
+//!
 //! Until the first HIL_ACTUATOR_CONTROLS (PX4 sends none before it has booted on the sensor
 //! stream) each step waits at most `sim.startup_wait` for it, then steps with zero thrust: real
 //! time pace. From the first reply with the lockstep flag on, strict lockstep; without the flag,
-//! wall-clock pace with the latest controls.
+//! wall-clock pace with the latest controls. `sim.speed` paces the whole link on the wall clock.
 
 use std::io::ErrorKind;
 use std::net::{TcpListener, TcpStream};
@@ -13,14 +19,16 @@ use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
     MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
+    HIL_ACTUATOR_CONTROLS_DATA,
 };
 use mavlink::Message;
 
-use crate::config::{parse_addr, Config};
+use crate::config::{parse_addr, Config, Start};
 use crate::fmu_host::{Fmu, HostError};
-use crate::gcs::Crane;
+use crate::gcs::{Crane, Tap};
 use crate::gust::{sample, GustHold};
 use crate::plant::{Plant, Record};
+use crate::sensors::AxisState;
 use crate::signals;
 use crate::thrust;
 
@@ -45,6 +53,16 @@ enum LinkEnd {
     Stopped,
 }
 
+/// How a connection ended.
+enum SessionEnd {
+    /// The autopilot closed the link (or never sent its heartbeat).
+    Closed,
+    /// SIGINT/SIGTERM.
+    Stopped,
+    /// A run ended normally and the server was asked to serve only one.
+    Done,
+}
+
 /// Timeouts are no error; a closed or failed link ends the run.
 fn read_error(e: std::io::Error) -> Result<(), LinkEnd> {
     match e.kind() {
@@ -54,6 +72,80 @@ fn read_error(e: std::io::Error) -> Result<(), LinkEnd> {
             log::warn!("autopilot link: {e}");
             Err(LinkEnd::Closed)
         }
+    }
+}
+
+/// `sim.speed`: the link's steps held to a pace on the wall clock, against absolute deadlines
+/// (no drift); after a stall of more than [`Pace::SLIP`] it picks up from now instead of
+/// racing to catch up.
+struct Pace {
+    /// Wall seconds per link step; 0: unpaced.
+    per_step: f64,
+    anchor: Option<(Instant, u64)>,
+}
+
+impl Pace {
+    const SLIP: Duration = Duration::from_millis(250);
+
+    fn new(config: &Config) -> Pace {
+        let s = config.sim.speed;
+        Pace {
+            per_step: if s > 0.0 { config.sim.step / s } else { 0.0 },
+            anchor: None,
+        }
+    }
+
+    fn wait(&mut self, k: u64) {
+        if self.per_step == 0.0 {
+            return;
+        }
+        let now = Instant::now();
+        let (t0, k0) = *self.anchor.get_or_insert((now, k));
+        let due = t0 + Duration::from_secs_f64((k - k0) as f64 * self.per_step);
+        if let Some(wait) = due.checked_duration_since(now) {
+            std::thread::sleep(wait);
+        } else if now.duration_since(due) > Self::SLIP {
+            self.anchor = Some((now, k));
+        }
+    }
+}
+
+/// One connection to the autopilot: the framing, the sensor stream and the state of lockstep.
+struct Link {
+    rx: Framer<SpinRead>,
+    tx: TcpStream,
+    out: Outbox,
+    sensors: SensorStream,
+    phase: Phase,
+    read_timeout: Duration,
+    /// The latest HIL_ACTUATOR_CONTROLS (the thrust is computed from it at each step).
+    controls: Option<HIL_ACTUATOR_CONTROLS_DATA>,
+    /// Lockstep replies stopped coming (a failsafe the ground station sees).
+    replies_missing: bool,
+}
+
+impl Link {
+    /// Whether the autopilot's latest reply says it is armed.
+    fn armed(&self) -> bool {
+        self.controls
+            .as_ref()
+            .is_some_and(|m| m.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+    }
+}
+
+/// A run in progress: its FMU instance, its configuration (with the ground station's values),
+/// and where it sits on the link's clock.
+struct Run<'a> {
+    number: u64,
+    plant: Plant<'a>,
+    tap: Tap,
+    config: Config,
+    started: Instant,
+}
+
+impl Run<'_> {
+    fn steps(&self) -> u64 {
+        self.plant.steps()
     }
 }
 
@@ -98,8 +190,9 @@ impl Server {
         self.listener.local_addr()
     }
 
-    /// Serves autopilot connections, one run each, until SIGINT/SIGTERM, or until one run has
-    /// completed when `once`. `done` gets each run's number, how it ended and its record.
+    /// Serves autopilot connections until SIGINT/SIGTERM, or until one run has ended normally
+    /// (its duration, or a disarm) when `once`. `done` gets each run's number, how it ended and
+    /// its record.
     pub fn serve(
         &mut self,
         fmu: &Fmu,
@@ -130,28 +223,12 @@ impl Server {
                     }
                 }
             };
-            let ended = self.session(fmu, stream, record);
-            // However the session ended, its instance is gone.
+            let ended = self.session(fmu, stream, record, once, &mut done);
+            // However the session ended, no instance runs any more.
             self.crane.ended();
-            let (outcome, rec) = match ended? {
-                Some(ended) => ended,
-                None if signals::stop_requested() => return Ok(()),
-                None => {
-                    log::info!("the connection closed before the autopilot's heartbeat");
-                    continue;
-                }
-            };
-            let run = self.stats.runs;
-            match outcome {
-                Outcome::Completed => log::info!("run {run} completed"),
-                Outcome::Disconnected => {
-                    log::warn!("autopilot link lost during run {run}; waiting for a new connection")
-                }
-                Outcome::Stopped => log::info!("run {run} stopped"),
-            }
-            done(run, outcome, rec);
-            if outcome == Outcome::Stopped || (once && outcome == Outcome::Completed) {
-                return Ok(());
+            match ended? {
+                SessionEnd::Closed => {}
+                SessionEnd::Stopped | SessionEnd::Done => return Ok(()),
             }
         }
     }
@@ -178,16 +255,22 @@ impl Server {
         }
     }
 
+    /// The stats with the run in progress counted so far (SIGUSR1 during a run).
+    fn live_stats(&self, run: Option<&Run>) -> Stats {
+        let mut s = self.stats.clone();
+        if let Some(r) = run {
+            s.add_run_time(
+                r.started.elapsed().as_secs_f64(),
+                r.plant.busy.as_secs_f64(),
+            );
+        }
+        s
+    }
+
     /// Waits (at most `sim.link_timeout`) for the autopilot's HEARTBEAT, answering commands
     /// meanwhile.
-    fn handshake(
-        &mut self,
-        rx: &mut Framer<SpinRead>,
-        tx: &mut TcpStream,
-        sensors: &mut SensorStream,
-        out: &mut Outbox,
-    ) -> Result<(), LinkEnd> {
-        let _ = tx.set_read_timeout(Some(Duration::from_millis(50)));
+    fn handshake(&mut self, link: &mut Link) -> Result<(), LinkEnd> {
+        let _ = link.tx.set_read_timeout(Some(Duration::from_millis(50)));
         let give_up = Instant::now() + Duration::from_secs_f64(self.config.sim.link_timeout);
         loop {
             if signals::stop_requested() {
@@ -204,7 +287,7 @@ impl Server {
                 log::info!("stats:\n{}", self.stats);
             }
             self.poll_weather();
-            match rx.read(&mut self.stats.dropped) {
+            match link.rx.read(&mut self.stats.dropped) {
                 Ok((h, MavMessage::HEARTBEAT(hb))) => {
                     self.stats.received("HEARTBEAT");
                     log::info!(
@@ -218,8 +301,8 @@ impl Server {
                 }
                 Ok((_, m)) => {
                     self.stats.received(m.message_name());
-                    self.other(&m, sensors, out);
-                    out.flush(tx).map_err(|_| LinkEnd::Closed)?;
+                    self.other(&m, link);
+                    link.out.flush(&mut link.tx).map_err(|_| LinkEnd::Closed)?;
                 }
                 Err(e) => read_error(e)?,
             }
@@ -227,11 +310,12 @@ impl Server {
     }
 
     /// A message that is not the reply: commands, gust samples from the link (when enabled).
-    fn other(&mut self, m: &MavMessage, sensors: &mut SensorStream, out: &mut Outbox) {
+    fn other(&mut self, m: &MavMessage, link: &mut Link) {
         match m {
             MavMessage::COMMAND_LONG(c) => {
-                let ack = sensors.command(c);
-                out.push(&MavMessage::COMMAND_ACK(ack), &mut self.stats);
+                let ack = link.sensors.command(c);
+                link.out
+                    .push(&MavMessage::COMMAND_ACK(ack), &mut self.stats);
             }
             MavMessage::WIND_COV(_) | MavMessage::WIND(_) if self.config.weather.from_autopilot => {
                 if let Some(s) = sample(&self.config.site, m) {
@@ -242,13 +326,164 @@ impl Server {
         }
     }
 
-    /// One run on one connection; `None` if it closed (or a stop came) before the heartbeat.
+    /// Reads until the HIL_ACTUATOR_CONTROLS that answers the sensors stamped `time_usec`
+    /// (sent at `step_start`) or until the phase's wait is over; whether it came.
+    fn await_reply(
+        &mut self,
+        link: &mut Link,
+        time_usec: u64,
+        step_start: Instant,
+        t_link: f64,
+    ) -> Result<bool, LinkEnd> {
+        let lockstep_timeout = Duration::from_secs_f64(self.config.sim.lockstep_timeout);
+        let startup_wait = Duration::from_secs_f64(self.config.startup_wait());
+        let step = Duration::from_secs_f64(self.config.sim.step);
+        let mut answered = false;
+        // At least one read per step, even with a zero wait; the wait depends on the phase,
+        // which a reply may change.
+        loop {
+            let wait = match link.phase {
+                Phase::Lockstep => lockstep_timeout,
+                Phase::Startup => startup_wait,
+                Phase::Free => step,
+            };
+            let left = (step_start + wait).saturating_duration_since(Instant::now());
+            // One syscall less per step while the timeout stays the same (lockstep).
+            let want = if link.phase == Phase::Lockstep {
+                wait
+            } else {
+                left.max(Duration::from_micros(1))
+            };
+            if want != link.read_timeout {
+                let _ = link.tx.set_read_timeout(Some(want));
+                link.read_timeout = want;
+            }
+            match link.rx.read(&mut self.stats.dropped) {
+                Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
+                    self.stats.received("HIL_ACTUATOR_CONTROLS");
+                    let (stamp, lockstep) = {
+                        let c = thrust::from_hil(&self.config.thrust, &m);
+                        (c.time_usec, c.lockstep)
+                    };
+                    // Older replies update the controls but do not answer this sensor.
+                    link.controls = Some(m);
+                    if stamp >= time_usec {
+                        let next = if lockstep {
+                            Phase::Lockstep
+                        } else {
+                            Phase::Free
+                        };
+                        if next != link.phase {
+                            log::info!("link t = {t_link:.3} s: {next:?} from now on");
+                            link.phase = next;
+                        }
+                        answered = true;
+                        // Without lockstep, keep the wall-clock pace: wait out the step.
+                        if link.phase != Phase::Free {
+                            break;
+                        }
+                    }
+                }
+                Ok((_, m)) => {
+                    self.stats.received(m.message_name());
+                    self.other(&m, link);
+                    if !link.out.is_empty() && link.out.flush(&mut link.tx).is_err() {
+                        return Err(LinkEnd::Closed);
+                    }
+                }
+                Err(e) => read_error(e)?,
+            }
+            if Instant::now() >= step_start + wait {
+                break;
+            }
+        }
+        Ok(answered)
+    }
+
+    /// A fresh instance with the values in force, and the state it rests in.
+    fn resting_state(&self, fmu: &Fmu) -> Result<AxisState, HostError> {
+        let mut cfg = self.config.clone();
+        self.crane.overlay(&mut cfg);
+        let mut plant = Plant::start(fmu, &cfg, cfg.sim.step, "rest", false)?;
+        let state = plant.state()?;
+        plant.finish()?;
+        Ok(state)
+    }
+
+    /// Starts run `self.stats.runs + 1` at link time `time_usec`.
+    fn start_run<'a>(
+        &mut self,
+        fmu: &'a Fmu,
+        record: bool,
+        time_usec: u64,
+        why: &str,
+    ) -> Result<Run<'a>, HostError> {
+        self.stats.runs += 1;
+        let number = self.stats.runs;
+        let mut cfg = self.config.clone();
+        // The values in force from the ground station are this run's start values.
+        self.crane.prepare(&mut cfg);
+        self.hold.set_law(&cfg.weather);
+        let plant = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{number}"), record)?;
+        let tap = self.crane.attach(&plant)?;
+        log::info!("run {number} started at time_usec {time_usec} ({why})");
+        Ok(Run {
+            number,
+            plant,
+            tap,
+            config: cfg,
+            started: Instant::now(),
+        })
+    }
+
+    /// Ends a run: its figures counted, its instance terminated, its record handed to `done`.
+    fn end_run(
+        &mut self,
+        run: Run,
+        outcome: Outcome,
+        done: &mut impl FnMut(u64, Outcome, Option<Record>),
+    ) -> Result<(), HostError> {
+        // Gust samples belong to a run: the next one starts from calm.
+        self.hold = GustHold::new(&self.config.weather);
+        if outcome == Outcome::Disconnected {
+            self.crane.failsafe(Some(true), None);
+        }
+        let wall = run.started.elapsed().as_secs_f64();
+        self.stats.add_run_time(wall, run.plant.busy.as_secs_f64());
+        let n = run.number;
+        log::info!(
+            "run {n}: {} steps, {:.3} s simulated, real-time factor {:.2}",
+            run.plant.steps(),
+            run.plant.time(),
+            if wall > 0.0 {
+                run.plant.time() / wall
+            } else {
+                0.0
+            }
+        );
+        let record = run.plant.finish();
+        self.crane.ended();
+        match outcome {
+            Outcome::Completed => log::info!("run {n} completed"),
+            Outcome::Disarmed => log::info!("run {n} ended: disarmed"),
+            Outcome::Disconnected => {
+                log::warn!("autopilot link lost during run {n}; waiting for a new connection")
+            }
+            Outcome::Stopped => log::info!("run {n} stopped"),
+        }
+        done(n, outcome, record?);
+        Ok(())
+    }
+
+    /// One connection: its runs, and the resting plant between them.
     fn session(
         &mut self,
         fmu: &Fmu,
         stream: TcpStream,
         record: bool,
-    ) -> Result<Option<(Outcome, Option<Record>)>, HostError> {
+        once: bool,
+        done: &mut impl FnMut(u64, Outcome, Option<Record>),
+    ) -> Result<SessionEnd, HostError> {
         let link_error = |e: std::io::Error| HostError {
             fmu: fmu.name().into(),
             function: "autopilot link".into(),
@@ -258,32 +493,33 @@ impl Server {
         // Without TCP_NODELAY every small reply waits for Nagle's timer: ~0.5× real time.
         stream.set_nodelay(true).map_err(link_error)?;
         stream.set_nonblocking(false).map_err(link_error)?;
-        let mut tx = stream.try_clone().map_err(link_error)?;
+        let tx = stream.try_clone().map_err(link_error)?;
         // A peer that stops reading must not block the bridge for ever.
         stream
             .set_write_timeout(Some(Duration::from_secs_f64(self.config.sim.link_timeout)))
             .map_err(link_error)?;
-        let mut rx = Framer::new(SpinRead(stream));
-        let mut cfg = self.config.clone();
-        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
-        let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
-        if self
-            .handshake(&mut rx, &mut tx, &mut sensors, &mut out)
-            .is_err()
-        {
-            return Ok(None);
+        let cfg = self.config.clone();
+        let mut link = Link {
+            rx: Framer::new(SpinRead(stream)),
+            tx,
+            out: Outbox::new(cfg.sim.system_id, cfg.sim.component_id),
+            sensors: SensorStream::new(&cfg.site, &cfg.sensors),
+            phase: Phase::Startup,
+            read_timeout: Duration::ZERO,
+            controls: None,
+            replies_missing: false,
+        };
+        match self.handshake(&mut link) {
+            Ok(()) => {}
+            Err(LinkEnd::Stopped) => return Ok(SessionEnd::Stopped),
+            Err(LinkEnd::Closed) => {
+                log::info!("the connection closed before the autopilot's heartbeat");
+                return Ok(SessionEnd::Closed);
+            }
         }
-        self.stats.runs += 1;
-        let run = self.stats.runs;
         self.crane.failsafe(Some(false), None);
-        // The values in force from the ground station are this run's start values.
-        self.crane.prepare(&mut cfg);
-        self.hold.set_law(&cfg.weather);
-        let started = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{run}"), record)
-            .and_then(|p| Ok((self.crane.attach(&p)?, p)));
-        let (mut tap, mut plant) = started?;
         // A simulator heartbeat, as Gazebo sends (PX4 ignores it; tools like to see one).
-        out.push(
+        link.out.push(
             &MavMessage::HEARTBEAT(HEARTBEAT_DATA {
                 custom_mode: 0,
                 mavtype: MavType::MAV_TYPE_GENERIC,
@@ -296,149 +532,150 @@ impl Server {
         );
 
         let step_us = cfg.step_us();
-        let startup_wait = Duration::from_secs_f64(cfg.startup_wait());
-        let lockstep_timeout = Duration::from_secs_f64(cfg.sim.lockstep_timeout);
-        let mut phase = Phase::Startup;
-        let mut force = 0.0;
-        let mut disarmed = false;
-        let step = Duration::from_secs_f64(cfg.sim.step);
-        let run_start = Instant::now();
-        let mut read_timeout = Duration::ZERO;
-        let mut outcome = Outcome::Completed;
-        // Lockstep replies stopped coming (a failsafe the ground station sees).
-        let mut replies_missing = false;
-        'run: for k in 0..cfg.steps() {
+        let mut pace = Pace::new(&cfg);
+        let mut run: Option<Run> = None;
+        // The state the plant rests in between runs.
+        let mut rest = AxisState::default();
+        // May an arming start a run? Not until the autopilot has been seen disarmed after a
+        // run that ended armed (its duration ran out).
+        let mut may_start = true;
+        match cfg.sim.start {
+            Start::Connect => {
+                run = Some(self.start_run(fmu, record, cfg.time_usec(0.0), "connected")?)
+            }
+            Start::Armed => {
+                rest = self.resting_state(fmu)?;
+                log::info!("plant resting at its initial state until the autopilot arms");
+            }
+        }
+        // The link's clock: steps since the connection.
+        let mut k: u64 = 0;
+        let mut warned_disarmed = false;
+        let end = loop {
             if signals::stop_requested() {
-                outcome = Outcome::Stopped;
-                break;
+                break SessionEnd::Stopped;
             }
             if signals::stats_requested() {
-                log::info!("stats:\n{}", self.stats);
+                log::info!("stats:\n{}", self.live_stats(run.as_ref()));
             }
+            pace.wait(k);
             let step_start = Instant::now();
-            let t_us = k * step_us;
-            let time_usec = cfg.sim.clock_start_us + t_us;
-            let state = plant.state()?;
-            sensors.push(&state, t_us, time_usec, &mut out, &mut self.stats);
-            if out.flush(&mut tx).is_err() {
-                outcome = Outcome::Disconnected;
-                break;
+            let time_usec = cfg.sim.clock_start_us + k * step_us;
+            let t_link = (k * step_us) as f64 * 1e-6;
+            let state = match run.as_mut() {
+                Some(r) => r.plant.state()?,
+                None => rest,
+            };
+            let t_run = run.as_ref().map_or(0, |r| r.steps() * step_us);
+            // Message rates run on the link's clock: they go on across runs.
+            link.sensors.push(
+                &state,
+                k * step_us,
+                time_usec,
+                &mut link.out,
+                &mut self.stats,
+            );
+            if link.out.flush(&mut link.tx).is_err() {
+                break SessionEnd::Closed;
             }
-            // The reply: one HIL_ACTUATOR_CONTROLS stamped at (or after) this sensor time.
-            let mut answered = false;
-            // At least one read per step, even with a zero wait; the wait depends on the phase,
-            // which a reply may change.
-            loop {
-                let wait = match phase {
-                    Phase::Lockstep => lockstep_timeout,
-                    Phase::Startup => startup_wait,
-                    Phase::Free => step,
-                };
-                let left = (step_start + wait).saturating_duration_since(Instant::now());
-                // One syscall less per step while the timeout stays the same (lockstep).
-                let want = if phase == Phase::Lockstep {
-                    wait
-                } else {
-                    left.max(Duration::from_micros(1))
-                };
-                if want != read_timeout {
-                    let _ = tx.set_read_timeout(Some(want));
-                    read_timeout = want;
-                }
-                match rx.read(&mut self.stats.dropped) {
-                    Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
-                        self.stats.received("HIL_ACTUATOR_CONTROLS");
-                        let c = thrust::from_hil(&cfg.thrust, &m);
-                        force = c.force;
-                        if !c.armed && !disarmed {
-                            log::warn!("autopilot disarmed: zero thrust");
-                        }
-                        disarmed = !c.armed;
-                        // Older replies update the thrust but do not answer this sensor.
-                        if c.time_usec >= time_usec {
-                            let next = if c.lockstep {
-                                Phase::Lockstep
-                            } else {
-                                Phase::Free
-                            };
-                            if next != phase {
-                                log::info!("t = {:.3} s: {:?} from now on", plant.time(), next);
-                                phase = next;
-                            }
-                            answered = true;
-                            // Without lockstep, keep the wall-clock pace: wait out the step.
-                            if phase != Phase::Free {
-                                break;
-                            }
-                        }
-                    }
-                    Ok((_, m)) => {
-                        self.stats.received(m.message_name());
-                        self.other(&m, &mut sensors, &mut out);
-                        if !out.is_empty() && out.flush(&mut tx).is_err() {
-                            outcome = Outcome::Disconnected;
-                            break 'run;
-                        }
-                    }
-                    Err(e) => {
-                        if read_error(e).is_err() {
-                            outcome = Outcome::Disconnected;
-                            break 'run;
-                        }
-                    }
-                }
-                if Instant::now() >= step_start + wait {
-                    break;
-                }
-            }
-            if answered && replies_missing {
+            let answered = match self.await_reply(&mut link, time_usec, step_start, t_link) {
+                Ok(a) => a,
+                Err(LinkEnd::Closed) => break SessionEnd::Closed,
+                Err(LinkEnd::Stopped) => break SessionEnd::Stopped,
+            };
+            if answered && link.replies_missing {
                 self.crane.failsafe(Some(false), None);
-                replies_missing = false;
+                link.replies_missing = false;
             }
-            match phase {
+            match link.phase {
                 Phase::Startup => self.stats.startup_steps += 1,
                 Phase::Lockstep if !answered => {
                     self.stats.lockstep_timeouts += 1;
                     self.crane.failsafe(Some(true), None);
-                    replies_missing = true;
+                    link.replies_missing = true;
                     log::warn!(
-                        "t = {:.3} s: no HIL_ACTUATOR_CONTROLS within {:?}; stepping on with the last thrust",
-                        plant.time(),
-                        lockstep_timeout
+                        "link t = {t_link:.3} s: no HIL_ACTUATOR_CONTROLS within {} s; stepping on with the last thrust",
+                        cfg.sim.lockstep_timeout
                     );
                 }
                 _ => {}
             }
-            if disarmed {
-                self.stats.disarmed_steps += 1;
-            }
             self.poll_weather();
-            if self.crane.between_steps(&mut plant, &mut cfg) {
-                self.hold.set_law(&cfg.weather);
+            let armed = link.armed();
+            if cfg.sim.start == Start::Armed {
+                if !armed {
+                    may_start = true;
+                }
+                match run.take() {
+                    None if armed && may_start => {
+                        run = Some(self.start_run(fmu, record, time_usec, "armed")?);
+                    }
+                    Some(r) if !armed => {
+                        self.end_run(r, Outcome::Disarmed, done)?;
+                        if once {
+                            return Ok(SessionEnd::Done);
+                        }
+                        rest = self.resting_state(fmu)?;
+                        log::info!("plant resting (a fresh instance) until the autopilot arms");
+                    }
+                    r => run = r,
+                }
             }
-            let gust = self.hold.force_at(time_usec);
-            plant.step(force, gust)?;
-            self.crane.after_step(&mut plant, &mut tap)?;
-            self.stats.steps += 1;
-            self.stats.sim_seconds += cfg.sim.step;
+            match run.as_mut() {
+                Some(r) => {
+                    let c = link
+                        .controls
+                        .as_ref()
+                        .map(|m| thrust::from_hil(&r.config.thrust, m));
+                    let force = c.map_or(0.0, |c| c.force);
+                    if !armed && link.controls.is_some() {
+                        if !warned_disarmed {
+                            log::warn!("autopilot disarmed: zero thrust");
+                            warned_disarmed = true;
+                        }
+                        self.stats.disarmed_steps += 1;
+                    } else {
+                        warned_disarmed = false;
+                    }
+                    if self.crane.between_steps(&mut r.plant, &mut r.config) {
+                        self.hold.set_law(&r.config.weather);
+                    }
+                    let gust = self.hold.force_at(cfg.sim.clock_start_us + t_run);
+                    r.plant.step(force, gust)?;
+                    self.crane.after_step(&mut r.plant, &mut r.tap)?;
+                    self.stats.steps += 1;
+                    self.stats.sim_seconds += cfg.sim.step;
+                    if r.steps() >= cfg.steps() {
+                        let r = run.take().expect("a run");
+                        self.end_run(r, Outcome::Completed, done)?;
+                        if once {
+                            return Ok(SessionEnd::Done);
+                        }
+                        // An autopilot still armed must disarm before the next run.
+                        may_start = false;
+                        rest = self.resting_state(fmu)?;
+                        log::info!(
+                            "plant resting (a fresh instance) until the autopilot {}",
+                            match cfg.sim.start {
+                                Start::Armed => "disarms and arms again",
+                                Start::Connect => "reconnects",
+                            }
+                        );
+                    }
+                }
+                None => self.stats.rest_steps += 1,
+            }
+            k += 1;
+        };
+        if let Some(r) = run {
+            let outcome = match end {
+                SessionEnd::Stopped => Outcome::Stopped,
+                _ => Outcome::Disconnected,
+            };
+            self.end_run(r, outcome, done)?;
+        } else if matches!(end, SessionEnd::Closed) {
+            log::info!("the autopilot closed the link between runs; waiting for a new connection");
         }
-        // Gust samples belong to a run: the next one starts from calm.
-        self.hold = GustHold::new(&cfg.weather);
-        if outcome == Outcome::Disconnected {
-            self.crane.failsafe(Some(true), None);
-        }
-        // Wall time of the run = time in the FMU + MAVLink encoding, writing and waiting.
-        let wall = run_start.elapsed().as_secs_f64();
-        self.stats.wall_seconds += wall;
-        self.stats.fmu_seconds += plant.busy.as_secs_f64();
-        self.stats.io_seconds += wall - plant.busy.as_secs_f64();
-        self.stats.finish();
-        log::info!(
-            "run {run}: {} steps, {:.3} s simulated, real-time factor {:.1}",
-            plant.steps(),
-            plant.time(),
-            self.stats.real_time_factor
-        );
-        Ok(Some((outcome, plant.finish()?)))
+        Ok(end)
     }
 }

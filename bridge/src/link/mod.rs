@@ -17,6 +17,8 @@ pub use stats::Stats;
 pub enum Outcome {
     /// It ran for `sim.duration`.
     Completed,
+    /// The autopilot disarmed (`sim.start = "armed"`).
+    Disarmed,
     /// The autopilot link closed or failed first.
     Disconnected,
     /// SIGINT/SIGTERM.

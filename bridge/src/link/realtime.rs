@@ -80,7 +80,10 @@ impl Realtime {
                 break;
             }
             if signals::stats_requested() {
-                log::info!("stats:\n{}", self.stats);
+                // The run so far counted in (its figures are added at its end).
+                let mut live = self.stats.clone();
+                live.add_run_time(start.elapsed().as_secs_f64(), plant.busy.as_secs_f64());
+                log::info!("stats:\n{live}");
             }
             let deadline = start + Duration::from_secs_f64(k as f64 * period);
             if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
@@ -164,11 +167,8 @@ impl Realtime {
                 self.stats.overruns += 1;
             }
         }
-        let wall = start.elapsed().as_secs_f64();
-        self.stats.wall_seconds += wall;
-        self.stats.fmu_seconds += plant.busy.as_secs_f64();
-        self.stats.io_seconds += (wall - plant.busy.as_secs_f64()).max(0.0);
-        self.stats.finish();
+        self.stats
+            .add_run_time(start.elapsed().as_secs_f64(), plant.busy.as_secs_f64());
         Ok((outcome, plant.finish()?))
     }
 }

@@ -34,6 +34,8 @@ pub struct Stats {
     pub disarmed_steps: u64,
     /// Steps before the first HIL_ACTUATOR_CONTROLS (zero thrust, real-time pace).
     pub startup_steps: u64,
+    /// Lockstep steps between runs, the plant resting (`sim.start = "armed"`, or after a run).
+    pub rest_steps: u64,
     /// The ground-station endpoints' counters (filled in at the end).
     pub gcs: Vec<crate::gcs::endpoint::EndpointStats>,
 }
@@ -76,6 +78,15 @@ impl Stats {
         *self.messages_out.entry(name).or_default() += 1;
     }
 
+    /// Counts a run's wall time and the part of it spent in the FMU (the rest is MAVLink
+    /// encoding, writing and waiting), and updates the real-time factor.
+    pub fn add_run_time(&mut self, wall: f64, fmu: f64) {
+        self.wall_seconds += wall;
+        self.fmu_seconds += fmu;
+        self.io_seconds += (wall - fmu).max(0.0);
+        self.finish();
+    }
+
     /// Updates the derived figure after steps were counted.
     pub fn finish(&mut self) {
         self.real_time_factor = if self.wall_seconds > 0.0 {
@@ -104,13 +115,14 @@ impl fmt::Display for Stats {
         }
         writeln!(
             f,
-            "dropped: {}; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}",
+            "dropped: {}; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}, rest steps {}",
             self.dropped,
             self.lockstep_timeouts,
             self.overruns,
             self.stale_commands,
             self.disarmed_steps,
-            self.startup_steps
+            self.startup_steps,
+            self.rest_steps
         )?;
         for (dir, map) in [("in", &self.messages_in), ("out", &self.messages_out)] {
             let list: Vec<String> = map.iter().map(|(k, v)| format!("{k} {v}")).collect();
