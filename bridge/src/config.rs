@@ -56,6 +56,22 @@ pub struct Sim {
     /// MAVLink system and component id of the simulator's frames (PX4 ignores them).
     pub system_id: u8,
     pub component_id: u8,
+    /// Lockstep pace: simulated seconds per wall-clock second (1 real time, N N× real time, in
+    /// the spirit of PX4_SIM_SPEED_FACTOR); 0: as fast as the autopilot answers.
+    pub speed: f64,
+    /// When a run starts: at the autopilot's connection, or when it arms.
+    pub start: Start,
+}
+
+/// When a lockstep run starts (docs/bridge.md, "Runs that start and end with the autopilot").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Start {
+    /// At the autopilot's HEARTBEAT; one run per connection.
+    Connect,
+    /// When HIL_ACTUATOR_CONTROLS reports SAFETY_ARMED; disarming ends the run. Until then the
+    /// plant rests at its initial state while the sensors stream and lockstep goes on.
+    Armed,
 }
 
 /// The PX4 SITL simulator link (lockstep mode).
@@ -70,7 +86,8 @@ pub struct Autopilot {
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Realtime {
-    /// UDP address the bridge listens on for thruster commands (not 14550: ground stations).
+    /// UDP address the bridge listens on for thruster commands (not 14550, ground stations',
+    /// nor PX4's own MAVLink ports 14540…14580 + instance, 18570 + instance).
     pub listen: String,
     /// Where the sensor messages go; empty: back to the last sender.
     pub send_to: String,
@@ -138,8 +155,19 @@ pub struct Thrust {
 pub struct Channel {
     /// Index into HIL_ACTUATOR_CONTROLS.controls (or the real-time message's array).
     pub index: usize,
-    /// Force at control +1, N (500 N: above the scenario's 274 N peak, never saturates).
+    /// Force at full forward thrust, N (500 N: above the scenario's 274 N peak, never saturates).
     pub newtons: f64,
+    /// The control value of no thrust (0 for a control in −1…1; 0.5 for PX4's reversible motors,
+    /// encoded 0…1 with 0.5 stopped) ...
+    #[serde(default)]
+    pub zero: f64,
+    /// ... and of full forward thrust: thrust = newtons · clamp((u − zero)/(full − zero), −1, 1).
+    #[serde(default = "one")]
+    pub full: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
@@ -246,7 +274,10 @@ pub struct GcsRates {
     pub named_values: f64,
     /// DEBUG_FLOAT_ARRAY: the eight winch speeds, accelerations and tensions.
     pub debug_arrays: f64,
-    /// LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of the airship.
+    /// LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of the airship. Off by default:
+    /// beside a real autopilot these are the autopilot's to send, and a ground station would mix
+    /// two sources for one vehicle; on a bench with the stand-in (or with
+    /// `airship_component`) turn them on.
     pub position: f64,
 }
 
@@ -335,7 +366,7 @@ impl Default for GcsRates {
             winch_status: 10.0,
             named_values: 10.0,
             debug_arrays: 10.0,
-            position: 10.0,
+            position: 0.0,
         }
     }
 }
@@ -362,6 +393,8 @@ impl Default for Sim {
             link_timeout: 10.0,
             system_id: 1,
             component_id: 51,
+            speed: 0.0,
+            start: Start::Connect,
         }
     }
 }
@@ -377,7 +410,7 @@ impl Default for Autopilot {
 impl Default for Realtime {
     fn default() -> Self {
         Realtime {
-            listen: "127.0.0.1:14580".into(),
+            listen: "127.0.0.1:14700".into(),
             send_to: String::new(),
             rate: 100.0,
         }
@@ -416,6 +449,8 @@ impl Default for Thrust {
             channels: vec![Channel {
                 index: 0,
                 newtons: 500.0,
+                zero: 0.0,
+                full: 1.0,
             }],
             source: ThrustSource::ActuatorOutputStatus,
             units: ThrustUnits::Normalized,
@@ -464,6 +499,42 @@ impl Config {
             .check()
             .map_err(|e| format!("{}: {e}", path.display()))?;
         Ok(config)
+    }
+
+    /// The configuration with `KEY=VALUE` overrides (a dotted key such as `sim.speed`, a TOML
+    /// value such as `5`, `"armed"` or `[1, 2]`; a bare word is taken as a string), checked.
+    pub fn with_overrides(self, sets: &[String]) -> Result<Config, String> {
+        if sets.is_empty() {
+            return Ok(self);
+        }
+        let mut root = toml::Table::try_from(&self).map_err(|e| e.to_string())?;
+        for set in sets {
+            let (key, text) = set
+                .split_once('=')
+                .ok_or_else(|| format!("--set {set}: not KEY=VALUE"))?;
+            let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(text.to_string()));
+            let mut table = &mut root;
+            let mut parts = key.trim().split('.').peekable();
+            while let Some(part) = parts.next() {
+                if parts.peek().is_none() {
+                    table.insert(part.to_string(), value.clone());
+                    break;
+                }
+                table = table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .ok_or_else(|| format!("--set {set}: {part} is not a table"))?;
+            }
+        }
+        let c: Config = toml::Value::Table(root)
+            .try_into()
+            .map_err(|e| format!("--set: {e}"))?;
+        c.check()?;
+        Ok(c)
     }
 
     /// The file's configuration, or the built-in one without a file.
@@ -610,6 +681,20 @@ impl Config {
                 ));
             }
         }
+        for c in &self.thrust.channels {
+            if !(c.zero.is_finite() && c.full.is_finite() && c.full != c.zero) {
+                return Err(format!(
+                    "thrust.channels: zero = {}, full = {} must be finite and differ",
+                    c.zero, c.full
+                ));
+            }
+        }
+        if !(self.sim.speed.is_finite() && (0.0..=1e6).contains(&self.sim.speed)) {
+            return Err(format!(
+                "sim.speed = {}: must be 0 (as fast as the autopilot answers) or a pace up to 1e6",
+                self.sim.speed
+            ));
+        }
         if !(self.thrust.pwm_max.is_finite()
             && self.thrust.pwm_centre.is_finite()
             && self.thrust.pwm_max > self.thrust.pwm_centre)
@@ -709,6 +794,43 @@ mod tests {
         let c: Config =
             toml::from_str("[gcs.signing]\naccept_unsigned = [\"PARAM_SET\"]\n").unwrap();
         assert!(c.check().unwrap_err().contains("PARAM_SET"));
+    }
+
+    #[test]
+    fn overrides_set_dotted_keys_and_refuse_unknown_ones() {
+        let c = Config::default()
+            .with_overrides(&[
+                "sim.speed=5".into(),
+                "sim.start=\"armed\"".into(),
+                "autopilot.listen=127.0.0.1:4561".into(),
+            ])
+            .unwrap();
+        assert_eq!((c.sim.speed, c.sim.start), (5.0, Start::Armed));
+        assert_eq!(c.autopilot.listen, "127.0.0.1:4561");
+        let e = Config::default()
+            .with_overrides(&["sim.sped=5".into()])
+            .unwrap_err();
+        assert!(e.contains("sped"), "{e}");
+        let e = Config::default()
+            .with_overrides(&["sim.speed=-1".into()])
+            .unwrap_err();
+        assert!(e.contains("sim.speed"), "{e}");
+    }
+
+    #[test]
+    fn the_px4_preset_reads_and_maps_main1_and_main2() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/px4-cloudship.toml");
+        let c = Config::read(&path).unwrap();
+        assert_eq!((c.sim.start, c.sim.speed), (Start::Armed, 1.0));
+        let idx: Vec<usize> = c.thrust.channels.iter().map(|ch| ch.index).collect();
+        assert_eq!(idx, [0, 1]);
+        assert!(c.thrust.channels.iter().all(|ch| ch.zero == 0.5));
+        assert_eq!(
+            c.fmu.parameters.get("ctrl.airshipInternal"),
+            Some(&Value::Bool(false))
+        );
+        // Not PX4's own ports.
+        assert!(!c.realtime.listen.ends_with(":14580") && !c.realtime.listen.ends_with(":14540"));
     }
 
     #[test]

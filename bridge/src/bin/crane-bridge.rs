@@ -29,10 +29,13 @@ each HIL_ACTUATOR_CONTROLS as the thruster force in.FA. Real-time mode paces ste
 clock over UDP and takes ACTUATOR_OUTPUT_STATUS or SERVO_OUTPUT_RAW. A weather endpoint (UDP) \
 takes WIND_COV and WIND as the gust force in.Fgust.
 
-The configuration file (TOML) is documented in bridge/bridge.toml and docs/bridge.md; \
---print-config prints the one in force. Each run starts a fresh FMU instance; the bridge waits \
-for a new autopilot connection after each, until SIGINT/SIGTERM (or one completed run with \
---exit-when-done). SIGUSR1 logs the stats. Logs: RUST_LOG (default info).
+The configuration file (TOML) is documented in bridge/bridge.toml and docs/bridge.md \
+(bridge/presets/px4-cloudship.toml: beside a real PX4 airship); --set KEY=VALUE overrides one \
+key; --print-config prints the one in force. A run starts at the autopilot's connection \
+(sim.start = \"connect\") or when it arms (\"armed\"), with a fresh FMU instance; between runs \
+the plant rests and the link stays open (closed only on exit). The bridge serves until \
+SIGINT/SIGTERM, or one run that ended normally with --exit-when-done. SIGUSR1 logs the stats. \
+Logs: RUST_LOG (default info).
 
 Exit codes: 0 done, 1 an output file could not be written, 2 bad command line or configuration, \
 3 the FMU could not be loaded or refused the configuration, 4 the FMU failed during a run, 5 a \
@@ -56,6 +59,15 @@ fn command() -> Command {
             "Configuration (TOML); default: the built-in one, equal to bridge/bridge.toml",
         ))
         .arg(
+            Arg::new("set")
+                .long("set")
+                .value_name("KEY=VALUE")
+                .action(ArgAction::Append)
+                .help(
+                    "Overrides one configuration key, e.g. --set sim.speed=5 --set sim.start=armed",
+                ),
+        )
+        .arg(
             Arg::new("mode")
                 .long("mode")
                 .value_parser(["lockstep", "realtime"])
@@ -77,7 +89,7 @@ fn command() -> Command {
             Arg::new("exit-when-done")
                 .long("exit-when-done")
                 .action(ArgAction::SetTrue)
-                .help("Exit after one completed run"),
+                .help("Exit after one run that ended normally (its duration, or a disarm)"),
         )
         .arg(path(
             "output",
@@ -133,6 +145,13 @@ fn config(m: &clap::ArgMatches) -> Result<Config, Failure> {
     if let Some(a) = m.get_one::<String>("weather") {
         c.weather.listen = a.clone();
     }
+    let sets: Vec<String> = m
+        .get_many::<String>("set")
+        .into_iter()
+        .flatten()
+        .cloned()
+        .collect();
+    let c = c.with_overrides(&sets).map_err(bad)?;
     c.check().map_err(bad)?;
     Ok(c)
 }
@@ -198,7 +217,8 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
     let mut save_error = None;
     let mut done = |n: u64, outcome: Outcome, rec: Option<Record>| {
         if let (Some(dir), Some(rec)) = (&output, rec) {
-            if let Err(e) = save(dir, n, rec, plot && outcome == Outcome::Completed, &cfg) {
+            let whole = matches!(outcome, Outcome::Completed | Outcome::Disarmed);
+            if let Err(e) = save(dir, n, rec, plot && whole, &cfg) {
                 log::error!("{e}");
                 save_error = Some(e);
             }
