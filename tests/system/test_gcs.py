@@ -53,6 +53,8 @@ listen = "127.0.0.1:0"
 [[gcs.endpoints]]
 listen = "127.0.0.1:0"
 send_to = ["127.0.0.1:{gcs_port}"]
+[gcs.rates]
+position = 10.0
 {extra}
 """)
     return path

@@ -545,18 +545,17 @@ impl Service {
     fn heartbeat_message(&mut self, component: u8) -> MavMessage {
         let status = self.refresh_status();
         let s = self.shared.lock();
-        let (mavtype, custom_mode, mut base_mode) = if component == AIRSHIP {
-            (MavType::MAV_TYPE_AIRSHIP, 0, MavModeFlag::empty())
+        // Never SAFETY_ARMED: beside a real autopilot a ground station reads that bit of any
+        // component of the system as "the vehicle is armed". The stabiliser's state is in
+        // custom_mode and system_status.
+        let (mavtype, custom_mode) = if component == AIRSHIP {
+            (MavType::MAV_TYPE_AIRSHIP, 0)
         } else if s.stabiliser {
-            (
-                MavType::MAV_TYPE_WINCH,
-                MODE_HOLD,
-                MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
-            )
+            (MavType::MAV_TYPE_WINCH, MODE_HOLD)
         } else {
-            (MavType::MAV_TYPE_WINCH, MODE_RELAXED, MavModeFlag::empty())
+            (MavType::MAV_TYPE_WINCH, MODE_RELAXED)
         };
-        base_mode |= MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        let base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode,
             mavtype,

@@ -340,9 +340,15 @@ mod tests {
         sch.set_interval(Stream::WinchStatus, 0.0);
         assert_eq!(sch.interval_us(Stream::WinchStatus), 100_000);
         let now = Instant::now();
+        // The airship's position streams are off by default (beside an autopilot they are its).
+        assert_eq!(sch.interval_us(Stream::GlobalPosition), -1);
         assert_eq!(
-            sch.due(now + Duration::from_millis(1)).len(),
-            Stream::ALL.len()
+            sch.due(now + Duration::from_millis(1)),
+            [
+                Stream::WinchStatus,
+                Stream::NamedValues,
+                Stream::DebugArrays
+            ]
         );
         assert!(sch.due(now + Duration::from_millis(2)).is_empty());
     }
