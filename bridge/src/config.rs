@@ -108,9 +108,124 @@ pub struct Sensors {
     pub odometry_rate: f64,
     /// Satellites reported in HIL_GPS.
     pub satellites: u8,
-    /// Horizontal and vertical GPS accuracy, cm (PX4 reads HIL_GPS eph/epv as cm).
+    /// Horizontal and vertical GPS accuracy, cm (PX4 reads HIL_GPS eph/epv as cm). With
+    /// `noise`, also the stationary σ of the GPS position error: `gps_eph` north and east,
+    /// `gps_epv` down (PX4 takes eph as the per-axis position σ).
     pub gps_eph: u16,
     pub gps_epv: u16,
+    /// Sensor noise on HIL_SENSOR (accelerometer, gyro, magnetometer, barometer) and HIL_GPS
+    /// (position, velocity); HIL_STATE_QUATERNION and ODOMETRY stay exact. Without it every
+    /// sample at rest is bit-identical, and PX4's DataValidator marks such a sensor stale (100
+    /// samples within 1e-6) and never arms. `false`: the exact values.
+    pub noise: bool,
+    /// Seed of the noise: each channel (accel, gyro, mag, baro, GPS position, GPS velocity) draws
+    /// from its own stream of it, so one seed and configuration give a bit-for-bit repeatable
+    /// sensor stream, and one channel's settings do not change another's noise.
+    pub seed: u64,
+    /// Accelerometer, m/s² (body FRD); defaults: a BMI088-class part.
+    #[serde(deserialize_with = "accel_noise")]
+    pub accel: SensorNoise,
+    /// Gyro, rad/s; defaults: a BMI088-class part.
+    #[serde(deserialize_with = "gyro_noise")]
+    pub gyro: SensorNoise,
+    /// Magnetometer, gauss; defaults: an IST8310-class part.
+    #[serde(deserialize_with = "mag_noise")]
+    pub mag: SensorNoise,
+    /// Barometer (abs_pressure), hPa; defaults: an MS5611-class part.
+    #[serde(deserialize_with = "baro_noise")]
+    pub baro: SensorNoise,
+    pub gps: GpsNoise,
+}
+
+/// One sensor's noise, per axis, in the sensor's unit: white noise plus a slowly wandering bias
+/// (first-order Gauss–Markov). A table may give only some keys; the others keep that sensor's
+/// defaults.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SensorNoise {
+    /// White-noise density N, unit/√Hz: per sample σ = N·√(1/dt) at sample interval dt.
+    pub density: f64,
+    /// Stationary σ of the bias, unit; the turn-on bias is drawn from it.
+    pub bias: f64,
+    /// Correlation time τ of the bias, s (> 0).
+    pub bias_tau: f64,
+}
+
+impl SensorNoise {
+    /// BMI088-like accelerometer: 1.7e-3 m/s²/√Hz (≈ 175 µg/√Hz), bias σ 0.01 m/s² (≈ 1 mg).
+    pub const ACCEL: SensorNoise = SensorNoise {
+        density: 1.7e-3,
+        bias: 0.01,
+        bias_tau: 300.0,
+    };
+    /// BMI088-like gyro: 2.4e-4 rad/s/√Hz (≈ 0.014 °/s/√Hz), bias σ 1e-3 rad/s (≈ 0.06 °/s).
+    pub const GYRO: SensorNoise = SensorNoise {
+        density: 2.4e-4,
+        bias: 1e-3,
+        bias_tau: 1000.0,
+    };
+    /// IST8310-like magnetometer: 4e-4 gauss/√Hz, bias σ 1e-3 gauss (1 mG).
+    pub const MAG: SensorNoise = SensorNoise {
+        density: 4e-4,
+        bias: 1e-3,
+        bias_tau: 600.0,
+    };
+    /// MS5611-like barometer: 1.7e-3 hPa/√Hz, bias σ 0.05 hPa (≈ 0.4 m).
+    pub const BARO: SensorNoise = SensorNoise {
+        density: 1.7e-3,
+        bias: 0.05,
+        bias_tau: 300.0,
+    };
+}
+
+/// A `[sensors.accel]`-like table with any of its keys.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialNoise {
+    density: Option<f64>,
+    bias: Option<f64>,
+    bias_tau: Option<f64>,
+}
+
+fn noise_or<'de, D: serde::Deserializer<'de>>(
+    d: D,
+    default: SensorNoise,
+) -> Result<SensorNoise, D::Error> {
+    let p = PartialNoise::deserialize(d)?;
+    Ok(SensorNoise {
+        density: p.density.unwrap_or(default.density),
+        bias: p.bias.unwrap_or(default.bias),
+        bias_tau: p.bias_tau.unwrap_or(default.bias_tau),
+    })
+}
+
+fn accel_noise<'de, D: serde::Deserializer<'de>>(d: D) -> Result<SensorNoise, D::Error> {
+    noise_or(d, SensorNoise::ACCEL)
+}
+
+fn gyro_noise<'de, D: serde::Deserializer<'de>>(d: D) -> Result<SensorNoise, D::Error> {
+    noise_or(d, SensorNoise::GYRO)
+}
+
+fn mag_noise<'de, D: serde::Deserializer<'de>>(d: D) -> Result<SensorNoise, D::Error> {
+    noise_or(d, SensorNoise::MAG)
+}
+
+fn baro_noise<'de, D: serde::Deserializer<'de>>(d: D) -> Result<SensorNoise, D::Error> {
+    noise_or(d, SensorNoise::BARO)
+}
+
+/// GPS noise. The position error is Gauss–Markov per axis with the stationary σ of
+/// `sensors.gps_eph` (north, east) and `sensors.gps_epv` (down), consistent with the accuracy
+/// HIL_GPS reports. Correlated, not white, on purpose: EKF2's preflight "GPS Horizontal Pos
+/// Drift" check low-passes the position derivative (10 s time constant) against 0.1 m/s, and
+/// white 0.3 m noise at 10 Hz runs at that limit (it fails in 7 of 20 runs of 60 s).
+#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GpsNoise {
+    /// σ of the (white) velocity error per NED axis, m/s.
+    pub velocity: f64,
+    /// Correlation time τ of the position error, s (> 0).
+    pub position_tau: f64,
 }
 
 /// Thruster commands to the airship force F_A.
@@ -406,6 +521,22 @@ impl Default for Sensors {
             satellites: 10,
             gps_eph: 30,
             gps_epv: 40,
+            noise: true,
+            seed: 1,
+            accel: SensorNoise::ACCEL,
+            gyro: SensorNoise::GYRO,
+            mag: SensorNoise::MAG,
+            baro: SensorNoise::BARO,
+            gps: GpsNoise::default(),
+        }
+    }
+}
+
+impl Default for GpsNoise {
+    fn default() -> Self {
+        GpsNoise {
+            velocity: 0.05,
+            position_tau: 60.0,
         }
     }
 }
@@ -593,6 +724,19 @@ impl Config {
         ] {
             non_negative(name, v)?;
         }
+        let s = &self.sensors;
+        for (name, n) in [
+            ("sensors.accel", &s.accel),
+            ("sensors.gyro", &s.gyro),
+            ("sensors.mag", &s.mag),
+            ("sensors.baro", &s.baro),
+        ] {
+            non_negative(&format!("{name}.density"), n.density)?;
+            non_negative(&format!("{name}.bias"), n.bias)?;
+            positive(&format!("{name}.bias_tau"), n.bias_tau)?;
+        }
+        non_negative("sensors.gps.velocity", s.gps.velocity)?;
+        positive("sensors.gps.position_tau", s.gps.position_tau)?;
         if self.thrust.channels.is_empty() {
             return Err("thrust.channels: at least one channel".into());
         }
@@ -704,11 +848,31 @@ mod tests {
         assert!(c.check().unwrap_err().contains("thrust.channels"));
         let c: Config = toml::from_str("[gcs.rates]\nwinch_status = 1e-30\n").unwrap();
         assert!(c.check().unwrap_err().contains("gcs.rates.winch_status"));
+        let c: Config = toml::from_str("[sensors.gyro]\nbias_tau = 0\n").unwrap();
+        assert!(c.check().unwrap_err().contains("sensors.gyro.bias_tau"));
+        let c: Config = toml::from_str("[sensors.gps]\nvelocity = -1\n").unwrap();
+        assert!(c.check().unwrap_err().contains("sensors.gps.velocity"));
+        let e = toml::from_str::<Config>("[sensors.mag]\nsigma = 1\n").unwrap_err();
+        assert!(e.to_string().contains("sigma"), "{e}");
         let c: Config = toml::from_str("[gcs]\nsystem_id = 255\n").unwrap();
         assert!(c.check().unwrap_err().contains("gcs.system_id"));
         let c: Config =
             toml::from_str("[gcs.signing]\naccept_unsigned = [\"PARAM_SET\"]\n").unwrap();
         assert!(c.check().unwrap_err().contains("PARAM_SET"));
+    }
+
+    #[test]
+    fn a_partial_noise_table_keeps_that_sensors_other_defaults() {
+        let c: Config = toml::from_str("[sensors.baro]\ndensity = 0.01\n").unwrap();
+        let want = SensorNoise {
+            density: 0.01,
+            ..SensorNoise::BARO
+        };
+        assert_eq!(c.sensors.baro, want);
+        assert_eq!(c.sensors.accel, SensorNoise::ACCEL);
+        // What --print-config writes reads back as the same configuration.
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(toml::from_str::<Config>(&text).unwrap(), c);
     }
 
     #[test]

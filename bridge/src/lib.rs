@@ -1,6 +1,6 @@
 //! Hosting the CHAYA-SC crane–airship model: the paper's gust scenario ([`scenario`]), the
 //! generic FMU host ([`fmu_host`]) and the MAVLink bridge to an autopilot simulation: its
-//! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`],
+//! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`], [`noise`],
 //! [`thrust`], [`gust`]), the links ([`link`]), the ground-station side ([`gcs`]) and the stand-in autopilot
 //! ([`standin`]).
 
@@ -11,6 +11,7 @@ pub mod gcs;
 pub mod gust;
 pub mod link;
 pub mod logging;
+pub mod noise;
 pub mod package;
 pub mod plant;
 pub mod scenario;

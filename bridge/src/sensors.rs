@@ -1,6 +1,8 @@
 //! The airship's state as the sensor messages of PX4's simulator protocol, and back: the planar
 //! model moves the airship along its axis (heading ψ from north) at constant altitude, level.
 //! The stand-in autopilot decodes with the inverse functions here, so both sides agree.
+//! [`hil_sensor`] and [`hil_gps`] are the exact values; [`noisy_hil_sensor`] and
+//! [`noisy_hil_gps`] add one sample of [`crate::noise`] to them (ground truth stays exact).
 
 use mavlink::dialects::ardupilotmega::{
     HilSensorUpdatedFlags, MavEstimatorType, MavFrame, HIL_GPS_DATA, HIL_SENSOR_DATA,
@@ -8,6 +10,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 
 use crate::config::{Sensors, Site};
+use crate::noise::{GpsError, ImuError};
 
 /// WGS-84 equatorial radius: the local tangent plane ↔ latitude/longitude (equirectangular,
 /// exact inverse of itself; over the model's few tens of metres it equals PX4's projection).
@@ -27,6 +30,11 @@ pub fn isa(altitude: f64) -> (f64, f64) {
     let t = 288.15 - 0.0065 * altitude;
     let p = 1013.25 * (t / 288.15).powf(5.255_88);
     (p, t - 273.15)
+}
+
+/// The altitude (m) of an ISA pressure (hPa): the inverse of [`isa`].
+pub fn isa_altitude(pressure: f64) -> f64 {
+    288.15 / 0.0065 * (1.0 - (pressure / 1013.25).powf(1.0 / 5.255_88))
 }
 
 impl Site {
@@ -82,20 +90,36 @@ fn cm_s(v: f64) -> i16 {
     (v * 100.0).round().clamp(i16::MIN as f64, i16::MAX as f64) as i16
 }
 
+/// HIL_GPS `vel`: ground speed, cm/s.
+fn speed_cm_s(v: f64) -> u16 {
+    (v * 100.0).round().min(65534.0) as u16
+}
+
+/// HIL_GPS `cog`: a course, cdeg in 0…35999.
+fn course_cdeg(deg: f64) -> u16 {
+    (deg.rem_euclid(360.0) * 100.0).round() as u16 % 36000
+}
+
+/// The accelerometer's specific force, body FRD, m/s²: level along the axis.
+fn specific_force(site: &Site, s: &AxisState) -> [f64; 3] {
+    [s.a, 0.0, -site.gravity]
+}
+
 /// HIL_SENSOR, `id` 0: accelerometer (specific force, body FRD), gyro (zero: the planar
 /// airship does not rotate), magnetometer, barometer; no differential pressure.
 pub fn hil_sensor(site: &Site, s: &AxisState, time_usec: u64) -> HIL_SENSOR_DATA {
     let (pressure, temperature) = isa(site.altitude);
     let mag = site.mag_body();
+    let acc = specific_force(site, s);
     // Accelerometer, gyro, magnetometer and barometer groups (0x1BFF): all but diff_pressure.
     let f = HilSensorUpdatedFlags::all()
         - HilSensorUpdatedFlags::HIL_SENSOR_UPDATED_DIFF_PRESSURE
         - HilSensorUpdatedFlags::HIL_SENSOR_UPDATED_RESET;
     HIL_SENSOR_DATA {
         time_usec,
-        xacc: s.a as f32,
-        yacc: 0.0,
-        zacc: -site.gravity as f32,
+        xacc: acc[0] as f32,
+        yacc: acc[1] as f32,
+        zacc: acc[2] as f32,
         xgyro: 0.0,
         ygyro: 0.0,
         zgyro: 0.0,
@@ -108,6 +132,39 @@ pub fn hil_sensor(site: &Site, s: &AxisState, time_usec: u64) -> HIL_SENSOR_DATA
         temperature: temperature as f32,
         fields_updated: f,
         id: 0,
+    }
+}
+
+/// HIL_SENSOR with one sample of sensor error `e` on the accelerometer, gyro, magnetometer and
+/// barometer; `pressure_alt` is the ISA altitude of the noisy pressure, so the two agree.
+pub fn noisy_hil_sensor(
+    site: &Site,
+    s: &AxisState,
+    time_usec: u64,
+    e: &ImuError,
+) -> HIL_SENSOR_DATA {
+    let (pressure, _) = isa(site.altitude);
+    let pressure = pressure + e.baro;
+    let acc = specific_force(site, s);
+    let mag = site.mag_body();
+    let f32_of = |v: [f64; 3]| v.map(|x| x as f32);
+    let [xacc, yacc, zacc] = f32_of(std::array::from_fn(|i| acc[i] + e.accel[i]));
+    // The airship does not rotate: the gyro reads its error alone.
+    let [xgyro, ygyro, zgyro] = f32_of(e.gyro);
+    let [xmag, ymag, zmag] = f32_of(std::array::from_fn(|i| mag[i] + e.mag[i]));
+    HIL_SENSOR_DATA {
+        xacc,
+        yacc,
+        zacc,
+        xgyro,
+        ygyro,
+        zgyro,
+        xmag,
+        ymag,
+        zmag,
+        abs_pressure: pressure as f32,
+        pressure_alt: isa_altitude(pressure) as f32,
+        ..hil_sensor(site, s, time_usec)
     }
 }
 
@@ -129,15 +186,42 @@ pub fn hil_gps(site: &Site, sensors: &Sensors, s: &AxisState, time_usec: u64) ->
         alt: (site.altitude * 1000.0).round() as i32,
         eph: sensors.gps_eph,
         epv: sensors.gps_epv,
-        vel: (s.v.abs() * 100.0).round().min(65534.0) as u16,
+        vel: speed_cm_s(s.v.abs()),
         vn: cm_s(vn),
         ve: cm_s(ve),
         vd: 0,
-        cog: (course.rem_euclid(360.0) * 100.0).round() as u16 % 36000,
+        cog: course_cdeg(course),
         fix_type: 3,
         satellites_visible: sensors.satellites,
         id: 0,
         yaw: 0,
+    }
+}
+
+/// HIL_GPS with the error `e` of one fix: lat/lon of the noisy north/east, alt of the noisy
+/// height, vn/ve/vd of the noisy velocity, and `vel` and `cog` of its horizontal part.
+pub fn noisy_hil_gps(
+    site: &Site,
+    sensors: &Sensors,
+    s: &AxisState,
+    time_usec: u64,
+    e: &GpsError,
+) -> HIL_GPS_DATA {
+    let (n, east) = site.ned(s.x);
+    let (lat, lon) = site.geodetic(n + e.position[0], east + e.position[1]);
+    let (vn, ve) = site.ned(s.v);
+    let (vn, ve, vd) = (vn + e.velocity[0], ve + e.velocity[1], e.velocity[2]);
+    HIL_GPS_DATA {
+        lat: deg_e7(lat),
+        lon: deg_e7(lon),
+        // Position error down: the height is the altitude minus it.
+        alt: ((site.altitude - e.position[2]) * 1000.0).round() as i32,
+        vel: speed_cm_s(vn.hypot(ve)),
+        vn: cm_s(vn),
+        ve: cm_s(ve),
+        vd: cm_s(vd),
+        cog: course_cdeg(ve.atan2(vn).to_degrees()),
+        ..hil_gps(site, sensors, s, time_usec)
     }
 }
 
@@ -222,6 +306,148 @@ mod tests {
             "{p} {t}"
         );
         assert!((isa(1000.0).0 - 898.75).abs() < 0.01);
+    }
+
+    #[test]
+    fn isa_altitude_inverts_isa() {
+        for h in [-100.0, 0.0, 488.0, 3000.0] {
+            assert!((isa_altitude(isa(h).0) - h).abs() < 1e-6, "{h}");
+        }
+    }
+
+    #[test]
+    fn moving_the_noisy_sensors_average_to_the_exact_values() {
+        use crate::noise::Noise;
+        // Moving (a, v, x ≠ 0) on a 30° heading, backwards: course 210°.
+        let site = Site {
+            heading: 30.0,
+            ..Site::default()
+        };
+        let s = AxisState {
+            x: 3.21,
+            v: -1.5,
+            a: 0.1,
+        };
+        let sensors = Sensors::default();
+        let step = 0.004;
+        // One HIL_SENSOR and one HIL_GPS from each of n seeds: independent samples, each with
+        // its own turn-on bias, so the mean's standard error is σ/√n with σ² = σ_white² +
+        // σ_bias² (+ q²/12 for a message's quantum q). Bound: 5 standard errors (a chance
+        // failure 6e-7 per value), plus the f32 rounding of the exact value.
+        let n = 4000;
+        let mut sums = [0.0f64; 18];
+        for seed in 0..n {
+            let mut noise = Noise::new(
+                &Sensors {
+                    seed,
+                    ..sensors.clone()
+                },
+                step,
+            );
+            let m = noisy_hil_sensor(&site, &s, 1, &noise.imu());
+            let g = noisy_hil_gps(&site, &sensors, &s, 1, &noise.gps(0.0));
+            let (north, east) = site.local(f64::from(g.lat) * 1e-7, f64::from(g.lon) * 1e-7);
+            let values = [
+                m.xacc,
+                m.yacc,
+                m.zacc,
+                m.xgyro,
+                m.ygyro,
+                m.zgyro,
+                m.xmag,
+                m.ymag,
+                m.zmag,
+                m.abs_pressure,
+                m.pressure_alt,
+            ]
+            .map(f64::from)
+            .into_iter()
+            .chain([
+                north,
+                east,
+                f64::from(g.alt) * 1e-3,
+                f64::from(g.vn) * 0.01,
+                f64::from(g.ve) * 0.01,
+                f64::from(g.vd) * 0.01,
+                f64::from(g.vel) * 0.01,
+            ]);
+            for (sum, v) in sums.iter_mut().zip(values) {
+                *sum += v;
+            }
+        }
+        // cog separately (degrees): 7 values above are GPS, the course is checked below.
+        let exact = hil_sensor(&site, &s, 1);
+        let (p, _) = isa(site.altitude);
+        let (north, east) = site.ned(s.x);
+        let (vn, ve) = site.ned(s.v);
+        let white = |d: f64| crate::noise::white_sigma(d, step);
+        let imu_sigma = |m: &crate::config::SensorNoise| white(m.density).hypot(m.bias);
+        let (acc, gyro, mag, baro) = (
+            imu_sigma(&sensors.accel),
+            imu_sigma(&sensors.gyro),
+            imu_sigma(&sensors.mag),
+            imu_sigma(&sensors.baro),
+        );
+        // dh/dp of the ISA at 488 m: ≈ 8.4 m/hPa (the curvature's bias, ½·h''·σ², is 1e-5 m).
+        let dh_dp = (isa_altitude(p - 0.01) - isa_altitude(p + 0.01)) / 0.02;
+        let (eph, epv) = (
+            f64::from(sensors.gps_eph) * 0.01,
+            f64::from(sensors.gps_epv) * 0.01,
+        );
+        let sv = sensors.gps.velocity.hypot(0.01 / 12f64.sqrt());
+        let quantum = |q: f64| q / 12f64.sqrt();
+        // Ground speed: E|v + noise| = |v| + σ²/(2|v|) to second order (the noise across the
+        // track adds to the speed in quadrature): 0.8 mm/s here.
+        let speed = s.v.abs() + sensors.gps.velocity.powi(2) / (2.0 * s.v.abs());
+        let want: [(&str, f64, f64); 18] = [
+            ("xacc", f64::from(exact.xacc), acc),
+            ("yacc", f64::from(exact.yacc), acc),
+            ("zacc", f64::from(exact.zacc), acc),
+            ("xgyro", 0.0, gyro),
+            ("ygyro", 0.0, gyro),
+            ("zgyro", 0.0, gyro),
+            ("xmag", f64::from(exact.xmag), mag),
+            ("ymag", f64::from(exact.ymag), mag),
+            ("zmag", f64::from(exact.zmag), mag),
+            ("abs_pressure", p, baro),
+            ("pressure_alt", site.altitude, baro * dh_dp),
+            ("north", north, eph.hypot(quantum(0.0112))),
+            ("east", east, eph.hypot(quantum(0.0076))),
+            ("alt", site.altitude, epv.hypot(quantum(0.001))),
+            ("vn", vn, sv),
+            ("ve", ve, sv),
+            ("vd", 0.0, sv),
+            ("vel", speed, sv),
+        ];
+        for ((name, exact, sigma), sum) in want.into_iter().zip(sums) {
+            let mean = sum / n as f64;
+            let bound = 5.0 * sigma / (n as f64).sqrt() + 1e-6 * exact.abs();
+            assert!(
+                (mean - exact).abs() < bound,
+                "{name}: mean {mean}, exact {exact}, bound {bound}"
+            );
+        }
+        // Course over ground from the noisy velocity: σ ≈ σ_v/|v| = 1.9° per fix, symmetric
+        // about the true course (210°, far from the 0/360 wrap).
+        let cog: f64 = (0..n)
+            .map(|seed| {
+                let mut noise = Noise::new(
+                    &Sensors {
+                        seed,
+                        ..sensors.clone()
+                    },
+                    step,
+                );
+                let e = noise.gps(0.0);
+                f64::from(noisy_hil_gps(&site, &sensors, &s, 1, &e).cog) * 0.01
+            })
+            .sum::<f64>()
+            / n as f64;
+        let sigma = (sensors.gps.velocity / s.v.abs()).to_degrees();
+        assert!(
+            (cog - 210.0).abs() < 5.0 * sigma / (n as f64).sqrt() + 0.01,
+            "cog {cog}"
+        );
     }
 
     #[test]

@@ -84,7 +84,15 @@ def test_real_time_mode_tracks_actuator_commands_and_falls_back_when_they_go_sta
 
     # The bridge answered with PX4's sensor stream, to the sender's address.
     assert len(sensors) > 100, f"only {len(sensors)} HIL_SENSOR"
-    assert all(abs(m.zacc + 9.81) < 1e-4 for m in sensors)
+    # The accelerometer reads -g plus the default sensor noise ([sensors] noise = true): per
+    # sample white sigma 1.7e-3 m/s^2/sqrt(Hz) * sqrt(100 Hz) = 0.017 plus a bias of sigma 0.01,
+    # together 0.020 m/s^2. 6 sigma = 0.12 bounds every sample (a chance failure 2e-9 per
+    # sample); the mean of n samples within 6 * 0.020 / sqrt(n) of -g - bias, and the bias
+    # within 5 sigma: |mean + 9.81| < 0.05 + 0.12 / sqrt(n). And the samples are not all equal.
+    zacc = [m.zacc for m in sensors]
+    assert all(abs(z + 9.81) < 0.12 for z in zacc), (min(zacc), max(zacc))
+    assert abs(sum(zacc) / len(zacc) + 9.81) < 0.05 + 0.12 / len(zacc) ** 0.5
+    assert len(set(zacc)) > len(zacc) // 2
     stamps = [m.time_usec for m in sensors]
     assert stamps == sorted(stamps) and stamps[-1] > stamps[0]
 

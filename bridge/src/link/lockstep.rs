@@ -265,7 +265,7 @@ impl Server {
             .map_err(link_error)?;
         let mut rx = Framer::new(SpinRead(stream));
         let mut cfg = self.config.clone();
-        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
+        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors, cfg.sim.step);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
         if self
             .handshake(&mut rx, &mut tx, &mut sensors, &mut out)

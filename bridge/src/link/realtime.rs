@@ -66,7 +66,7 @@ impl Realtime {
         self.stats.runs += 1;
         let mut plant = Plant::start(fmu, &cfg, period, "realtime", record)?;
         let mut tap = self.crane.attach(&plant)?;
-        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors);
+        let mut sensors = SensorStream::new(&cfg.site, &cfg.sensors, period);
         let mut out = Outbox::new(cfg.sim.system_id, cfg.sim.component_id);
         let mut hold = GustHold::new(&cfg.weather);
         let mut peer = self.send_to;
