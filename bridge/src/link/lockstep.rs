@@ -503,7 +503,7 @@ impl Server {
             rx: Framer::new(SpinRead(stream)),
             tx,
             out: Outbox::new(cfg.sim.system_id, cfg.sim.component_id),
-            sensors: SensorStream::new(&cfg.site, &cfg.sensors),
+            sensors: SensorStream::new(&cfg.site, &cfg.sensors, cfg.sim.step),
             phase: Phase::Startup,
             read_timeout: Duration::ZERO,
             controls: None,
