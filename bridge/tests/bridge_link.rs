@@ -465,7 +465,17 @@ fn sim_speed_paces_lockstep_on_the_wall_clock() {
     let config = format!("{SHORT}speed = 4.0\n");
     let (bridge, addr, stats) = start(&scratch, &config, &["--exit-when-done"]);
     let begin = std::time::Instant::now();
+    // SIGUSR1 halfway: the stats logged count the run in progress.
+    let usr1 = {
+        let pid = bridge.child.id() as i32;
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(300));
+            // SAFETY: kill(2) takes no pointers; the pid is the bridge's, our child.
+            unsafe { libc::kill(pid, libc::SIGUSR1) };
+        })
+    };
     let times = scripted_autopilot(&addr, &[(600, true)]);
+    usr1.join().unwrap();
     let wall = begin.elapsed().as_secs_f64();
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "{log}");
@@ -475,4 +485,17 @@ fn sim_speed_paces_lockstep_on_the_wall_clock() {
     let s = read_stats(&stats);
     let pace = s["real_time_factor"].as_f64().unwrap();
     assert!((pace - 4.0).abs() < 0.2, "pace {pace}");
+    // The SIGUSR1 stats: a run in progress has wall time and a pace near 4 (not "0.000 s wall").
+    let line = log
+        .lines()
+        // Mid-run (the final stats have all 500 steps).
+        .map(str::trim_start)
+        .find(|l| l.starts_with("runs 1, steps ") && !l.starts_with("runs 1, steps 500,"))
+        .unwrap_or_else(|| panic!("no SIGUSR1 stats in:\n{log}"));
+    let live: f64 = line
+        .rsplit("real-time factor ")
+        .next()
+        .and_then(|r| r.trim_end_matches(')').parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    assert!((live - 4.0).abs() < 0.5, "{line}");
 }

@@ -124,6 +124,7 @@ impl Bridge {
 
     /// Sends a signal (e.g. SIGTERM).
     pub fn signal(&self, sig: i32) {
+        // SAFETY: kill(2) takes no pointers; the pid is the bridge's, our child.
         unsafe { libc::kill(self.child.id() as i32, sig) };
     }
 }
