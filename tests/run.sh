@@ -4,8 +4,10 @@
 #   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands,
 #      the MAVLink bridge with its stand-in autopilot over loopback);
 #   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU,
-#      pymavlink, MAVProxy and MAVSDK driving crane-bridge, and crane-sweep on a Dask LocalCluster, from a Python venv this script makes in tests/.venv with
-#      the pinned tests/requirements.txt.
+#      pymavlink, MAVProxy and MAVSDK driving crane-bridge, a real PX4 SITL flying beside the
+#      bridge (from $CRANE_PX4_SITL, default ../shared/px4-sitl; skipped with a message without
+#      one), and crane-sweep on a Dask LocalCluster, from a Python venv this script makes in
+#      tests/.venv with the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,7 +26,7 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 echo "== Rust tests"
 cargo test --workspace --locked
 
-echo "== system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, crane-sweep on Dask)"
+echo "== system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, PX4 SITL, crane-sweep on Dask)"
 # The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
 export CRANE_BRIDGE="$PWD/target/debug/crane-bridge"
 if [ ! -x tests/.venv/bin/python ]; then
