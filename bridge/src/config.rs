@@ -249,7 +249,7 @@ pub struct GpsNoise {
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Thrust {
-    /// F_A = Σ newtons · clamp(control[index], −1, 1) over these channels.
+    /// F_A = Σ newtons · clamp((control[index] − zero)/(full − zero), −1, 1) over these channels.
     pub channels: Vec<Channel>,
     /// Real-time mode: the message carrying the commands, `actuator_output_status` or
     /// `servo_output_raw`.
@@ -632,8 +632,9 @@ impl Config {
         Ok(config)
     }
 
-    /// The configuration with `KEY=VALUE` overrides (a dotted key such as `sim.speed`, a TOML
-    /// value such as `5`, `"armed"` or `[1, 2]`; a bare word is taken as a string), checked.
+    /// The configuration with `KEY=VALUE` overrides, checked. KEY is a TOML key (dotted, with
+    /// quoted parts for names that hold dots: `fmu.parameters."gust.A"`), VALUE a TOML value
+    /// (`5`, `"armed"`, `[1, 2]`; a bare word is taken as a string).
     pub fn with_overrides(self, sets: &[String]) -> Result<Config, String> {
         if sets.is_empty() {
             return Ok(self);
@@ -643,23 +644,13 @@ impl Config {
             let (key, text) = set
                 .split_once('=')
                 .ok_or_else(|| format!("--set {set}: not KEY=VALUE"))?;
-            let value = toml::from_str::<toml::Table>(&format!("v = {text}"))
-                .ok()
-                .and_then(|mut t| t.remove("v"))
-                .unwrap_or_else(|| toml::Value::String(text.to_string()));
-            let mut table = &mut root;
-            let mut parts = key.trim().split('.').peekable();
-            while let Some(part) = parts.next() {
-                if parts.peek().is_none() {
-                    table.insert(part.to_string(), value.clone());
-                    break;
-                }
-                table = table
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-                    .as_table_mut()
-                    .ok_or_else(|| format!("--set {set}: {part} is not a table"))?;
-            }
+            // TOML itself reads the key path and the value; a bare word becomes a string.
+            let line = toml::from_str::<toml::Table>(&format!("{key} = {text}")).or_else(|_| {
+                let quoted = toml::Value::String(text.to_string()).to_string();
+                toml::from_str::<toml::Table>(&format!("{key} = {quoted}"))
+            });
+            let line = line.map_err(|e| format!("--set {set}: {e}"))?;
+            merge(&mut root, line).map_err(|e| format!("--set {set}: {e}"))?;
         }
         let c: Config = toml::Value::Table(root)
             .try_into()
@@ -833,10 +824,10 @@ impl Config {
                 ));
             }
         }
-        if !(self.sim.speed.is_finite() && (0.0..=1e6).contains(&self.sim.speed)) {
+        let speed = self.sim.speed;
+        if !(speed == 0.0 || (speed.is_finite() && (1e-3..=1e6).contains(&speed))) {
             return Err(format!(
-                "sim.speed = {}: must be 0 (as fast as the autopilot answers) or a pace up to 1e6",
-                self.sim.speed
+                "sim.speed = {speed}: must be 0 (as fast as the autopilot answers) or a pace between 0.001 and 1e6"
             ));
         }
         if !(self.thrust.pwm_max.is_finite()
@@ -905,6 +896,20 @@ impl Config {
     }
 }
 
+/// Sets every leaf of `from` in `into`, making the tables on the way (an override).
+fn merge(into: &mut toml::Table, from: toml::Table) -> Result<(), String> {
+    for (k, v) in from {
+        match (into.get_mut(&k), v) {
+            (Some(toml::Value::Table(t)), toml::Value::Table(sub)) => merge(t, sub)?,
+            (Some(_), toml::Value::Table(_)) => return Err(format!("{k} is not a table")),
+            (_, v) => {
+                into.insert(k, v);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A socket address, with the field named when it is not one.
 pub fn parse_addr(field: &str, text: &str) -> Result<SocketAddr, String> {
     text.parse()
@@ -965,6 +970,23 @@ mod tests {
             .with_overrides(&["sim.speed=-1".into()])
             .unwrap_err();
         assert!(e.contains("sim.speed"), "{e}");
+        // A pace too slow to wait out (or to represent) is refused, 0 is unpaced.
+        for bad in ["1e-300", "5e-324", "1e-6", "nan", "inf"] {
+            let e = Config::default()
+                .with_overrides(&[format!("sim.speed={bad}")])
+                .unwrap_err();
+            assert!(e.contains("sim.speed"), "{bad}: {e}");
+        }
+        // FMU parameters have dots in their names: a quoted key part.
+        let c = Config::default()
+            .with_overrides(&["fmu.parameters.\"gust.A\"=0".into()])
+            .unwrap();
+        assert_eq!(c.fmu.parameters.get("gust.A"), Some(&Value::Number(0.0)));
+        assert_eq!(
+            c.fmu.parameters.get("ctrl.airshipInternal"),
+            Some(&Value::Bool(false)),
+            "the other start values stay"
+        );
     }
 
     #[test]

@@ -25,6 +25,19 @@ pub fn control(c: &Channel, force: f64) -> f64 {
     c.zero + (c.full - c.zero) * (force / c.newtons).clamp(-1.0, 1.0)
 }
 
+/// The HIL_ACTUATOR_CONTROLS `controls` that give `force` through the whole map: each channel
+/// its share, newtons / Σ newtons, of the force (unused outputs 0). The inverse of [`force`]
+/// within the map's range.
+pub fn controls_for(t: &Thrust, force: f64) -> [f32; 16] {
+    let total: f64 = t.channels.iter().map(|c| c.newtons).sum();
+    let mut controls = [0.0f32; 16];
+    for c in &t.channels {
+        let share = if total != 0.0 { c.newtons / total } else { 0.0 };
+        controls[c.index] = control(c, force * share) as f32;
+    }
+    controls
+}
+
 /// A PWM pulse (µs) as a control in −1…1.
 pub fn pwm_to_control(t: &Thrust, pwm: f64) -> f64 {
     ((pwm - t.pwm_centre) / (t.pwm_max - t.pwm_centre)).clamp(-1.0, 1.0)
@@ -40,8 +53,13 @@ pub struct Command {
     pub force: f64,
 }
 
+/// Whether the autopilot says it is armed (the SAFETY_ARMED bit of `mode`).
+pub fn armed(m: &HIL_ACTUATOR_CONTROLS_DATA) -> bool {
+    m.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
+}
+
 pub fn from_hil(t: &Thrust, m: &HIL_ACTUATOR_CONTROLS_DATA) -> Command {
-    let armed = m.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+    let armed = armed(m);
     Command {
         time_usec: m.time_usec,
         lockstep: m
@@ -151,6 +169,13 @@ mod tests {
         assert_eq!(f(0.75, 0.5), 125.0);
         // Beyond the range: clamped to full thrust.
         assert_eq!(f(2.0, -3.0), 0.0);
+        // The stand-in's inverse fills every channel: MAIN1 and MAIN2 share the force.
+        for want in [-320.0, -1.5, 0.0, 60.0, 499.0] {
+            let c = controls_for(&t, want);
+            let got = force(&t, |i| Some(f64::from(c[i])));
+            assert!((got - want).abs() < 1e-4, "{want} -> {got}");
+        }
+        assert_eq!(controls_for(&t, 0.0)[..2], [0.5, 0.5]);
         // The stand-in's inverse gives back the force on one channel.
         assert_eq!(control(&half(0), 125.0), 0.75);
         assert_eq!(control(&half(0), -250.0), 0.0);

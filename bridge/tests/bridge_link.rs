@@ -366,6 +366,15 @@ fn real_time_steps_that_miss_their_deadline_are_counted_as_overruns() {
 /// lockstep flag on, controls[0] = 0.5; then closes the link. Returns the `time_usec` of every
 /// HIL_SENSOR it answered.
 fn scripted_autopilot(addr: &str, script: &[(u64, bool)]) -> Vec<u64> {
+    scripted_autopilot_with(addr, script, &mut |_| {})
+}
+
+/// The same, calling `at(n)` after the n-th reply.
+fn scripted_autopilot_with(
+    addr: &str,
+    script: &[(u64, bool)],
+    at: &mut dyn FnMut(usize),
+) -> Vec<u64> {
     let s = TcpStream::connect(addr).unwrap();
     s.set_nodelay(true).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
@@ -392,6 +401,7 @@ fn scripted_autopilot(addr: &str, script: &[(u64, bool)]) -> Vec<u64> {
             mode: MavModeFlag::from_bits_retain(if armed { 129 } else { 1 }),
         });
         tx.write_all(&frame(&reply, 1)).unwrap();
+        at(times.len());
     }
     times
 }
@@ -464,24 +474,21 @@ fn sim_speed_paces_lockstep_on_the_wall_clock() {
     let scratch = Scratch::new("paced");
     let config = format!("{SHORT}speed = 4.0\n");
     let (bridge, addr, stats) = start(&scratch, &config, &["--exit-when-done"]);
-    let begin = std::time::Instant::now();
-    // SIGUSR1 halfway: the stats logged count the run in progress.
-    let usr1 = {
-        let pid = bridge.child.id() as i32;
-        std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(300));
-            // SAFETY: kill(2) takes no pointers; the pid is the bridge's, our child.
-            unsafe { libc::kill(pid, libc::SIGUSR1) };
-        })
-    };
-    let times = scripted_autopilot(&addr, &[(600, true)]);
-    usr1.join().unwrap();
-    let wall = begin.elapsed().as_secs_f64();
+    let mut begin = None;
+    // From the first reply (connecting and instantiating are not paced); SIGUSR1 halfway: the
+    // stats logged count the run in progress.
+    let times = scripted_autopilot_with(&addr, &[(600, true)], &mut |n| match n {
+        1 => begin = Some(std::time::Instant::now()),
+        250 => bridge.signal(libc::SIGUSR1),
+        _ => {}
+    });
+    let wall = begin.unwrap().elapsed().as_secs_f64();
     let (code, log) = bridge.wait();
     assert_eq!(code, 0, "{log}");
-    // 2 s simulated at 4× real time: 0.5 s of wall clock for the run's 500 steps.
+    // 2 s simulated at 4× real time: 0.5 s of wall clock for the run's 500 steps (499 after
+    // the first reply); the pace is not faster, and not much slower (scheduling) either.
     assert_eq!(times.len(), 500);
-    assert!((0.5..0.6).contains(&wall), "{wall} s");
+    assert!((0.499..0.7).contains(&wall), "{wall} s");
     let s = read_stats(&stats);
     let pace = s["real_time_factor"].as_f64().unwrap();
     assert!((pace - 4.0).abs() < 0.2, "pace {pace}");
@@ -498,4 +505,49 @@ fn sim_speed_paces_lockstep_on_the_wall_clock() {
         .and_then(|r| r.trim_end_matches(')').parse().ok())
         .unwrap_or_else(|| panic!("{line}"));
     assert!((live - 4.0).abs() < 0.5, "{line}");
+}
+
+#[test]
+fn the_stand_in_flies_the_px4_preset_map_and_start_on_arming_like_the_default() {
+    // The same 2 s run: one channel in −1…1 from the connection, and the PX4 preset's two
+    // reversible channels (0.5 stopped) from the stand-in's first (armed) reply.
+    let mut forces = Vec::new();
+    for (name, extra) in [
+        ("default-map", ""),
+        (
+            "px4-map",
+            "start = \"armed\"\n[thrust]\nchannels = [{ index = 0, newtons = 250.0, zero = 0.5 }, { index = 1, newtons = 250.0, zero = 0.5 }]\n",
+        ),
+    ] {
+        let scratch = Scratch::new(name);
+        let (bridge, addr, _) = start(&scratch, &format!("{SHORT}{extra}"), &["--exit-when-done"]);
+        let cfg = scratch.0.join("bridge.toml");
+        let (code, err) = run_standin(
+            env!("CARGO_BIN_EXE_airship-autopilot"),
+            &[
+                os("--connect"),
+                os(&addr),
+                os("--config"),
+                cfg.as_os_str(),
+                os("--setpoint"),
+                os("1"),
+            ],
+        );
+        assert_eq!(code, 0, "{err}");
+        let (code, log) = bridge.wait();
+        assert_eq!(code, 0, "{log}");
+        let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+        assert_eq!(rows.len(), 501, "{name}");
+        let fa = header.iter().position(|h| h == "force.FA").unwrap();
+        forces.push(rows.iter().map(|r| r[fa]).collect::<Vec<f64>>());
+    }
+    // The law's force, through either map (f32 controls: within 1e-3 N of each other).
+    let peak = forces[0].iter().fold(0.0f64, |m, f| m.max(f.abs()));
+    assert!(
+        peak > 50.0,
+        "the airship was pushed to its set point: {peak} N"
+    );
+    for (a, b) in forces[0].iter().zip(&forces[1]) {
+        assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+    }
 }

@@ -50,7 +50,7 @@ QUADROTOR = 10016  # none_iris
 # system with the crane (the bridge's gcs.system_id); MAVLink MANUAL_CONTROL as the only manual input
 # (COM_RC_IN_MODE 1, "joystick only", the SITL default); a pilot whose wall-clock rate looks slow on
 # PX4's faster clock is not an RC loss (COM_RC_LOSS_T in PX4 seconds), and a loss does nothing; nor is
-# the pilot's 1 Hz wall-clock HEARTBEAT a data-link loss on a clock 20x faster (COM_DL_LOSS_T, 10 s).
+# the pilot's 1 Hz wall-clock HEARTBEAT a data-link loss on a clock many times faster (unpaced lockstep) (COM_DL_LOSS_T, 10 s).
 DEFAULT_PARAMS = {"SDLOG_MODE": -1, "MAV_SYS_ID": 1, "COM_RC_IN_MODE": 1, "COM_RC_LOSS_T": 5.0,
                   "NAV_RCL_ACT": 0, "COM_DL_LOSS_T": 60}
 
@@ -339,7 +339,7 @@ class Pilot:
         port = 14540 + n if n <= 9 else 14549
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=system,
                                             source_component=component)
-        # PX4 streams by its own clock: in lockstep at 20x its onboard link floods a slow reader, and
+        # PX4 streams by its own clock: in lockstep many times faster than real time its onboard link floods a slow reader, and
         # a full receive buffer drops datagrams (COMMAND_ACKs among them).
         for opt in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
             if opt is not None:

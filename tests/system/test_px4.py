@@ -128,7 +128,10 @@ def test_px4_airship_passes_preflight_and_arms_by_command(fmu_path, tmp_path, px
         result, texts = pilot.disarm(force=True)
         assert result == 0, texts
         pilot.wait_armed(False, 10)
+        bridge.wait_for("run 1 ended: disarmed", 10)
     finally:
+        if pilot:
+            pilot.land()
         bridge.stop()
 
 
@@ -188,7 +191,6 @@ def test_pilot_holds_the_airship_through_the_gust_from_px4s_estimate(fmu_path, t
     # The swing decays (crane stabiliser on). Less than with the stand-in: the pilot's thrust,
     # from PX4's noisy estimate, keeps shaking the airship by tens of newtons.
     peak = np.max(np.abs(theta[gust]))
-    assert peak > 0
     assert np.max(np.abs(theta[t > DURATION - 10])) < 0.5 * peak
 
     # PX4's estimate vs the plant: PX4's clock is the bridge's time_usec, the run starts at t0_usec.
@@ -259,7 +261,8 @@ def test_paced_px4_clock_disarm_ends_the_run_and_a_second_arming_starts_run_2(fm
         # PX4 runs on (the bridge serves a resting plant on the same link).
         before = pilot.px4_time()
         time.sleep(1.0)
-        assert pilot.px4_time() > before + 0.5 * SPEED, (before, pilot.px4_time())
+        after = pilot.px4_time()
+        assert before is not None and after is not None and after > before + 0.5 * SPEED, (before, after)
         assert px4.alive()
 
         arm_when_ready(px4, pilot)
@@ -283,6 +286,7 @@ def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(fmu_pa
     port = ground_station_port()
     if port != 14550:
         pytest.skip("UDP 14550 is in use: PX4's GCS link sends only there")
+    pytest.importorskip("mavsdk")
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
     from mavsdk.plugins.winch import Winch
 
@@ -313,7 +317,7 @@ def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(fmu_pa
             winch.hold(1)
             bridge.wait_for("Crane ACTIVE: stabiliser on", 5)
             assert pilot.armed()
-            pilot.disarm(force=True)
+            assert pilot.disarm(force=True)[0] == 0
     finally:
         if pilot:
             pilot.land()

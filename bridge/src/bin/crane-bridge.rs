@@ -127,7 +127,15 @@ struct Failure(u8, String);
 
 fn config(m: &clap::ArgMatches) -> Result<Config, Failure> {
     let bad = |e: String| Failure(2, e);
+    // The file, then --set, then the flags (which win).
+    let sets: Vec<String> = m
+        .get_many::<String>("set")
+        .into_iter()
+        .flatten()
+        .cloned()
+        .collect();
     let mut c = Config::read_or_default(m.get_one::<PathBuf>("config").map(PathBuf::as_path))
+        .and_then(|c| c.with_overrides(&sets))
         .map_err(bad)?;
     if let Some(mode) = m.get_one::<String>("mode") {
         c.mode = if mode == "realtime" {
@@ -145,13 +153,6 @@ fn config(m: &clap::ArgMatches) -> Result<Config, Failure> {
     if let Some(a) = m.get_one::<String>("weather") {
         c.weather.listen = a.clone();
     }
-    let sets: Vec<String> = m
-        .get_many::<String>("set")
-        .into_iter()
-        .flatten()
-        .cloned()
-        .collect();
-    let c = c.with_overrides(&sets).map_err(bad)?;
     c.check().map_err(bad)?;
     Ok(c)
 }

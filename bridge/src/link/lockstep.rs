@@ -18,15 +18,15 @@ use std::net::{TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavMessage, MavModeFlag, MavState, MavType, HEARTBEAT_DATA,
-    HIL_ACTUATOR_CONTROLS_DATA,
+    HilActuatorControlsFlags, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
+    HEARTBEAT_DATA, HIL_ACTUATOR_CONTROLS_DATA,
 };
 use mavlink::Message;
 
 use crate::config::{parse_addr, Config, Start};
 use crate::fmu_host::{Fmu, HostError};
 use crate::gcs::{Crane, Tap};
-use crate::gust::{sample, GustHold};
+use crate::gust::{sample, GustHold, Sample};
 use crate::plant::{Plant, Record};
 use crate::sensors::AxisState;
 use crate::signals;
@@ -101,12 +101,27 @@ impl Pace {
         }
         let now = Instant::now();
         let (t0, k0) = *self.anchor.get_or_insert((now, k));
+        // `sim.speed` ≥ 0.001 (checked): a step waits at most 1000 s, representable.
         let due = t0 + Duration::from_secs_f64((k - k0) as f64 * self.per_step);
-        if let Some(wait) = due.checked_duration_since(now) {
-            std::thread::sleep(wait);
-        } else if now.duration_since(due) > Self::SLIP {
+        if now
+            .checked_duration_since(due)
+            .is_some_and(|late| late > Self::SLIP)
+        {
             self.anchor = Some((now, k));
+            return;
         }
+        // In slices, so that SIGINT/SIGTERM is seen during a slow pace.
+        while let Some(wait) = due.checked_duration_since(Instant::now()) {
+            if signals::stop_requested() {
+                return;
+            }
+            std::thread::sleep(wait.min(Duration::from_millis(50)));
+        }
+    }
+
+    /// Picks up from the next step: instantiating an FMU is not lost time to catch up on.
+    fn reanchor(&mut self) {
+        self.anchor = None;
     }
 }
 
@@ -127,9 +142,7 @@ struct Link {
 impl Link {
     /// Whether the autopilot's latest reply says it is armed.
     fn armed(&self) -> bool {
-        self.controls
-            .as_ref()
-            .is_some_and(|m| m.mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED))
+        self.controls.as_ref().is_some_and(thrust::armed)
     }
 }
 
@@ -156,6 +169,8 @@ pub struct Server {
     hold: GustHold,
     /// Whether a weather sample's clock was already warned about.
     clock_warned: bool,
+    /// Where the current (or last) run started on the link's clock, µs after `clock_start_us`.
+    run_offset_us: u64,
     pub stats: Stats,
     /// The ground-station side (a no-op without one).
     pub crane: Crane,
@@ -181,6 +196,7 @@ impl Server {
             weather,
             hold: GustHold::new(&config.weather),
             clock_warned: false,
+            run_offset_us: 0,
             stats: Stats::default(),
             crane: Crane::default(),
         })
@@ -319,7 +335,9 @@ impl Server {
             }
             MavMessage::WIND_COV(_) | MavMessage::WIND(_) if self.config.weather.from_autopilot => {
                 if let Some(s) = sample(&self.config.site, m) {
-                    let _ = self.hold.push(s);
+                    // Stamped on the link's clock (PX4's); the hold runs on the run's.
+                    let time_usec = s.time_usec.saturating_sub(self.run_offset_us);
+                    let _ = self.hold.push(Sample { time_usec, ..s });
                 }
             }
             _ => {}
@@ -361,10 +379,10 @@ impl Server {
             match link.rx.read(&mut self.stats.dropped) {
                 Ok((_, MavMessage::HIL_ACTUATOR_CONTROLS(m))) => {
                     self.stats.received("HIL_ACTUATOR_CONTROLS");
-                    let (stamp, lockstep) = {
-                        let c = thrust::from_hil(&self.config.thrust, &m);
-                        (c.time_usec, c.lockstep)
-                    };
+                    let lockstep = m
+                        .flags
+                        .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP);
+                    let stamp = m.time_usec;
                     // Older replies update the controls but do not answer this sensor.
                     link.controls = Some(m);
                     if stamp >= time_usec {
@@ -400,13 +418,17 @@ impl Server {
         Ok(answered)
     }
 
-    /// A fresh instance with the values in force, and the state it rests in.
-    fn resting_state(&self, fmu: &Fmu) -> Result<AxisState, HostError> {
+    /// A fresh instance with the values in force, and the state it rests in (logged with what
+    /// the plant waits for).
+    fn resting_state(&self, fmu: &Fmu, until: &str) -> Result<AxisState, HostError> {
         let mut cfg = self.config.clone();
         self.crane.overlay(&mut cfg);
         let mut plant = Plant::start(fmu, &cfg, cfg.sim.step, "rest", false)?;
         let state = plant.state()?;
         plant.finish()?;
+        log::info!(
+            "plant resting at the initial state of a fresh instance until the autopilot {until}"
+        );
         Ok(state)
     }
 
@@ -426,6 +448,7 @@ impl Server {
         self.hold.set_law(&cfg.weather);
         let plant = Plant::start(fmu, &cfg, cfg.sim.step, &format!("run{number}"), record)?;
         let tap = self.crane.attach(&plant)?;
+        self.run_offset_us = time_usec.saturating_sub(cfg.sim.clock_start_us);
         log::info!("run {number} started at time_usec {time_usec} ({why})");
         Ok(Run {
             number,
@@ -543,10 +566,7 @@ impl Server {
             Start::Connect => {
                 run = Some(self.start_run(fmu, record, cfg.time_usec(0.0), "connected")?)
             }
-            Start::Armed => {
-                rest = self.resting_state(fmu)?;
-                log::info!("plant resting at its initial state until the autopilot arms");
-            }
+            Start::Armed => rest = self.resting_state(fmu, "arms")?,
         }
         // The link's clock: steps since the connection.
         let mut k: u64 = 0;
@@ -591,12 +611,16 @@ impl Server {
                 Phase::Startup => self.stats.startup_steps += 1,
                 Phase::Lockstep if !answered => {
                     self.stats.lockstep_timeouts += 1;
-                    self.crane.failsafe(Some(true), None);
-                    link.replies_missing = true;
-                    log::warn!(
-                        "link t = {t_link:.3} s: no HIL_ACTUATOR_CONTROLS within {} s; stepping on with the last thrust",
-                        cfg.sim.lockstep_timeout
-                    );
+                    // Once per outage (each step of it is counted).
+                    if !link.replies_missing {
+                        self.crane.failsafe(Some(true), None);
+                        link.replies_missing = true;
+                        log::warn!(
+                            "link t = {t_link:.3} s: no HIL_ACTUATOR_CONTROLS within {} s; stepping on {} until replies come back",
+                            cfg.sim.lockstep_timeout,
+                            if run.is_some() { "with the last thrust" } else { "(plant resting)" }
+                        );
+                    }
                 }
                 _ => {}
             }
@@ -609,14 +633,15 @@ impl Server {
                 match run.take() {
                     None if armed && may_start => {
                         run = Some(self.start_run(fmu, record, time_usec, "armed")?);
+                        pace.reanchor();
                     }
                     Some(r) if !armed => {
                         self.end_run(r, Outcome::Disarmed, done)?;
                         if once {
                             return Ok(SessionEnd::Done);
                         }
-                        rest = self.resting_state(fmu)?;
-                        log::info!("plant resting (a fresh instance) until the autopilot arms");
+                        rest = self.resting_state(fmu, "arms")?;
+                        pace.reanchor();
                     }
                     r => run = r,
                 }
@@ -653,14 +678,12 @@ impl Server {
                         }
                         // An autopilot still armed must disarm before the next run.
                         may_start = false;
-                        rest = self.resting_state(fmu)?;
-                        log::info!(
-                            "plant resting (a fresh instance) until the autopilot {}",
-                            match cfg.sim.start {
-                                Start::Armed => "disarms and arms again",
-                                Start::Connect => "reconnects",
-                            }
-                        );
+                        let until = match cfg.sim.start {
+                            Start::Armed => "disarms and arms again",
+                            Start::Connect => "reconnects",
+                        };
+                        rest = self.resting_state(fmu, until)?;
+                        pace.reanchor();
                     }
                 }
                 None => self.stats.rest_steps += 1,

@@ -181,6 +181,34 @@ impl SensorStream {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rates_run_on_simulated_time() {
+        let mut r = Rate::hz(50.0);
+        let sent: Vec<u64> = (0..26).map(|k| k * 4000).filter(|&t| r.due(t)).collect();
+        assert_eq!(sent, [0, 20000, 40000, 60000, 80000, 100000]);
+        let mut off = Rate::hz(0.0);
+        assert!(!off.due(0));
+    }
+
+    #[test]
+    fn set_message_interval_changes_the_rate_and_is_acknowledged() {
+        let mut s = SensorStream::new(&Site::default(), &Sensors::default(), 0.004);
+        let mut c = COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            param1: 115.0,
+            param2: 4000.0,
+            ..Default::default()
+        };
+        assert_eq!(s.command(&c).result, MavResult::MAV_RESULT_ACCEPTED);
+        let sent = (0..5).filter(|k| s.state.due(k * 4000)).count();
+        assert_eq!(sent, 5);
+        c.param2 = -1.0;
+        s.command(&c);
+        assert!(!s.state.due(100_000));
+        c.param1 = 30.0; // ATTITUDE: not a simulator stream
+        assert_eq!(s.command(&c).result, MavResult::MAV_RESULT_UNSUPPORTED);
+    }
     use crate::link::framer::decode_datagram;
     use crate::noise::GpsError;
     use mavlink::dialects::ardupilotmega::HIL_SENSOR_DATA;

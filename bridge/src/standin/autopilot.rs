@@ -16,7 +16,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 use mavlink::MessageData;
 
-use crate::config::{Channel, Config};
+use crate::config::Config;
 use crate::link::framer::Framer;
 use crate::link::frames::{Outbox, SpinRead};
 use crate::link::Stats;
@@ -72,11 +72,6 @@ fn connect(o: &Options) -> Result<TcpStream, String> {
     }
 }
 
-/// The thrust channel the law drives: the config's first.
-fn channel(config: &Config) -> Channel {
-    config.thrust.channels[0]
-}
-
 /// Flies one run: from the connection until the sensors' clock reaches `sim.duration`, then
 /// closes the link (the bridge keeps the link open between runs: closing it is the autopilot's
 /// choice). An error if the bridge closed the link before that or the link failed.
@@ -116,9 +111,9 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
     );
     out.flush(&mut tx).map_err(|e| e.to_string())?;
 
-    let ch = channel(cfg);
     let mut state: Option<(f64, f64)> = None;
     let mut paced_from: Option<Instant> = None;
+    let mut first: Option<f64> = None;
     loop {
         let msg = match rx.read(&mut flight.stats.dropped) {
             Ok((_, m)) => m,
@@ -135,7 +130,10 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
                 state = Some(axis_from_state(&cfg.site, &m));
             }
             MavMessage::HIL_SENSOR(s) if s.id == 0 => {
-                let t = cfg.sim_time(s.time_usec);
+                // The flight's time counts from its first reply: the run starts there with
+                // `sim.start = "armed"` (the stand-in is armed from its first reply), at the
+                // connection with "connect" (then the first reply comes at once).
+                let t = cfg.sim_time(s.time_usec) - *first.get_or_insert(cfg.sim_time(s.time_usec));
                 // The run is over: the sensors of its last step were answered.
                 if t >= cfg.sim.duration - 0.5 * cfg.sim.step {
                     break;
@@ -154,8 +152,7 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
                     out.push(&m, &mut flight.stats);
                 }
                 let force = state.map_or(0.0, |(x, v)| -o.kp * (x - o.x_set) - o.kv * v);
-                let mut controls = [0.0f32; 16];
-                controls[ch.index] = crate::thrust::control(&ch, force) as f32;
+                let controls = crate::thrust::controls_for(&cfg.thrust, force);
                 out.push(
                     &MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
                         time_usec: s.time_usec,
