@@ -37,6 +37,44 @@ def start_paced(fmu_path, tmp_path, n, *extra):
                    "--output", str(out), *extra]), out
 
 
+class Flight:
+    """A paced preset bridge, a PX4 of `airframe` on it (booted: connected, lockstep, its
+    heartbeat seen by the pilot) and the test pilot; `out` holds the bridge's run records."""
+
+    def __init__(self, bridge, out, px4, pilot):
+        self.bridge, self.out, self.px4, self.pilot = bridge, out, px4, pilot
+
+    def record(self, run, timeout=10):
+        """run_<n>.csv once the bridge has written it."""
+        self.bridge.wait_for(f"run_{run}.csv", timeout)
+        return read_run(self.out, run)
+
+
+@pytest.fixture
+def flight(fmu_path, tmp_path, px4_instance, px4_factory, pilot_factory):
+    """start(airframe=AIRSHIP) -> Flight; at the end the pilot lands and the bridge stops (PX4 and
+    the pilot are stopped by their own fixtures), also when the test fails."""
+    started = []
+
+    def start(airframe=AIRSHIP):
+        n = px4_instance.n
+        bridge, out = start_paced(fmu_path, tmp_path, n)
+        started.append(bridge)
+        bridge.autopilot_address()
+        pilot = pilot_factory(n)
+        started.append(pilot)
+        px4 = px4_factory(airframe, instance=px4_instance)
+        boot(bridge, px4, pilot)
+        return Flight(bridge, out, px4, pilot)
+
+    yield start
+    for thing in reversed(started):
+        if isinstance(thing, Bridge):
+            thing.stop()
+        else:
+            thing.land()
+
+
 def boot(bridge, px4, pilot, timeout=60):
     """PX4 connected to the bridge, lockstep running, its heartbeat seen by the pilot; returns the
     wall seconds after PX4's start of (first heartbeat, startup script done)."""
@@ -94,45 +132,33 @@ def test_harness_stops_a_px4_that_waits_for_its_simulator_and_a_killed_one_does_
     assert again.client("param", "show", "-q", "SDLOG_MODE").strip() == "-1"
 
 
-def test_px4_airship_passes_preflight_and_arms_by_command(fmu_path, tmp_path, px4_instance, px4_factory,
-                                                          pilot_factory):
-    n = px4_instance.n
-    bridge, _ = start_paced(fmu_path, tmp_path, n)
-    pilot = None
-    try:
-        bridge.autopilot_address()
-        pilot = pilot_factory(n)
-        px4 = px4_factory(AIRSHIP, instance=px4_instance)
-        boot(bridge, px4, pilot)
-        # What the harness relies on: its boot parameters, no flight logs, the lock under /tmp.
-        assert px4.param("MAV_SYS_ID") == "1" and px4.param("SDLOG_MODE") == "-1"
-        assert px4.param("COM_RC_IN_MODE") == "1"
-        assert lock_held(f"/tmp/px4_lock-{n}") and os.path.exists(f"/tmp/px4-sock-{n}")
-        # The plant rests until PX4 arms: lockstep goes on, no run has started.
-        rate = pilot.clock_rate(2.0)
-        assert abs(rate / SPEED - 1) < 0.05, rate
-        assert "run 1 started" not in bridge.log()
-        pilot.fly()  # centred sticks: PX4 needs a manual input to arm in manual mode
-        wall, simulated = arm_when_ready(px4, pilot, timeout=60)
-        check = px4.preflight()
-        assert "Preflight Fail" not in check, check
-        sensors = px4.client("sensors", "status")
-        assert "STALE" not in sensors, sensors
-        print(f"\nPX4 armed {wall:.1f} wall s after its start, at PX4 time {simulated:.1f} s; "
-              f"PX4 clock / wall clock = {rate:.3f} (sim.speed {SPEED:g})")
-        t0 = run_start_usec(bridge, 1)
-        # The run starts at PX4's arming (its clock is the link's time_usec): before the pilot
-        # read PX4's clock after seeing the armed heartbeat (1 Hz of PX4's clock), and not long
-        # before.
-        assert 0 <= simulated - t0 * 1e-6 < 3.0, (t0, simulated)
-        result, texts = pilot.disarm(force=True)
-        assert result == 0, texts
-        pilot.wait_armed(False, 10)
-        bridge.wait_for("run 1 ended: disarmed", 10)
-    finally:
-        if pilot:
-            pilot.land()
-        bridge.stop()
+def test_px4_airship_passes_preflight_and_arms_by_command(flight):
+    f = flight()
+    px4, pilot, bridge, n = f.px4, f.pilot, f.bridge, f.px4.n
+    # What the harness relies on: its boot parameters, the lock and socket under /tmp.
+    assert px4.param("MAV_SYS_ID") == "1" and px4.param("SDLOG_MODE") == "-1"
+    assert px4.param("COM_RC_IN_MODE") == "1"
+    assert lock_held(f"/tmp/px4_lock-{n}") and os.path.exists(f"/tmp/px4-sock-{n}")
+    # The plant rests until PX4 arms: lockstep goes on at the pace, no run has started.
+    rate = pilot.clock_rate(2.0)
+    assert abs(rate / SPEED - 1) < 0.05, rate
+    assert "run 1 started" not in bridge.log()
+    pilot.fly()  # centred sticks: PX4 needs a manual input to arm in manual mode
+    wall, simulated = arm_when_ready(px4, pilot, timeout=60)
+    check = px4.preflight()
+    assert "Preflight Fail" not in check, check
+    sensors = px4.client("sensors", "status")
+    assert "STALE" not in sensors, sensors
+    print(f"\nPX4 armed {wall:.1f} wall s after its start, at PX4 time {simulated:.1f} s; "
+          f"PX4 clock / wall clock = {rate:.3f} (sim.speed {SPEED:g})")
+    t0 = run_start_usec(bridge, 1)
+    # The run starts at PX4's arming (its clock is the link's time_usec): before the pilot read
+    # PX4's clock after seeing the armed heartbeat (1 Hz of PX4's clock), and not long before.
+    assert 0 <= simulated - t0 * 1e-6 < 3.0, (t0, simulated)
+    result, texts = pilot.disarm(force=True)
+    assert result == 0, texts
+    pilot.wait_armed(False, 10)
+    bridge.wait_for("run 1 ended: disarmed", 10)
 
 
 def hold_position(kp=KP, kv=KV):
@@ -146,32 +172,21 @@ def hold_position(kp=KP, kv=KV):
     return z
 
 
-def test_pilot_holds_the_airship_through_the_gust_from_px4s_estimate(fmu_path, tmp_path, px4_instance, px4_factory,
-                                                                     pilot_factory):
-    n = px4_instance.n
-    bridge, out = start_paced(fmu_path, tmp_path, n)
-    pilot = None
-    try:
-        bridge.autopilot_address()
-        pilot = pilot_factory(n)
-        px4 = px4_factory(AIRSHIP, instance=px4_instance)
-        boot(bridge, px4, pilot)
-        pilot.fly(hold_position(), rate=50.0)  # 10 Hz of PX4's clock at 5x
-        arm_when_ready(px4, pilot)
-        t0_usec = run_start_usec(bridge, 1)
-        # The run: DURATION simulated s at SPEED x, plus margin.
-        bridge.wait_for("run 1 completed", DURATION / SPEED + 30)
-        # The pace held over the whole run (the bridge's own figure: simulated over wall seconds).
-        line = bridge.wait_for("run 1: ", 5)
-        pace = float(re.search(r"real-time factor ([0-9.]+)", line).group(1))
-        assert abs(pace / SPEED - 1) < 0.05, line
-        assert not [text for _, _, text in pilot.texts if "RC" in text and "lost" in text.lower()], pilot.texts
-    finally:
-        if pilot:
-            pilot.land()
-        bridge.stop()
-
-    data = read_run(out, 1)
+def test_pilot_holds_the_airship_through_the_gust_from_px4s_estimate(flight, fmu_path, tmp_path):
+    f = flight()
+    bridge, pilot = f.bridge, f.pilot
+    pilot.fly(hold_position(), rate=50.0)  # 10 Hz of PX4's clock at 5x
+    arm_when_ready(f.px4, pilot)
+    t0_usec = run_start_usec(bridge, 1)
+    # The run: DURATION simulated s at SPEED x, plus margin.
+    bridge.wait_for("run 1 completed", DURATION / SPEED + 30)
+    # The pace held over the whole run (the bridge's own figure: simulated over wall seconds).
+    line = bridge.wait_for("run 1: ", 5)
+    pace = float(re.search(r"real-time factor ([0-9.]+)", line).group(1))
+    assert abs(pace / SPEED - 1) < 0.05, line
+    assert not [text for _, _, text in pilot.texts if "RC" in text and "lost" in text.lower()], pilot.texts
+    data = f.record(1)
+    pilot.land()
     t, x, fa, theta = data["time"], data["airship.x"], data["force.FA"], data["cable.theta"]
     assert t[-1] >= DURATION - 0.1
 
@@ -205,10 +220,10 @@ def test_pilot_holds_the_airship_through_the_gust_from_px4s_estimate(fmu_path, t
     standin = standin_run(fmu_path, tmp_path)
     ref_peak = np.max(np.abs(standin["cable.theta"]))
     peak_all = np.max(np.abs(theta))
-    print(f"\nPX4 run at pace {pace:.3f} (sim.speed {SPEED:g}): peak |theta| {peak_all:.4f} rad (stand-in {ref_peak:.4f} rad, ratio "
-          f"{peak_all / ref_peak:.2f}), peak |x_A| {np.max(np.abs(x)):.2f} m (stand-in "
-          f"{np.max(np.abs(standin['airship.x'])):.2f} m), peak |F_A| {np.max(np.abs(fa)):.0f} N; PX4's x "
-          f"estimate - x_A: median {np.median(err):.3f} m, p95 {np.percentile(err, 95):.3f} m, "
+    print(f"\nPX4 run at pace {pace:.3f} (sim.speed {SPEED:g}): peak |theta| {peak_all:.4f} rad (stand-in "
+          f"{ref_peak:.4f} rad, ratio {peak_all / ref_peak:.2f}), peak |x_A| {np.max(np.abs(x)):.2f} m "
+          f"(stand-in {np.max(np.abs(standin['airship.x'])):.2f} m), peak |F_A| {np.max(np.abs(fa)):.0f} N; "
+          f"PX4's x estimate - x_A: median {np.median(err):.3f} m, p95 {np.percentile(err, 95):.3f} m, "
           f"max {np.max(err):.3f} m over {len(err)} samples")
     # The crane damps the swing the same way: the airship's small extra motion under PX4 (its law
     # at 10 Hz on an estimate, a few tenths of a second behind) changes the peak by a few tens of %.
@@ -238,50 +253,38 @@ enabled = false
     return read_run(out, 1)
 
 
-def test_paced_px4_clock_disarm_ends_the_run_and_a_second_arming_starts_run_2(fmu_path, tmp_path, px4_instance,
-                                                                            px4_factory, pilot_factory):
-    n = px4_instance.n
-    bridge, out = start_paced(fmu_path, tmp_path, n)
-    pilot = None
-    try:
-        bridge.autopilot_address()
-        pilot = pilot_factory(n)
-        px4 = px4_factory(AIRSHIP, instance=px4_instance)
-        boot(bridge, px4, pilot)
-        pilot.fly()
-        rate = pilot.clock_rate(3.0)
-        assert abs(rate / SPEED - 1) < 0.05, rate
+def test_paced_px4_clock_disarm_ends_the_run_and_a_second_arming_starts_run_2(flight):
+    f = flight()
+    px4, pilot, bridge = f.px4, f.pilot, f.bridge
+    pilot.fly()
+    rate = pilot.clock_rate(3.0)
+    assert abs(rate / SPEED - 1) < 0.05, rate
 
-        arm_when_ready(px4, pilot)
-        run_start_usec(bridge, 1)
-        time.sleep(2.0)
-        assert pilot.disarm(force=True)[0] == 0
-        pilot.wait_armed(False, 10)
-        bridge.wait_for("run 1 ended: disarmed", 10)
-        # PX4 runs on (the bridge serves a resting plant on the same link).
-        before = pilot.px4_time()
-        time.sleep(1.0)
-        after = pilot.px4_time()
-        assert before is not None and after is not None and after > before + 0.5 * SPEED, (before, after)
-        assert px4.alive()
+    arm_when_ready(px4, pilot)
+    run_start_usec(bridge, 1)
+    time.sleep(2.0)
+    assert pilot.disarm(force=True)[0] == 0
+    pilot.wait_armed(False, 10)
+    bridge.wait_for("run 1 ended: disarmed", 10)
+    assert len(f.record(1)) > 100
+    # PX4 runs on (the bridge serves a resting plant on the same link).
+    before = pilot.px4_time()
+    time.sleep(1.0)
+    after = pilot.px4_time()
+    assert before is not None and after is not None and after > before + 0.5 * SPEED, (before, after)
+    assert px4.alive()
 
-        arm_when_ready(px4, pilot)
-        run_start_usec(bridge, 2)
-        time.sleep(1.0)
-        assert pilot.disarm(force=True)[0] == 0
-        bridge.wait_for("run 2 ended: disarmed", 10)
-        assert px4.alive() and "Simulator connected" in px4.log()
-        assert px4.log().count("Simulator connected") == 1  # one link for both runs
-    finally:
-        if pilot:
-            pilot.land()
-        bridge.stop()
-    for run in (1, 2):
-        assert (out / f"run_{run}.csv").is_file()
+    arm_when_ready(px4, pilot)
+    run_start_usec(bridge, 2)
+    time.sleep(1.0)
+    assert pilot.disarm(force=True)[0] == 0
+    bridge.wait_for("run 2 ended: disarmed", 10)
+    assert len(f.record(2)) > 100
+    assert px4.alive()
+    assert px4.log().count("Simulator connected") == 1  # one link for both runs
 
 
-def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(fmu_path, tmp_path, px4_instance,
-                                                                          px4_factory, pilot_factory):
+def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(flight):
     from test_gcs import ground_station_port
     port = ground_station_port()
     if port != 14550:
@@ -290,58 +293,38 @@ def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(fmu_pa
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
     from mavsdk.plugins.winch import Winch
 
-    n = px4_instance.n
-    bridge, _ = start_paced(fmu_path, tmp_path, n)
-    pilot = None
-    try:
-        bridge.autopilot_address()
-        pilot = pilot_factory(n)
-        px4 = px4_factory(AIRSHIP, instance=px4_instance)
-        with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
-            assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == ConnectionResult.SUCCESS
-            boot(bridge, px4, pilot)
-            end, system = time.monotonic() + 20, None
-            while time.monotonic() < end:
-                found = [s for s in m.get_systems() if s.get_system_id() == 1]
-                if found and found[0].has_autopilot() and 169 in found[0].component_ids():
-                    system = found[0]
-                    break
-                time.sleep(0.1)
-            assert system is not None, [(s.get_system_id(), s.component_ids()) for s in m.get_systems()]
-            assert 1 in system.component_ids()
-            pilot.fly()
-            arm_when_ready(px4, pilot)
-            winch = Winch(system)
-            winch.relax(1)
-            bridge.wait_for("Crane STANDBY: stabiliser off", 5)
-            winch.hold(1)
-            bridge.wait_for("Crane ACTIVE: stabiliser on", 5)
-            assert pilot.armed()
-            assert pilot.disarm(force=True)[0] == 0
-    finally:
-        if pilot:
-            pilot.land()
-        bridge.stop()
-
-
-def test_px4_quadrotor_boots_arms_and_runs_in_lockstep(fmu_path, tmp_path, px4_instance, px4_factory, pilot_factory):
-    n = px4_instance.n
-    bridge, _ = start_paced(fmu_path, tmp_path, n)
-    pilot = None
-    try:
-        bridge.autopilot_address()
-        pilot = pilot_factory(n)
-        px4 = px4_factory(QUADROTOR, instance=px4_instance)
-        boot(bridge, px4, pilot)
+    f = flight()
+    px4, pilot, bridge = f.px4, f.pilot, f.bridge
+    with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
+        assert m.add_any_connection(f"udpin://127.0.0.1:{port}") == ConnectionResult.SUCCESS
+        end, system = time.monotonic() + 20, None
+        while time.monotonic() < end:
+            found = [s for s in m.get_systems() if s.get_system_id() == 1]
+            if found and found[0].has_autopilot() and 169 in found[0].component_ids():
+                system = found[0]
+                break
+            time.sleep(0.1)
+        assert system is not None, [(s.get_system_id(), s.component_ids()) for s in m.get_systems()]
+        assert 1 in system.component_ids()
         pilot.fly()
-        rate = pilot.clock_rate(2.0)
-        assert abs(rate / SPEED - 1) < 0.05, rate
         arm_when_ready(px4, pilot)
-        run_start_usec(bridge, 1)
+        winch = Winch(system)
+        winch.relax(1)
+        bridge.wait_for("Crane STANDBY: stabiliser off", 5)
+        winch.hold(1)
+        bridge.wait_for("Crane ACTIVE: stabiliser on", 5)
+        assert pilot.armed()
         assert pilot.disarm(force=True)[0] == 0
-        pilot.wait_armed(False, 10)
-        bridge.wait_for("run 1 ended: disarmed", 10)
-    finally:
-        if pilot:
-            pilot.land()
-        bridge.stop()
+
+
+def test_px4_quadrotor_boots_arms_and_runs_in_lockstep(flight):
+    f = flight(QUADROTOR)
+    pilot, bridge = f.pilot, f.bridge
+    pilot.fly()
+    rate = pilot.clock_rate(2.0)
+    assert abs(rate / SPEED - 1) < 0.05, rate
+    arm_when_ready(f.px4, pilot)
+    run_start_usec(bridge, 1)
+    assert pilot.disarm(force=True)[0] == 0
+    pilot.wait_armed(False, 10)
+    bridge.wait_for("run 1 ended: disarmed", 10)
