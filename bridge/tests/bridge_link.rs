@@ -113,6 +113,15 @@ fn start(scratch: &Scratch, config: &str, extra: &[&str]) -> (Bridge, String, st
     (b, addr, stats)
 }
 
+/// The stand-in autopilot flying the bridge at `addr` with the scratch folder's config, to its
+/// end: its exit code and stderr.
+fn standin(scratch: &Scratch, addr: &str, extra: &[&str]) -> (i32, String) {
+    let cfg = scratch.0.join("bridge.toml");
+    let mut args = vec![os("--connect"), os(addr), os("--config"), cfg.as_os_str()];
+    args.extend(extra.iter().map(os));
+    run_standin(env!("CARGO_BIN_EXE_airship-autopilot"), &args)
+}
+
 /// A PX4-like client that answers every HIL_SENSOR, wrapping each reply in abuse; stops after
 /// `answer` replies when given (a disconnect mid-run).
 fn abusive_autopilot(addr: &str, answer: Option<u64>) -> u64 {
@@ -201,20 +210,7 @@ fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cle
     // First connection: 100 steps, then gone.
     assert_eq!(abusive_autopilot(&addr, Some(100)), 100);
     // Then the stand-in flies two whole runs, reconnecting in between, to a set point 1 m ahead.
-    let cfg = scratch.0.join("bridge.toml");
-    let (code, err) = run_standin(
-        env!("CARGO_BIN_EXE_airship-autopilot"),
-        &[
-            os("--connect"),
-            os(&addr),
-            os("--config"),
-            cfg.as_os_str(),
-            os("--runs"),
-            os("2"),
-            os("--setpoint"),
-            os("1"),
-        ],
-    );
+    let (code, err) = standin(&scratch, &addr, &["--runs", "2", "--setpoint", "1"]);
     assert_eq!(code, 0, "{err}");
     // The bridge keeps serving after each run: it is still there.
     std::thread::sleep(Duration::from_millis(200));
@@ -521,18 +517,7 @@ fn the_stand_in_flies_the_px4_preset_map_and_start_on_arming_like_the_default() 
     ] {
         let scratch = Scratch::new(name);
         let (bridge, addr, _) = start(&scratch, &format!("{SHORT}{extra}"), &["--exit-when-done"]);
-        let cfg = scratch.0.join("bridge.toml");
-        let (code, err) = run_standin(
-            env!("CARGO_BIN_EXE_airship-autopilot"),
-            &[
-                os("--connect"),
-                os(&addr),
-                os("--config"),
-                cfg.as_os_str(),
-                os("--setpoint"),
-                os("1"),
-            ],
-        );
+        let (code, err) = standin(&scratch, &addr, &["--setpoint", "1"]);
         assert_eq!(code, 0, "{err}");
         let (code, log) = bridge.wait();
         assert_eq!(code, 0, "{log}");
