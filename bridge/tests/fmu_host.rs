@@ -202,28 +202,77 @@ fn with_resources(name: &str, files: &[(&str, &[u8])]) -> std::path::PathBuf {
 
 #[test]
 fn a_geometry_file_in_the_resources_replaces_g1_and_a_bad_one_is_refused() {
+    // At t = 0 the cuboid rests at the home pose with F_C = 0, so the cables carry
+    // w = (0, 0, (m_C + m_L + ρl) g, 0, 0, 0). Independent of the FMU: the geometry's own wrench
+    // matrix (CDPM.md §3, written out here: column i = [u_i; b_i × u_i], u_i the unit vector
+    // from P + b_i to a_i, R = I at home) must give W t = w, and the model library's tension
+    // distribution for the same geometry must give the same eight tensions (CDPM.md §8's pass
+    // rule, 1e-9 max(1, |t|)). G1's tensions do not hold G2 in equilibrium, so a G2 file that
+    // was ignored fails.
+    use crane_fmu::model::cdpm::Geometry;
+    use crane_fmu::model::{Params, Simulation};
+    let names: Vec<String> = (1..=8).map(|i| format!("winch[{i}].tension")).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
     let tensions = |fmu: &Fmu| {
         let mut inst = fmu.instantiate("geometry", false).unwrap();
         inst.setup_experiment(0.0, None).unwrap();
         inst.enter_initialization_mode().unwrap();
         inst.exit_initialization_mode().unwrap();
-        let vrs = inst
-            .real_refs(&["winch[1].tension", "winch[2].tension"])
-            .unwrap();
-        let mut t = [0.0; 2];
+        let vrs = inst.real_refs(&names).unwrap();
+        let mut t = [0.0; 8];
         inst.get_real(&vrs, &mut t).unwrap();
         t
     };
+    let p = Params::default();
+    let weight = (p.cuboid_mass + p.load_mass + p.cable_rho * p.cable_length) * p.g;
+    let w = [0.0, 0.0, weight, 0.0, 0.0, 0.0];
+    let residual = |g: &Geometry, t: &[f64; 8]| {
+        let mut wt = [0.0; 6];
+        for ((a, b), t_i) in g.frame.iter().zip(&g.platform).zip(t) {
+            let d: [f64; 3] = std::array::from_fn(|k| a[k] - g.home[k] - b[k]);
+            let n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let u = d.map(|x| x / n);
+            let m = [
+                b[1] * u[2] - b[2] * u[1],
+                b[2] * u[0] - b[0] * u[2],
+                b[0] * u[1] - b[1] * u[0],
+            ];
+            for k in 0..3 {
+                wt[k] += u[k] * t_i;
+                wt[k + 3] += m[k] * t_i;
+            }
+        }
+        wt.iter()
+            .zip(&w)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    let library = |g: Geometry| {
+        let mut p = Params::default();
+        p.crane.geometry = g;
+        Simulation::new(p).unwrap().outputs().unwrap().crane.tension
+    };
+    let close = |a: &[f64; 8], b: &[f64; 8]| {
+        a.iter()
+            .zip(b)
+            .all(|(x, y)| (x - y).abs() <= 1e-9 * y.abs().max(1.0))
+    };
     let g1 = tensions(&Fmu::load(&common::packaged_fmu()).unwrap());
-    let g2_json = serde_json::to_vec(&crane_fmu::model::cdpm::Geometry::g2()).unwrap();
+    let g2_json = serde_json::to_vec(&Geometry::g2()).unwrap();
     let g2_path = with_resources("g2", &[("geometry.json", &g2_json)]);
     let g2 = tensions(&Fmu::load(&g2_path).unwrap());
-    assert!(
-        g1.iter()
-            .zip(&g2)
-            .all(|(a, b)| a.is_finite() && b.is_finite() && a != b),
-        "{g1:?} {g2:?}"
-    );
+    for (t, g, name) in [
+        (&g1, Geometry::default(), "G1"),
+        (&g2, Geometry::g2(), "G2"),
+    ] {
+        let r = residual(&g, t);
+        assert!(r <= 1e-9 * weight, "{name}: |W t - w| = {r}, {t:?}");
+        let want = library(g);
+        assert!(close(t, &want), "{name}: {t:?} vs the library's {want:?}");
+    }
+    let r = residual(&Geometry::g2(), &g1);
+    assert!(r > 1.0, "G1's tensions hold G2 too: {r}");
     let bad_path = with_resources("badgeom", &[("geometry.toml", b"t_min = 1\n")]);
     let bad = Fmu::load(&bad_path).unwrap();
     let e = bad.instantiate("bad", false).err().unwrap();

@@ -2,20 +2,51 @@
 //! stays ok, the tensions produce the required wrench, and the winch accelerations follow the
 //! sign pattern of CDPM.md §7.
 
+mod common;
+
+use common::{max_abs, Table};
 use crane_fmu::model::cdpm::kinematics;
 use crane_fmu::model::{Params, Simulation, Variant};
 use nalgebra::{SVector, Vector3, Vector6};
 
 #[test]
 fn during_the_gust_scenario_the_cables_hold_and_the_winches_follow_the_cuboid() {
-    for variant in [Variant::Reduced, Variant::Full] {
+    for (variant, file) in [
+        (Variant::Reduced, "default_reduced.csv"),
+        (Variant::Full, "default_full.csv"),
+    ] {
         let p = Params {
             variant,
             ..Params::default()
         };
         let g = p.crane.geometry;
         let weight = (p.cuboid_mass + p.load_mass + p.cable_rho * p.cable_length) * p.g;
+        // The hoisting cable: at rest exactly the load and cable weight (m_L + ρl) g = 613.1 N;
+        // during the run T = (m_L + ρl)(g cos θ − a_p sin θ) + (m_L (l + r_L) + ρl²/2) θ̇²
+        // deviates from it by at most the sum of its terms' worst cases, each from the
+        // reference's peaks (|θ| ≤ 0.0413, |θ̇| ≤ 0.0213, |a_p| = |ẍ_A + ẍ_C| ≤ 0.239 by finite
+        // differences of its velocities): 0.52 + 0.62 + 0.36 = 1.5 N, 0.24 % (measured 0.36 N).
+        let hanging = (p.load_mass + p.cable_rho * p.cable_length) * p.g;
+        let reference = Table::read(file);
+        let theta = max_abs(reference.column("theta"));
+        let omega = max_abs(reference.column("theta_dot"));
+        let (u_a, u_c) = (reference.column("x_A_dot"), reference.column("x_C_dot"));
+        let time = reference.column("time");
+        let a_p = max_abs(
+            (1..time.len())
+                .map(|k| (u_a[k] + u_c[k] - u_a[k - 1] - u_c[k - 1]) / (time[k] - time[k - 1])),
+        );
+        let (m_l, l, r) = (p.load_mass, p.cable_length, p.load_radius);
+        let tension_bound = hanging * (1.0 - theta.cos())
+            + (m_l + p.cable_rho * l) * a_p * theta.sin()
+            + (m_l * (l + r) + 0.5 * p.cable_rho * l * l) * omega * omega;
+        assert!(tension_bound < 2.0, "{tension_bound}");
         let mut sim = Simulation::new(p).unwrap();
+        let at_rest = sim.outputs().unwrap().cable_tension;
+        assert!(
+            (at_rest - hanging).abs() <= 1e-12 * hanging,
+            "{at_rest} vs {hanging}"
+        );
         let mut checked_signs = 0;
         for _ in 0..10_000 {
             sim.advance(0.01).unwrap();
@@ -61,10 +92,8 @@ fn during_the_gust_scenario_the_cables_hold_and_the_winches_follow_the_cuboid() 
                     );
                 }
             }
-            // The hoisting cable carries about the hanging weight.
-            let hanging = (p.load_mass + p.cable_rho * p.cable_length) * p.g;
             assert!(
-                (o.cable_tension - hanging).abs() < 0.05 * hanging,
+                (o.cable_tension - hanging).abs() <= tension_bound,
                 "t = {}: {}",
                 o.time,
                 o.cable_tension

@@ -2,22 +2,35 @@
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 OUTPUTS = ["airship.x", "cuboid.x", "cable.theta", "cable.delta", "force.FA", "force.FC",
-           "airship.v", "cuboid.v", "cable.omega", "cable.deltaDot"]
+           "airship.v", "cuboid.v", "cable.omega", "cable.deltaDot", "force.gust", "load.x", "load.z",
+           "cable.tip"]
 
 
 class Crane:
     """One instance of the FMU, addressed by variable name."""
 
-    def __init__(self, fmu_path, name="crane", unzipdir=None):
+    def __init__(self, fmu_path, name="crane", unzipdir=None, log=None):
+        """log: a list that receives (status, category, message) of every message the FMU logs."""
         self.md = read_model_description(fmu_path)
         self.vars = {v.name: v for v in self.md.modelVariables}
         self.dir = unzipdir or extract(fmu_path)
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                              modelIdentifier="CraneAirship", instanceName=name)
-        self.fmu.instantiate(loggingOn=False)
+        callbacks = None
+        if log is not None:
+            def logger(component, instance, status, category, message):
+                log.append((status, category.decode(), message.decode()))
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            self._callbacks = callbacks       # kept alive as long as the instance
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=False)
         self.t = 0.0
 
     def vr(self, name):

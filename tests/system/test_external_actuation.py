@@ -4,6 +4,7 @@ order, as the zero-order hold predicts)."""
 
 import numpy as np
 
+from conftest import reference
 from helpers import Crane
 
 GAINS = dict(kpA=200.0, kvA=200.0, kpT=200.0, kvT=150.0, kpD=200.0, kvD=150.0, kpC=100.0, kvC=100.0)
@@ -43,5 +44,10 @@ def test_external_pd_converges_to_the_internal_law_at_first_order(fmu_path):
     print("max |theta error| per step:", dict(zip(steps, errors)), "fitted order", order)
     assert all(e > 0 for e in errors)
     assert order >= 0.8, (errors, order)
-    # And the error is small in absolute terms at the FMU's default step.
-    assert errors[2] < 0.05 * np.max(np.abs(internal))
+    # And the error is of the size of the hold's delay: the hold delays the forces by h/2 on
+    # average and the trajectory lags by up to about h (measured: 0.98 h), and a trajectory that
+    # lags by tau differs from itself by at most tau max|theta'|. The bound is 1.5 h max|theta'|,
+    # max|theta'| = 0.0212 rad/s from the reference: 3.2e-4 rad at 10 ms (the error is 2.1e-4).
+    omega = np.max(np.abs(reference("default_reduced.csv")["theta_dot"]))
+    for h, e in zip(steps, errors):
+        assert e <= 1.5 * h * omega, (h, e, 1.5 * h * omega)

@@ -12,8 +12,8 @@ from fmpy.fmi1 import FMICallException
 from helpers import Crane
 
 
-def saved_run(fmu_path):
-    crane = Crane(fmu_path)
+def saved_run(fmu_path, log=None):
+    crane = Crane(fmu_path, log=log)
     crane.start(model=2, gust__A=500.0, init__theta=0.02)
     crane.run(0.01, 1500)
     state = crane.fmu.getFMUstate()
@@ -56,23 +56,29 @@ def test_deserialized_state_in_another_process_continues_bit_identically(fmu_pat
     assert np.array_equal(np.load(tmp_path / "rest.npy"), rest)
 
 
-def test_damaged_states_are_refused_and_the_instance_lives_on(fmu_path):
-    crane, blob, t, rest = saved_run(fmu_path)
+def test_damaged_states_are_refused_for_their_reason_and_the_instance_lives_on(fmu_path):
+    log = []
+    crane, blob, t, rest = saved_run(fmu_path, log)
     rng = np.random.default_rng(7)
     flipped = bytearray(blob)
     flipped[len(blob) // 2] ^= 0x10
     other_guid = blob.replace(b"{", b"[", 1)
+    # Each damage and the reason the FMU must log for it (fmu/src/fmi2/state.rs checks the
+    # length, magic, version, GUID, then the checksum, so each case reaches its own check).
     damaged = {
-        "truncated": blob[: len(blob) - 9],
-        "empty-ish": blob[:10],
-        "one byte flipped": bytes(flipped),
-        "other GUID": other_guid,
-        "other version": blob[:8] + b"\x02\x00\x00\x00" + blob[12:],
-        "random": rng.integers(0, 256, len(blob), dtype=np.uint8).tobytes(),
+        "truncated": (blob[: len(blob) - 9], "checksum mismatch"),
+        "empty-ish": (blob[:10], "too short (10 bytes)"),
+        "one byte flipped": (bytes(flipped), "checksum mismatch"),
+        "other GUID": (other_guid, "serialized state is for GUID ["),
+        "other version": (blob[:8] + b"\x02\x00\x00\x00" + blob[12:], "format version 2, this FMU reads version 1"),
+        "random": (rng.integers(0, 256, len(blob), dtype=np.uint8).tobytes(), "bad magic"),
     }
-    for what, data in damaged.items():
-        with pytest.raises(FMICallException):
+    for what, (data, reason) in damaged.items():
+        del log[:]
+        with pytest.raises(FMICallException) as e:
             crane.fmu.deSerializeFMUstate(data)
+        assert e.value.status == 3, (what, e.value)       # fmi2Error: refused, not fatal
+        assert any(reason in message for _, _, message in log), (what, log)
     # Still usable: it steps on from where it was.
     before = crane.get()
     crane.run(0.01, 10)

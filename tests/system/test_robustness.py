@@ -7,16 +7,22 @@ import math
 
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from helpers import Crane
 
 
+FMI2_ERROR = 3
+
+
 def error(call, *args):
+    """The call fails with exactly fmi2Error: the instance is still usable (reset, restore,
+    free), which fmi2Fatal (4) would deny."""
     with pytest.raises(FMICallException) as e:
         call(*args)
-    assert e.value.status >= 3, e.value
+    assert e.value.status == FMI2_ERROR, e.value
 
 
 def test_calls_in_the_wrong_state_are_errors(fmu_path):
@@ -90,19 +96,28 @@ def test_a_huge_step_is_refused_and_the_instance_can_be_restored_or_reset(fmu_pa
 def test_a_blow_up_is_an_error_not_nan_outputs(fmu_path):
     c = Crane(fmu_path)
     c.start(ctrl__kvA=-1e6)
-    with pytest.raises(FMICallException):
+    with pytest.raises(FMICallException) as e:
         for _ in range(10000):
             c.step(0.5)
+    assert e.value.status == FMI2_ERROR, e.value
     assert np.all(np.isfinite(c.get()))
     c.fmu.freeInstance()
 
 
 def test_wrong_guid_and_bad_instantiation_arguments_give_no_instance(fmu_path):
     c = Crane(fmu_path)
-    bad = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=c.dir,
-                    modelIdentifier="CraneAirship", instanceName="bad")
-    with pytest.raises(Exception):
-        bad.instantiate()
+    bad_guid = "{00000000-0000-0000-0000-000000000000}"
+    bad = FMU2Slave(guid=bad_guid, unzipDirectory=c.dir, modelIdentifier="CraneAirship", instanceName="bad")
+    log = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda comp, inst, status, cat, msg: log.append((status, msg.decode())))
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    # fmpy raises a plain Exception when fmi2Instantiate returns NULL; the FMU logs why.
+    with pytest.raises(Exception, match="^Failed to instantiate model$") as e:
+        bad.instantiate(callbacks=callbacks)
+    assert type(e.value) is Exception
+    assert any(f"GUID {bad_guid} does not match" in m for _, m in log), log
     c.start()
     c.run(0.01, 5)                       # the other instance is unaffected
     c.free()
