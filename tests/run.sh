@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command (README): installs what the tests need and runs every test.
-#   1. packages the FMU (release build) into target/fmu/CraneAirship.fmu;
+#   1. packages the FMU (release build for glibc 2.17, with the toolchain
+#      bridge/portable-toolchain.sh installs) into target/fmu/CraneAirship.fmu;
 #   2. the Rust tests of every crate (model, FMI layer, modelDescription, FMU host, commands,
 #      the MAVLink bridge with its stand-in autopilot over loopback);
 #   3. the system tests: real masters (fmpy, libcosim, fmutool) driving the packaged FMU,
@@ -17,8 +18,11 @@ if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
   apt-get update -qq && apt-get install -y -qq python3-venv
 fi
 
-echo "== packaging the FMU"
-cargo run --release --locked -q -p bridge --bin crane-package
+echo "== portable toolchain (zig from PyPI, cargo-zigbuild from crates.io) into target/"
+bash bridge/portable-toolchain.sh
+
+echo "== packaging the FMU (binary for glibc 2.17; --portable: no silent native fallback)"
+cargo run --release --locked -q -p bridge --bin crane-package -- --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 
 echo "== Rust tests"

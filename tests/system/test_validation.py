@@ -106,4 +106,8 @@ def test_documented_minimum_glibc_is_the_binary_requirement(fmu_path, tmp_path):
     needed = max((tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_(\d+\.\d+(?:\.\d+)?)", versions)))
     text = ".".join(map(str, needed))
     doc = zipfile.ZipFile(fmu_path).read("documentation/index.html").decode()
-    assert f"needs glibc {text} or newer" in doc, text
+    assert f"the newest symbol version it references is <code>GLIBC_{text}</code>" in doc, text
+    # The stated requirement: that version, or for a portable build the glibc it was built for
+    # (2.17, above the 2.14 its symbols need): never below what the binary references.
+    stated = re.search(r"needs glibc (\d+(?:\.\d+)+) or newer", doc).group(1)
+    assert tuple(int(x) for x in stated.split(".")) >= needed, (stated, text)

@@ -1,21 +1,78 @@
-//! `crane-package`: builds the release FMU library and writes `target/fmu/CraneAirship.fmu`.
+//! `crane-package`: builds the release FMU library — for glibc 2.17 with cargo-zigbuild when
+//! that toolchain is installed, else natively — and writes `target/fmu/CraneAirship.fmu`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use crane_bridge::package::{build_library, default_fmu_path, write_fmu};
+use crane_bridge::package::{
+    build_library_with, default_fmu_path, write_fmu, Build, Mode, PORTABLE_GLIBC, TARGET,
+    TOOLCHAIN_SCRIPT,
+};
+
+fn usage() -> String {
+    format!(
+        "Usage: crane-package [--portable | --native] [OUT.fmu]\n\n\
+         Builds the release FMU library and writes the FMI 2.0 Co-Simulation archive, by default\n\
+         {}.\n\n\
+         The binary is built for glibc {PORTABLE_GLIBC} (cargo zigbuild --target {TARGET}.{PORTABLE_GLIBC}),\n\
+         so that the FMU loads on any x86-64 Linux with glibc >= {PORTABLE_GLIBC}, when cargo-zigbuild and\n\
+         zig are found ({TOOLCHAIN_SCRIPT} installs them into target/; or CRANE_ZIGBUILD,\n\
+         CRANE_ZIG, PATH); else natively (cargo build), needing this machine's glibc.\n\n\
+         Options:\n  \
+         --portable  fail instead of falling back to a native build\n  \
+         --native    build natively even when the portable toolchain is there\n\n\
+         It prints which build it made and the glibc the binary needs (read from the binary).",
+        default_fmu_path().display()
+    )
+}
 
 fn main() -> ExitCode {
-    let out = std::env::args_os()
-        .nth(1)
-        .map(PathBuf::from)
-        .unwrap_or_else(default_fmu_path);
-    if out.as_os_str() == "--help" || out.as_os_str() == "-h" {
-        println!("Usage: crane-package [OUT.fmu]\n\nBuilds the release FMU library (cargo build --release -p fmu) and writes the\nFMI 2.0 Co-Simulation archive, by default {}.", default_fmu_path().display());
-        return ExitCode::SUCCESS;
+    let mut mode = Mode::Auto;
+    let mut out = None;
+    for arg in std::env::args_os().skip(1) {
+        match arg.to_str() {
+            Some("--help" | "-h") => {
+                println!("{}", usage());
+                return ExitCode::SUCCESS;
+            }
+            Some("--native") => mode = Mode::Native,
+            Some("--portable") => mode = Mode::Portable,
+            Some(s) if s.starts_with('-') => {
+                eprintln!("crane-package: error: unknown option {s}\n\n{}", usage());
+                return ExitCode::from(2);
+            }
+            _ if out.is_none() => out = Some(PathBuf::from(arg)),
+            _ => {
+                eprintln!(
+                    "crane-package: error: more than one output path\n\n{}",
+                    usage()
+                );
+                return ExitCode::from(2);
+            }
+        }
     }
-    match build_library().and_then(|lib| write_fmu(&lib, &out)) {
-        Ok(()) => {
+    let out = out.unwrap_or_else(default_fmu_path);
+    let result = build_library_with(mode).and_then(|lib| Ok((write_fmu(&lib, &out)?, lib)));
+    match result {
+        Ok((req, lib)) => {
+            match &lib.build {
+                Build::Portable { tools, .. } => println!(
+                    "crane-package: portable build ({TARGET}.{PORTABLE_GLIBC}, {tools}): needs glibc {} or newer (newest symbol version {})",
+                    req.glibc, req.newest_symbol
+                ),
+                Build::Native { fallback } => {
+                    if let Some(why) = fallback {
+                        eprintln!(
+                            "crane-package: {why}: native build, needs glibc {}; run {TOOLCHAIN_SCRIPT} for a portable one (glibc {PORTABLE_GLIBC})",
+                            req.glibc
+                        );
+                    }
+                    println!(
+                        "crane-package: native build (this machine's glibc): needs glibc {} or newer",
+                        req.glibc
+                    );
+                }
+            }
             println!("wrote {}", out.display());
             ExitCode::SUCCESS
         }

@@ -3,6 +3,8 @@
 
 use model_description::{ModelDescription, VariableKind};
 
+use super::Requirement;
+
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -33,8 +35,8 @@ fn start_text(kind: &VariableKind) -> (String, String) {
     }
 }
 
-/// The page, with the minimum glibc version the binary needs.
-pub fn documentation(md: &ModelDescription, glibc: &str) -> String {
+/// The page, with what the binary needs (read from it).
+pub fn documentation(md: &ModelDescription, req: &Requirement) -> String {
     let mut rows = String::new();
     for v in &md.model_variables.variables {
         let (ty, start) = start_text(&v.kind);
@@ -92,7 +94,7 @@ Dormand&ndash;Prince 5(4) method at relative tolerance <code>solver.tolerance</c
 <li>Default experiment: {start} s to {stop} s, step {step} s (the paper's gust scenario).</li>
 <li>External actuation: set <code>ctrl.airshipInternal</code> / <code>ctrl.craneInternal</code> to false and drive
 <code>in.FA</code> / <code>in.FC</code>; <code>in.Fgust</code> always adds to the Ricker gust (<code>gust.A</code> = 0 switches it off).</li>
-<li>Binary: <code>binaries/linux64/{id}.so</code>, x86_64 Linux, needs glibc {glibc} or newer (and libgcc_s).</li>
+<li>Binary: <code>binaries/linux64/{id}.so</code>, x86_64 Linux, needs glibc {glibc} or newer ({build}; the newest symbol version it references is <code>{newest}</code>) and the libraries {libraries}.</li>
 <li>Log categories: {categories}.</li>
 </ul>
 <h2>Enumerations</h2><ul>{types}</ul>
@@ -109,6 +111,15 @@ Dormand&ndash;Prince 5(4) method at relative tolerance <code>solver.tolerance</c
             .as_ref()
             .map(|c| c.model_identifier.clone())
             .unwrap_or_default()),
+        glibc = esc(&req.glibc),
+        build = esc(&req.build),
+        newest = esc(&req.newest_symbol),
+        libraries = req
+            .libraries
+            .iter()
+            .map(|l| format!("<code>{}</code>", esc(l)))
+            .collect::<Vec<_>>()
+            .join(", "),
         start = exp.start_time.unwrap_or(0.0),
         stop = exp.stop_time.unwrap_or(0.0),
         step = exp.step_size.unwrap_or(0.0),

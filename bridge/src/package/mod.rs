@@ -1,7 +1,11 @@
-//! Packaging `CraneAirship.fmu`: builds the release cdylib, generates `modelDescription.xml`
-//! and `documentation/index.html` from the variable table, and zips them.
+//! Packaging `CraneAirship.fmu`: builds the release cdylib — portable (glibc 2.17, with
+//! cargo-zigbuild and zig) when that toolchain is there, else native — generates
+//! `modelDescription.xml` and `documentation/index.html` (with the binary's requirement, read
+//! from the binary) from the variable table, and zips them.
 
+pub mod elf;
 mod html;
+pub mod toolchain;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,6 +15,10 @@ use crane_fmu::crane::Crane;
 use crane_fmu::fmi2::description::model_description;
 use crane_fmu::fmi2::FmuModel;
 use zip::write::SimpleFileOptions;
+
+use elf::GlibcVersion;
+use toolchain::Zigbuild;
+pub use toolchain::TOOLCHAIN_SCRIPT;
 
 /// The workspace root (this crate's parent folder).
 pub fn workspace_root() -> PathBuf {
@@ -34,18 +42,160 @@ pub fn default_fmu_path() -> PathBuf {
         .join(format!("{}.fmu", Crane::MODEL_NAME))
 }
 
-/// Runs `cargo build --release -p fmu --lib` and returns the built shared library.
-pub fn build_library() -> Result<PathBuf, String> {
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let status = Command::new(cargo)
-        .args(["build", "--release", "--locked", "-p", "fmu", "--lib"])
+/// The glibc the portable build targets: the oldest zig and Rust's `x86_64-unknown-linux-gnu`
+/// support (manylinux2014, CentOS 7).
+pub const PORTABLE_GLIBC: &str = "2.17";
+/// The target triple of the FMU binary.
+pub const TARGET: &str = "x86_64-unknown-linux-gnu";
+
+/// Which build `build_library_with` makes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Portable when the toolchain is found, else native (saying so).
+    Auto,
+    /// Portable, or an error when the toolchain is missing.
+    Portable,
+    /// Native: linked against this machine's glibc.
+    Native,
+}
+
+/// How a library was built.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Build {
+    /// `cargo zigbuild --target x86_64-unknown-linux-gnu.2.17`.
+    Portable {
+        /// The targeted glibc (`PORTABLE_GLIBC`).
+        glibc: String,
+        /// e.g. `cargo-zigbuild 0.25.0, zig 0.17.1`.
+        tools: String,
+    },
+    /// `cargo build`: against the build machine's glibc. `fallback` says why, when the
+    /// portable build was wanted but its toolchain is missing.
+    Native { fallback: Option<String> },
+}
+
+/// A built FMU library.
+#[derive(Clone, Debug)]
+pub struct Library {
+    pub path: PathBuf,
+    pub build: Build,
+}
+
+/// What a library asks of the system, read from the binary.
+#[derive(Clone, Debug)]
+pub struct Requirement {
+    /// The oldest glibc it runs on: the newest GLIBC symbol version it references, and for a
+    /// portable build at least the glibc it was built for.
+    pub glibc: String,
+    /// The newest `GLIBC_x.y` symbol version it references.
+    pub newest_symbol: String,
+    /// Its `DT_NEEDED` libraries.
+    pub libraries: Vec<String>,
+    /// One line on how it was built, for the documentation page.
+    pub build: String,
+}
+
+impl Library {
+    /// Reads the library's requirement from the binary.
+    pub fn requirement(&self) -> Result<Requirement, String> {
+        let binary =
+            std::fs::read(&self.path).map_err(|e| format!("{}: {e}", self.path.display()))?;
+        requirement(&binary, &self.build)
+    }
+}
+
+/// The requirement of `binary` built as `build`.
+pub fn requirement(binary: &[u8], build: &Build) -> Result<Requirement, String> {
+    let needs = elf::needs(binary)?;
+    let newest = needs
+        .newest_glibc()
+        .ok_or("the binary references no GLIBC symbol version")?;
+    let (glibc, build) = match build {
+        Build::Portable { glibc, tools } => {
+            let target = GlibcVersion::parse(glibc).ok_or("bad glibc version")?;
+            (
+                newest.clone().max(target),
+                format!("built for glibc {glibc}: target {TARGET}.{glibc}, {tools}"),
+            )
+        }
+        Build::Native { .. } => (
+            newest.clone(),
+            "native build, linked against the build machine's glibc".to_string(),
+        ),
+    };
+    Ok(Requirement {
+        glibc: glibc.to_string(),
+        newest_symbol: format!("GLIBC_{newest}"),
+        libraries: needs.libraries,
+        build,
+    })
+}
+
+/// Builds the FMU library: portable when the toolchain is found, else native (`Mode::Auto`).
+pub fn build_library() -> Result<Library, String> {
+    build_library_with(Mode::Auto)
+}
+
+/// Builds the FMU library in the given mode.
+pub fn build_library_with(mode: Mode) -> Result<Library, String> {
+    let fallback = match mode {
+        Mode::Native => None,
+        Mode::Auto | Mode::Portable => match toolchain::find(&target_dir()) {
+            Ok(zb) => return build_portable(&zb),
+            Err(e) if mode == Mode::Portable => {
+                return Err(format!(
+                    "{e}: run {TOOLCHAIN_SCRIPT} to install the portable toolchain"
+                ))
+            }
+            Err(e) => Some(e),
+        },
+    };
+    let lib = cargo_build(
+        Command::new(std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into())),
+        &["build"],
+        &target_dir().join("release"),
+    )?;
+    Ok(Library {
+        path: lib,
+        build: Build::Native { fallback },
+    })
+}
+
+fn build_portable(zb: &Zigbuild) -> Result<Library, String> {
+    let mut cmd = Command::new(&zb.cargo_zigbuild);
+    cmd.env(zb.zig_env.0, &zb.zig_env.1);
+    let target = format!("{TARGET}.{PORTABLE_GLIBC}");
+    let lib = cargo_build(
+        cmd,
+        &["zigbuild", "--target", &target],
+        &target_dir().join(TARGET).join("release"),
+    )?;
+    Ok(Library {
+        path: lib,
+        build: Build::Portable {
+            glibc: PORTABLE_GLIBC.into(),
+            tools: format!("{}, zig {}", zb.version, zb.zig_version),
+        },
+    })
+}
+
+/// Runs `cmd ARGS --release --locked -p fmu --lib` in the workspace and returns the library
+/// in `out_dir`.
+fn cargo_build(mut cmd: Command, args: &[&str], out_dir: &Path) -> Result<PathBuf, String> {
+    let status = cmd
+        .args(args)
+        .args(["--release", "--locked", "-p", "fmu", "--lib"])
         .current_dir(workspace_root())
         .status()
-        .map_err(|e| format!("cannot run cargo: {e}"))?;
+        .map_err(|e| format!("cannot run {}: {e}", cmd.get_program().to_string_lossy()))?;
     if !status.success() {
-        return Err(format!("cargo build of the FMU library failed ({status})"));
+        return Err(format!(
+            "{} {} of the FMU library failed ({status})",
+            cmd.get_program().to_string_lossy(),
+            args[0]
+        ));
     }
-    let lib = target_dir().join("release").join("libcrane_fmu.so");
+    let lib = out_dir.join("libcrane_fmu.so");
     if lib.is_file() {
         Ok(lib)
     } else {
@@ -53,38 +203,14 @@ pub fn build_library() -> Result<PathBuf, String> {
     }
 }
 
-/// The highest `GLIBC_x.y` symbol version the binary references: the oldest glibc it runs on.
-pub fn minimum_glibc(binary: &[u8]) -> String {
-    let mut best = (2u32, 0u32);
-    let pat = b"GLIBC_2.";
-    let mut i = 0;
-    while let Some(pos) = binary[i..].windows(pat.len()).position(|w| w == pat) {
-        let start = i + pos + pat.len();
-        let digits: String = binary[start..]
-            .iter()
-            .take_while(|b| b.is_ascii_digit() || **b == b'.')
-            .map(|b| *b as char)
-            .collect();
-        let mut parts = digits.split('.').filter_map(|p| p.parse::<u32>().ok());
-        if let Some(minor) = parts.next() {
-            let patch = parts.next().unwrap_or(0);
-            best = best.max((minor, patch));
-        }
-        i = start;
-    }
-    if best.1 == 0 {
-        format!("2.{}", best.0)
-    } else {
-        format!("2.{}.{}", best.0, best.1)
-    }
-}
-
-/// Writes the FMU archive from a built library.
-pub fn write_fmu(library: &Path, out: &Path) -> Result<(), String> {
+/// Writes the FMU archive from a built library; returns what its binary needs.
+pub fn write_fmu(library: &Library, out: &Path) -> Result<Requirement, String> {
     let md = model_description::<Crane>()?;
     let xml = md.to_xml().map_err(|e| e.to_string())?;
-    let binary = std::fs::read(library).map_err(|e| format!("{}: {e}", library.display()))?;
-    let doc = html::documentation(&md, &minimum_glibc(&binary));
+    let binary =
+        std::fs::read(&library.path).map_err(|e| format!("{}: {e}", library.path.display()))?;
+    let req = requirement(&binary, &library.build)?;
+    let doc = html::documentation(&md, &req);
     if let Some(dir) = out.parent() {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     }
@@ -110,5 +236,49 @@ pub fn write_fmu(library: &Path, out: &Path) -> Result<(), String> {
     zip.finish().map_err(|e| e.to_string())?;
     // Renamed into place only when complete: a failed run never leaves a broken FMU.
     std::fs::rename(&tmp, out).map_err(|e| format!("{}: {e}", out.display()))?;
-    Ok(())
+    Ok(req)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_portable_build_needs_at_least_its_target_glibc() {
+        // This test executable, linked natively: its requirement is its newest symbol version.
+        let exe = std::fs::read(std::env::current_exe().unwrap()).unwrap();
+        let native = requirement(&exe, &Build::Native { fallback: None }).unwrap();
+        let newest = native.newest_symbol.strip_prefix("GLIBC_").unwrap();
+        assert_eq!(native.glibc, newest);
+        assert!(native.libraries.iter().any(|l| l == "libc.so.6"));
+        let as_portable = |glibc: &str| {
+            requirement(
+                &exe,
+                &Build::Portable {
+                    glibc: glibc.into(),
+                    tools: "cargo-zigbuild x, zig y".into(),
+                },
+            )
+            .unwrap()
+        };
+        // Claimed to be built for an older glibc than it references: the references win.
+        assert_eq!(as_portable("2.3").glibc, newest);
+        // Built for a newer one than it references: the build target wins.
+        assert_eq!(as_portable("2.99").glibc, "2.99");
+        assert!(as_portable("2.99").build.contains("built for glibc 2.99"));
+        assert!(requirement(b"not elf", &Build::Native { fallback: None }).is_err());
+    }
+
+    #[test]
+    fn docs_and_script_state_the_portable_target() {
+        let root = workspace_root();
+        let doc = std::fs::read_to_string(root.join("docs/fmu.md")).unwrap();
+        assert!(
+            doc.contains(&format!("glibc {PORTABLE_GLIBC} or newer")),
+            "docs/fmu.md"
+        );
+        assert!(doc.contains(TOOLCHAIN_SCRIPT), "docs/fmu.md");
+        let script = std::fs::read_to_string(root.join(TOOLCHAIN_SCRIPT)).unwrap();
+        assert!(script.contains("ZIGLANG_VERSION=") && script.contains("--locked"));
+    }
 }
