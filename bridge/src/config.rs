@@ -342,7 +342,10 @@ pub struct FmuMap {
     pub acceleration: String,
     /// Parameter set to 0 when a weather source is configured (the FMU's own gust).
     pub gust_off: String,
-    /// Start values set before initialisation (numbers or booleans), by variable name.
+    /// Start values set before initialisation (numbers or booleans), by variable name. A
+    /// file's table is merged into the defaults (one line such as `model = 2` must not drop
+    /// `"ctrl.airshipInternal" = false`, which makes the FMU use the autopilot's thrust).
+    #[serde(deserialize_with = "merged_into_default_parameters")]
     pub parameters: BTreeMap<String, Value>,
 }
 
@@ -606,6 +609,21 @@ impl Default for Weather {
     }
 }
 
+/// The FMU's own airship law: off, so that `in.FA` (the autopilot's thrust) acts.
+const AIRSHIP_LAW: &str = "ctrl.airshipInternal";
+
+fn default_parameters() -> BTreeMap<String, Value> {
+    BTreeMap::from([(AIRSHIP_LAW.into(), Value::Bool(false))])
+}
+
+fn merged_into_default_parameters<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<BTreeMap<String, Value>, D::Error> {
+    let mut parameters = default_parameters();
+    parameters.extend(BTreeMap::<String, Value>::deserialize(d)?);
+    Ok(parameters)
+}
+
 impl Default for FmuMap {
     fn default() -> Self {
         FmuMap {
@@ -615,7 +633,7 @@ impl Default for FmuMap {
             velocity: "airship.v".into(),
             acceleration: "airship.a".into(),
             gust_off: "gust.A".into(),
-            parameters: BTreeMap::from([("ctrl.airshipInternal".into(), Value::Bool(false))]),
+            parameters: default_parameters(),
         }
     }
 }
@@ -845,6 +863,17 @@ impl Config {
                 return Err(format!("fmu.parameters.\"{name}\": must be finite"));
             }
         }
+        if self
+            .fmu
+            .parameters
+            .get(AIRSHIP_LAW)
+            .is_some_and(|v| v.as_f64() != 0.0)
+        {
+            return Err(format!(
+                "fmu.parameters.\"{AIRSHIP_LAW}\" = true: the FMU would fly the airship by its own law and ignore the autopilot's thrust ({}); leave it false beside an autopilot",
+                self.fmu.thrust
+            ));
+        }
         Ok(())
     }
 }
@@ -987,6 +1016,22 @@ mod tests {
             Some(&Value::Bool(false)),
             "the other start values stay"
         );
+    }
+
+    #[test]
+    fn a_files_fmu_parameters_merge_into_the_defaults_and_the_autopilots_thrust_stays_in_use() {
+        let c: Config = toml::from_str("[fmu.parameters]\nmodel = 2\n").unwrap();
+        assert_eq!(c.fmu.parameters.get("model"), Some(&Value::Number(2.0)));
+        assert_eq!(
+            c.fmu.parameters.get("ctrl.airshipInternal"),
+            Some(&Value::Bool(false)),
+            "the default start value stays"
+        );
+        c.check().unwrap();
+        let c: Config =
+            toml::from_str("[fmu.parameters]\n\"ctrl.airshipInternal\" = true\n").unwrap();
+        let e = c.check().unwrap_err();
+        assert!(e.contains("ignore the autopilot's thrust"), "{e}");
     }
 
     #[test]
