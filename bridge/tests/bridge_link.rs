@@ -536,3 +536,112 @@ fn the_stand_in_flies_the_px4_preset_map_and_start_on_arming_like_the_default() 
         assert!((a - b).abs() < 1e-3, "{a} vs {b}");
     }
 }
+
+/// Lockstep with a short timeout (0.25 s: long enough that a loaded machine does not miss an
+/// answered step, short enough for a quick test).
+const PATIENT: &str = r#"
+[autopilot]
+listen = "127.0.0.1:0"
+[sim]
+duration = 2.0
+startup_wait = 2.0
+lockstep_timeout = 0.25
+[gcs]
+enabled = false
+"#;
+
+#[test]
+fn a_missing_lockstep_reply_times_out_on_the_last_thrust_and_a_late_reply_updates_but_does_not_answer(
+) {
+    // Steps 0..100 answered with controls[0] = 0.2; steps 100..103 not answered (the socket
+    // stays open and is read); at step 103 a late reply stamped with step 100's time and
+    // controls[0] = -0.6; from step 104 on answers with 0.8.
+    const ANSWERED: u64 = 100;
+    const SILENT: u64 = 3;
+    let scratch = Scratch::new("lockstep-timeout");
+    let (bridge, addr, stats) = start(&scratch, PATIENT, &["--exit-when-done"]);
+    let s = TcpStream::connect(&addr).unwrap();
+    s.set_nodelay(true).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut tx = s.try_clone().unwrap();
+    let mut rx = MavlinkReader::new(s);
+    tx.write_all(&frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), 0))
+        .unwrap();
+    let reply = |time_usec: u64, u: f32| {
+        let mut controls = [0.0; 16];
+        controls[0] = u;
+        MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
+            time_usec,
+            controls,
+            flags: HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP,
+            mode: MavModeFlag::from_bits_retain(129),
+        })
+    };
+    let mut times = Vec::new();
+    let mut silent_waits = Vec::new();
+    let mut last = std::time::Instant::now();
+    while let Ok((_, m)) = rx.read_message::<MavMessage>(MavlinkVersion::V2) {
+        let MavMessage::HIL_SENSOR(m) = m else {
+            continue;
+        };
+        let k = times.len() as u64;
+        assert_eq!(m.time_usec, 1_000_000 + 4000 * k, "one HIL_SENSOR per step");
+        if (ANSWERED + 1..=ANSWERED + SILENT + 1).contains(&k) {
+            silent_waits.push(last.elapsed());
+        }
+        last = std::time::Instant::now();
+        times.push(m.time_usec);
+        let msg = match k {
+            k if k < ANSWERED => Some(reply(m.time_usec, 0.2)),
+            k if k < ANSWERED + SILENT => None,
+            k if k == ANSWERED + SILENT => Some(reply(times[ANSWERED as usize], -0.6)),
+            _ => Some(reply(m.time_usec, 0.8)),
+        };
+        if let Some(msg) = msg {
+            if tx.write_all(&frame(&msg, k as u8)).is_err() {
+                break;
+            }
+        }
+    }
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    assert_eq!(times.len(), 500, "the run went on to its end");
+    // Each unanswered step, the late-answered one included, waited out the timeout.
+    assert!(
+        silent_waits
+            .iter()
+            .all(|w| *w >= Duration::from_millis(250)),
+        "{silent_waits:?}"
+    );
+    let st = read_stats(&stats);
+    assert_eq!(st["steps"], 500);
+    assert_eq!(
+        st["lockstep_timeouts"],
+        SILENT + 1,
+        "the late reply did not answer its step: {st}"
+    );
+    assert_eq!(st["messages_in"]["HIL_ACTUATOR_CONTROLS"], 500 - SILENT);
+    assert_eq!(
+        log.matches("no HIL_ACTUATOR_CONTROLS within 0.25 s")
+            .count(),
+        1,
+        "warned once per outage:\n{log}"
+    );
+    let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+    let fa = header.iter().position(|h| h == "force.FA").unwrap();
+    // Row k + 1 holds the thrust of step k.
+    let thrust = |k: u64| rows[k as usize + 1][fa];
+    let u = |v: f32| 500.0 * f64::from(v);
+    assert!((0..ANSWERED).all(|k| thrust(k) == u(0.2)));
+    // The silent steps go on with the last thrust, not zero.
+    assert!(
+        (ANSWERED..ANSWERED + SILENT).all(|k| thrust(k) == u(0.2)),
+        "{:?}",
+        (ANSWERED..ANSWERED + SILENT)
+            .map(thrust)
+            .collect::<Vec<_>>()
+    );
+    // The late reply's controls apply to the step it arrived in.
+    assert_eq!(thrust(ANSWERED + SILENT), u(-0.6));
+    assert!((ANSWERED + SILENT + 1..500).all(|k| thrust(k) == u(0.8)));
+}

@@ -86,11 +86,17 @@ impl Bridge {
 
     /// Waits (up to 60 s) for a log line containing `marker` and returns the address after it.
     pub fn address(&mut self, marker: &str) -> std::net::SocketAddr {
+        let l = self.line(marker);
+        let tail = &l[l.find(marker).unwrap() + marker.len()..];
+        tail.split_whitespace().next().unwrap().parse().unwrap()
+    }
+
+    /// Waits (up to 60 s) for a log line containing `marker` and returns it.
+    pub fn line(&mut self, marker: &str) -> String {
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
         loop {
             if let Some(l) = self.log.iter().find(|l| l.contains(marker)) {
-                let tail = &l[l.find(marker).unwrap() + marker.len()..];
-                return tail.split_whitespace().next().unwrap().parse().unwrap();
+                return l.clone();
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             match self.lines.recv_timeout(left) {
