@@ -78,8 +78,9 @@ fn config(duration: f64) -> Config {
     c
 }
 
-fn bridge_in_process(fmu: &Fmu, duration: f64) -> Stats {
-    let cfg = config(duration);
+fn bridge_in_process(fmu: &Fmu, duration: f64, noise: bool) -> Stats {
+    let mut cfg = config(duration);
+    cfg.sensors.noise = noise;
     let mut server = Server::bind(&cfg).unwrap();
     let addr = server.local_addr().unwrap();
     let p = crane_fmu::model::Params::default();
@@ -154,7 +155,11 @@ fn main() {
     for _ in 0..3 {
         report(
             "bridge + stand-in, one process",
-            &bridge_in_process(&fmu, 100.0),
+            &bridge_in_process(&fmu, 100.0, true),
+        );
+        report(
+            "  the same, sensors.noise = false",
+            &bridge_in_process(&fmu, 100.0, false),
         );
     }
     for _ in 0..3 {

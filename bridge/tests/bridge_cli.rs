@@ -258,7 +258,6 @@ fn log_json_writes_each_log_record_as_a_json_object_and_plot_writes_figures_of_t
 }
 
 #[test]
-#[ignore = "bug: with --log-json the exit stats are still printed as plain text on stderr (crane-bridge.rs main: eprint!(\"{stats}\")), so stderr is not one JSON object per line"]
 fn log_json_makes_every_line_of_stderr_a_json_object() {
     let scratch = Scratch::new("cli-json-lines");
     let out = scratch.0.join("out");

@@ -252,7 +252,7 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
         stats.gcs = g.finish(fmu_error);
     }
     if let Err(e) = result {
-        eprint!("{stats}");
+        print_stats(m.get_flag("log-json"), &stats);
         return Err(Failure(4, e.to_string()));
     }
     if let Some(e) = save_error {
@@ -261,17 +261,28 @@ fn run(m: &clap::ArgMatches) -> Result<Stats, Failure> {
     Ok(stats)
 }
 
+/// The final stats on stderr: plain text, or one JSON log record with `--log-json` (so that
+/// every line of stderr is one).
+fn print_stats(json: bool, stats: &Stats) {
+    if json {
+        log::info!("stats:\n{stats}");
+    } else {
+        eprint!("{stats}");
+    }
+}
+
 fn main() -> ExitCode {
     let m = command().get_matches();
-    crane_bridge::logging::init(m.get_flag("log-json"));
+    let json = m.get_flag("log-json");
+    crane_bridge::logging::init(json);
     match run(&m) {
         Ok(stats) => {
             if !m.get_flag("print-config") {
-                eprint!("{stats}");
+                print_stats(json, &stats);
                 if let Some(p) = m.get_one::<PathBuf>("stats") {
-                    let json = serde_json::to_string_pretty(&stats).expect("stats serialise");
-                    if let Err(e) = std::fs::write(p, json) {
-                        eprintln!("crane-bridge: {}: {e}", p.display());
+                    let text = serde_json::to_string_pretty(&stats).expect("stats serialise");
+                    if let Err(e) = std::fs::write(p, text) {
+                        log::error!("crane-bridge: {}: {e}", p.display());
                         return ExitCode::from(1);
                     }
                 }
@@ -279,7 +290,11 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(Failure(code, why)) => {
-            eprintln!("crane-bridge: {why}");
+            if json {
+                log::error!("crane-bridge: {why}");
+            } else {
+                eprintln!("crane-bridge: {why}");
+            }
             ExitCode::from(code)
         }
     }
