@@ -670,23 +670,22 @@ impl Server {
                     self.crane.after_step(&mut r.plant, &mut r.tap)?;
                     self.stats.steps += 1;
                     self.stats.sim_seconds += cfg.sim.step;
-                    if r.steps() >= cfg.steps() {
-                        let r = run.take().expect("a run");
-                        self.end_run(r, Outcome::Completed, done)?;
-                        if once {
-                            return Ok(SessionEnd::Done);
-                        }
-                        // An autopilot still armed must disarm before the next run.
-                        may_start = false;
-                        let until = match cfg.sim.start {
-                            Start::Armed => "disarms and arms again",
-                            Start::Connect => "reconnects",
-                        };
-                        rest = self.resting_state(fmu, until)?;
-                        pace.reanchor();
-                    }
                 }
                 None => self.stats.rest_steps += 1,
+            }
+            if let Some(r) = run.take_if(|r| r.steps() >= cfg.steps()) {
+                self.end_run(r, Outcome::Completed, done)?;
+                if once {
+                    return Ok(SessionEnd::Done);
+                }
+                // An autopilot still armed must disarm before the next run.
+                may_start = false;
+                let until = match cfg.sim.start {
+                    Start::Armed => "disarms and arms again",
+                    Start::Connect => "reconnects",
+                };
+                rest = self.resting_state(fmu, until)?;
+                pace.reanchor();
             }
             k += 1;
         };
