@@ -205,7 +205,7 @@ impl Fmu {
     ) -> Result<Instance<'_>, HostError> {
         let sink = Box::new(Sink {
             fmu: self.name.clone(),
-            messages: Mutex::new(Vec::new()),
+            messages: Mutex::new(Kept::default()),
         });
         let callbacks = fmi2CallbackFunctions {
             logger: Some(api::crane_host_logger),
@@ -256,6 +256,7 @@ impl Fmu {
             fmu: self,
             c,
             sink,
+            seen: std::cell::Cell::new(0),
             _callbacks: callbacks,
         })
     }
@@ -295,13 +296,34 @@ unsafe extern "C" fn libc_free(p: *mut c_void) {
 /// Where an instance's log messages go: the `log` facade, and a buffer for the caller.
 struct Sink {
     fmu: String,
-    messages: Mutex<Vec<LogMessage>>,
+    messages: Mutex<Kept>,
+}
+
+/// The messages kept for the caller, and how many were ever logged (to tell which ones the
+/// latest call logged).
+#[derive(Default)]
+struct Kept {
+    list: Vec<LogMessage>,
+    logged: u64,
 }
 
 impl Sink {
     fn take(&self) -> Vec<LogMessage> {
-        std::mem::take(&mut *self.messages.lock().unwrap_or_else(|e| e.into_inner()))
+        std::mem::take(&mut self.messages.lock().unwrap_or_else(|e| e.into_inner()).list)
     }
+}
+
+/// Why a call failed, from the messages it logged: the last `fresh` of `kept` (only those: an
+/// older call's error is not this one's).
+fn call_error(kept: &[LogMessage], fresh: usize) -> String {
+    kept[kept.len() - fresh.min(kept.len())..]
+        .iter()
+        .rev()
+        .find(|m| m.status >= fmi2Status::fmi2Error)
+        .map_or_else(
+            || "the FMU logged no error message for this call".into(),
+            |m| m.message.clone(),
+        )
 }
 
 /// A status from a foreign binary: unknown values count as fatal.
@@ -371,10 +393,11 @@ extern "C" fn crane_host_log(
         };
         log::log!(target: "fmu", level, "[{} {}] {}: {}", sink.fmu, text(instance), msg.category, msg.message);
         let mut kept = sink.messages.lock().unwrap_or_else(|e| e.into_inner());
-        if kept.len() >= MAX_KEPT_MESSAGES {
-            kept.remove(0);
+        if kept.list.len() >= MAX_KEPT_MESSAGES {
+            kept.list.remove(0);
         }
-        kept.push(msg);
+        kept.list.push(msg);
+        kept.logged += 1;
     });
 }
 
@@ -386,6 +409,8 @@ pub struct Instance<'a> {
     fmu: &'a Fmu,
     c: fmi2Component,
     sink: Box<Sink>,
+    /// How many messages had been logged when the last call was checked.
+    seen: std::cell::Cell<u64>,
     _callbacks: Box<fmi2CallbackFunctions>,
 }
 
@@ -401,21 +426,17 @@ impl Drop for Instance<'_> {
 }
 
 impl Instance<'_> {
+    /// The call's status; an error names what the call itself logged (every call is checked,
+    /// so the messages since the last check are this call's).
     fn check(&self, function: &str, code: libc::c_int) -> Result<fmi2Status, HostError> {
         let status = status_from(code);
+        let kept = self.sink.messages.lock().unwrap_or_else(|e| e.into_inner());
+        let fresh = kept.logged - self.seen.replace(kept.logged);
         if status <= fmi2Status::fmi2Warning {
             Ok(status)
         } else {
-            let why = self
-                .sink
-                .messages
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .iter()
-                .rev()
-                .find(|m| m.status >= fmi2Status::fmi2Error)
-                .map(|m| m.message.clone())
-                .unwrap_or_default();
+            let why = call_error(&kept.list, usize::try_from(fresh).unwrap_or(usize::MAX));
+            drop(kept);
             Err(self.fmu.error(function, Some(status), why))
         }
     }
@@ -610,5 +631,44 @@ impl Instance<'_> {
                     .error("variable lookup", None, format!("{n} is not a Real"))),
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn message(status: fmi2Status, text: &str) -> LogMessage {
+        LogMessage {
+            status,
+            category: "logStatusError".into(),
+            message: text.into(),
+        }
+    }
+
+    #[test]
+    fn a_failing_call_reports_only_what_it_logged() {
+        let kept = [
+            message(fmi2Status::fmi2Error, "an earlier call's error"),
+            message(fmi2Status::fmi2OK, "this call's info"),
+        ];
+        // The last call logged one message, no error: not the earlier call's error.
+        assert_eq!(
+            call_error(&kept, 1),
+            "the FMU logged no error message for this call"
+        );
+        assert_eq!(
+            call_error(&kept, 0),
+            "the FMU logged no error message for this call"
+        );
+        // It logged both: its error is the newest error among them.
+        assert_eq!(call_error(&kept, 2), "an earlier call's error");
+        // More than were kept (the oldest dropped at the cap, or taken): what is there.
+        assert_eq!(call_error(&kept, 50), "an earlier call's error");
+        let two = [
+            message(fmi2Status::fmi2Error, "first"),
+            message(fmi2Status::fmi2Fatal, "second"),
+        ];
+        assert_eq!(call_error(&two, 2), "second");
     }
 }
