@@ -152,6 +152,18 @@ mod tests {
             speed_z: 0.0,
         });
         assert!((sample(&site, &wind).unwrap().along_axis - 2.0).abs() < 1e-6);
+        // Heading north: WIND from 60° at 2 m/s blows towards 240°, whose north component is
+        // 2·cos 240° = −1 m/s (the east one, −√3, is across the axis).
+        let north = Site {
+            heading: 0.0,
+            ..Site::default()
+        };
+        let from_60 = MavMessage::WIND(WIND_DATA {
+            direction: 60.0,
+            speed: 2.0,
+            speed_z: 0.0,
+        });
+        assert!((sample(&north, &from_60).unwrap().along_axis + 1.0).abs() < 1e-6);
         let nan = MavMessage::WIND_COV(WIND_COV_DATA {
             wind_x: f32::NAN,
             ..Default::default()
@@ -177,5 +189,42 @@ mod tests {
             .map(|&t| hold.force_at(t))
             .collect();
         assert_eq!(got, [0.0, 1.0, 1.0, 2.0, 2.0, 3.0, 3.0]);
+    }
+
+    #[test]
+    fn samples_of_the_same_time_apply_in_arrival_order() {
+        let w = Weather {
+            mode: WindMode::Force,
+            ..Weather::default()
+        };
+        let mut hold = GustHold::new(&w);
+        for f in [1.0, 2.0] {
+            hold.push(Sample {
+                time_usec: 10,
+                along_axis: f,
+            });
+        }
+        assert_eq!(hold.force_at(10), 2.0);
+    }
+
+    #[test]
+    fn a_new_law_applies_to_the_samples_already_held() {
+        let mut hold = GustHold::new(&Weather {
+            mode: WindMode::Force,
+            ..Weather::default()
+        });
+        hold.push(Sample {
+            time_usec: 0,
+            along_axis: 3.0,
+        });
+        // ½ · 1 · 1 · 2 m² · (3 m/s)² = 9 N.
+        hold.set_law(&Weather {
+            mode: WindMode::Drag,
+            air_density: 1.0,
+            drag_coefficient: 1.0,
+            reference_area: 2.0,
+            ..Weather::default()
+        });
+        assert_eq!(hold.force_at(0), 9.0);
     }
 }

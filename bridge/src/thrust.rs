@@ -242,6 +242,9 @@ mod tests {
         assert_eq!(from_realtime(&t, &servo), None, "not the configured source");
         t.source = ThrustSource::ServoOutputRaw;
         assert_eq!(from_realtime(&t, &servo), Some(-250.0));
+        // 0 µs: not driven, no thrust (as a pulse it would be full reverse, −500 N).
+        let undriven = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA::default());
+        assert_eq!(from_realtime(&t, &undriven), Some(0.0));
         // AUX (port 1) does not overwrite MAIN.
         let aux = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
             port: 1,
