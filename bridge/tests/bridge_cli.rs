@@ -8,8 +8,8 @@ mod common;
 use std::ffi::OsStr;
 use std::path::Path;
 
-use common::{packaged_fmu, run_standin, Bridge, Scratch};
-use crane_bridge::scenario::{FIGURES, PLOT_SIZE};
+use common::{assert_plot_png, packaged_fmu, run_standin, Bridge, Scratch};
+use crane_bridge::scenario::FIGURES;
 
 /// A 0.2 s lockstep run on a free port, no ground-station side.
 const TINY: &str = r#"
@@ -240,19 +240,7 @@ fn log_json_writes_each_log_record_as_a_json_object_and_plot_writes_figures_of_t
     // The figures of the completed run, each a PNG of the plot size with curves on it.
     let figs = out.join("run_1");
     for fig in &FIGURES {
-        let path = figs.join(fig.file);
-        let file = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let mut reader = png::Decoder::new(std::io::BufReader::new(file))
-            .read_info()
-            .unwrap();
-        let mut buf = vec![0; reader.output_buffer_size()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        assert_eq!((info.width, info.height), PLOT_SIZE, "{}", fig.file);
-        let coloured = buf
-            .chunks(3)
-            .filter(|p| p[0] != p[1] || p[1] != p[2])
-            .count();
-        assert!(coloured > 1000, "{}: {coloured} coloured pixels", fig.file);
+        assert_plot_png(&figs.join(fig.file));
     }
     assert!(out.join("run_1.csv").is_file());
 }

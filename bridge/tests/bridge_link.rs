@@ -249,16 +249,22 @@ fn an_autopilot_that_reconnects_gets_a_fresh_run_and_sigterm_ends_the_bridge_cle
     );
 }
 
-/// A PX4-like client that boots on the sensor stream: it ignores the first `boot` HIL_SENSORs,
-/// then answers each, armed or not, with controls[0] = 0.5, with or without the lockstep flag.
-fn booting_autopilot(addr: &str, boot: u64, armed: bool, lockstep: bool) -> u64 {
+/// A PX4-like client's connection: TCP_NODELAY, a 20 s read timeout (a silent bridge fails
+/// the test), and its HEARTBEAT sent.
+fn connect_autopilot(addr: &str) -> (TcpStream, MavlinkReader<TcpStream>) {
     let s = TcpStream::connect(addr).unwrap();
     s.set_nodelay(true).unwrap();
     s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
     let mut tx = s.try_clone().unwrap();
-    let mut rx = MavlinkReader::new(s);
     tx.write_all(&frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), 0))
         .unwrap();
+    (tx, MavlinkReader::new(s))
+}
+
+/// A PX4-like client that boots on the sensor stream: it ignores the first `boot` HIL_SENSORs,
+/// then answers each, armed or not, with controls[0] = 0.5, with or without the lockstep flag.
+fn booting_autopilot(addr: &str, boot: u64, armed: bool, lockstep: bool) -> u64 {
+    let (mut tx, mut rx) = connect_autopilot(addr);
     let mut seen = 0;
     while let Ok((_, m)) = rx.read_message::<MavMessage>(MavlinkVersion::V2) {
         let MavMessage::HIL_SENSOR(s) = m else {
@@ -371,13 +377,7 @@ fn scripted_autopilot_with(
     script: &[(u64, bool)],
     at: &mut dyn FnMut(usize),
 ) -> Vec<u64> {
-    let s = TcpStream::connect(addr).unwrap();
-    s.set_nodelay(true).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    let mut tx = s.try_clone().unwrap();
-    let mut rx = MavlinkReader::new(s);
-    tx.write_all(&frame(&MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()), 0))
-        .unwrap();
+    let (mut tx, mut rx) = connect_autopilot(addr);
     let mut plan = script
         .iter()
         .flat_map(|&(n, armed)| std::iter::repeat_n(armed, n as usize));

@@ -5,7 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crane_bridge::scenario::{FIGURES, PLOT_SIZE};
+use crane_bridge::scenario::FIGURES;
 use crane_fmu::model::{all_outputs, Params, Simulation, Variant};
 
 fn scratch(name: &str) -> PathBuf {
@@ -87,18 +87,7 @@ fn paper_scenario_writes_csv_matching_the_library_and_its_figures() {
     for fig in &FIGURES {
         let path = out.join(fig.file);
         assert!(stdout.contains(path.to_str().unwrap()));
-        let decoder =
-            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
-        let mut reader = decoder.read_info().unwrap();
-        let mut buf = vec![0; reader.output_buffer_size()];
-        let info = reader.next_frame(&mut buf).unwrap();
-        assert_eq!((info.width, info.height), PLOT_SIZE, "{}", fig.file);
-        // Not a blank image: the curves put colour on it.
-        let coloured = buf
-            .chunks(3)
-            .filter(|p| p[0] != p[1] || p[1] != p[2])
-            .count();
-        assert!(coloured > 1000, "{}: {coloured} coloured pixels", fig.file);
+        common::assert_plot_png(&path);
     }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -190,3 +190,29 @@ pub fn start_bridge(
     args.extend(extra.iter().map(os));
     (Bridge::start(&args), stats)
 }
+
+/// Asserts that `path` is a PNG of the plot size with curves on it (not a blank image).
+#[allow(dead_code)] // not every test binary draws plots
+pub fn assert_plot_png(path: &std::path::Path) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!(
+        (info.width, info.height),
+        crane_bridge::scenario::PLOT_SIZE,
+        "{}",
+        path.display()
+    );
+    let coloured = buf
+        .chunks(3)
+        .filter(|p| p[0] != p[1] || p[1] != p[2])
+        .count();
+    assert!(
+        coloured > 1000,
+        "{}: {coloured} coloured pixels",
+        path.display()
+    );
+}
