@@ -15,6 +15,7 @@ pub mod coefficients;
 pub mod dynamics;
 pub mod enumeration;
 pub mod error;
+pub mod hoist;
 pub mod linear;
 pub mod outputs;
 pub mod params;
