@@ -435,3 +435,618 @@ impl Builder {
         self.len += 1;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIM: Limits = Limits {
+        l_min: 2.0,
+        l_max: 25.0,
+        v_max: 0.5,
+        a_max: 0.25,
+    };
+
+    fn close(x: f64, y: f64, tol: f64) -> bool {
+        (x - y).abs() <= tol * (1.0 + x.abs().max(y.abs()))
+    }
+
+    /// A drive in the state (l, v) at t, following `cmd` from there.
+    fn moving(t: f64, l: f64, v: f64, cmd: Command) -> Drive {
+        Drive::from_origin(t, l, v, cmd, LIM).unwrap()
+    }
+
+    /// The minimum time from (l0, v0) to (x, 0) under |l̇| ≤ V, |l̈| ≤ a, derived without the
+    /// drive's case analysis: (x, 0) is reachable at time T iff T ≥ |v0|/a and x − l0 lies between
+    /// ∫ max(−V, v0 − a t, −a (T − t)) dt and ∫ min(V, v0 + a t, a (T − t)) dt over [0, T] (the
+    /// pointwise envelopes of every admissible l̇ with l̇(0) = v0, l̇(T) = 0 are themselves
+    /// admissible, and the set of reachable lengths is convex). Reachable at T implies reachable
+    /// later (hold at rest), so T* is found by bisection.
+    fn min_time(l0: f64, v0: f64, x: f64, vm: f64, a: f64) -> f64 {
+        let reach = |tt: f64| -> (f64, f64) {
+            // Both envelopes are linear between their pieces' pairwise intersections, so the
+            // trapezoidal rule over those breakpoints is exact.
+            let mut knots = vec![
+                0.0,
+                tt,
+                (vm - v0) / a,
+                tt - vm / a,
+                (a * tt - v0) / (2.0 * a),
+                (v0 + vm) / a,
+                (v0 + a * tt) / (2.0 * a),
+            ];
+            knots.retain(|k| (0.0..=tt).contains(k));
+            knots.sort_by(f64::total_cmp);
+            let hi = |t: f64| vm.min(v0 + a * t).min(a * (tt - t));
+            let lo = |t: f64| (-vm).max(v0 - a * t).max(-a * (tt - t));
+            let (mut up, mut down) = (0.0, 0.0);
+            for w in knots.windows(2) {
+                let h = w[1] - w[0];
+                up += 0.5 * h * (hi(w[0]) + hi(w[1]));
+                down += 0.5 * h * (lo(w[0]) + lo(w[1]));
+            }
+            (down, up)
+        };
+        let feasible = |tt: f64| {
+            let (down, up) = reach(tt);
+            // Slack for the rounding of the sums only (relative to them: x − l0 is exact for
+            // close lengths), as a larger one admits a shorter time for a tiny maneuver.
+            let d = x - l0;
+            let slack = 8.0 * f64::EPSILON * (up.abs() + down.abs());
+            down - slack <= d && d <= up + slack
+        };
+        let mut lo = v0.abs() / a;
+        if feasible(lo) {
+            return lo;
+        }
+        let mut hi = lo + 1.0;
+        while !feasible(hi) {
+            hi *= 2.0;
+        }
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+            if feasible(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
+    }
+
+    /// The instant the profile reaches its hold.
+    fn arrival(d: &Drive) -> f64 {
+        d.segments().last().unwrap().t
+    }
+
+    /// The invariants every profile satisfies (docs/hoisting.md §3); returns the largest |l̇|
+    /// after the first segment.
+    fn check_profile(d: &Drive) -> f64 {
+        let lim = d.limits();
+        let a = lim.a_max;
+        let segs = d.segments();
+        let (t0, l0, v0, _) = d.origin();
+        assert!(!segs.is_empty() && segs.len() <= MAX_SEGMENTS, "{d:?}");
+        assert_eq!(segs[0].t, t0, "{d:?}");
+        // The profile starts from the origin's state (the first segment may have been dropped as
+        // lasting no time; then its replacement starts within rounding of it).
+        assert!(
+            close(segs[0].l, l0, 1e-12) && close(segs[0].v, v0, 1e-12),
+            "{d:?}"
+        );
+        assert!(
+            segs.last().unwrap().is_rest(),
+            "the last segment holds: {d:?}"
+        );
+        for s in segs {
+            assert!(
+                s.a == 0.0 || s.a == a || s.a == -a,
+                "l̈ ∈ {{−a, 0, a}}: {d:?}"
+            );
+            assert!(s.v.abs() <= lim.v_max, "|l̇| ≤ V at a switch: {d:?}");
+            assert!(
+                lim.l_min <= s.l && s.l <= lim.l_max,
+                "l in the limits at a switch: {d:?}"
+            );
+        }
+        for k in 1..segs.len() {
+            let (p, s) = (segs[k - 1], segs[k]);
+            assert!(p.t < s.t, "switches strictly increasing: {d:?}");
+            assert!(p.a != s.a || s.a == 0.0, "no fake switch: {d:?}");
+            // Up to rounding: the switching instant is rounded to the time grid, which moves
+            // l̇ by a·ulp(t) and l by V·ulp(t) (a long cruise puts a switch at a large t).
+            let (l, v, _) = p.at(s.t);
+            let grid = 8.0 * f64::EPSILON * s.t.abs();
+            let (tol_l, tol_v) = (1e-12 * (1.0 + l.abs()) + lim.v_max * grid, 1e-12 + a * grid);
+            assert!(
+                (l - s.l).abs() <= tol_l,
+                "l continuous at switch {k}: {l} vs {}: {d:?}",
+                s.l
+            );
+            assert!(
+                (v - s.v).abs() <= tol_v,
+                "l̇ continuous at switch {k}: {v} vs {}: {d:?}",
+                s.v
+            );
+            // Right-continuity: at the instant, the new segment; just before it, the old one.
+            assert_eq!(d.segment_at(s.t), s);
+            assert_eq!(d.at(s.t).2, s.a);
+            assert_eq!(d.segment_at(s.t.next_down()), p);
+            assert_eq!(d.next_switch_after(p.t), Some(s.t));
+            assert_eq!(d.next_switch_after(s.t.next_down()), Some(s.t));
+            assert!(!d.is_holding(s.t.next_down()));
+        }
+        let end = arrival(d);
+        assert_eq!(d.next_switch_after(end), None);
+        assert!(d.is_holding(end) && d.is_holding(end + 1e6));
+        // Dense sampling of every segment, and past the hold's start.
+        let mut vmax_after_first: f64 = 0.0;
+        for k in 0..segs.len() {
+            let start = segs[k].t;
+            let stop = segs.get(k + 1).map_or(start + 10.0, |s| s.t);
+            for i in 0..=400 {
+                let t = if i == 400 {
+                    stop.next_down()
+                } else {
+                    start + (stop - start) * i as f64 / 400.0
+                };
+                let (l, v, acc) = d.at(t);
+                assert!(lim.l_min <= l && l <= lim.l_max, "l = {l} at {t}: {d:?}");
+                // What the clamp of `Drive::at` takes off is rounding only.
+                let raw = d.segment_at(t).at(t).0;
+                let slack = 1e-12 * (lim.l_max.abs() + lim.v_max * (1.0 + t.abs()));
+                assert!(
+                    lim.l_min - slack <= raw && raw <= lim.l_max + slack,
+                    "{raw} at {t}: {d:?}"
+                );
+                assert!(
+                    v.abs() <= lim.v_max * (1.0 + 1e-12),
+                    "|l̇| = {v} at {t}: {d:?}"
+                );
+                assert!(acc.abs() <= a, "|l̈| = {acc} at {t}: {d:?}");
+                if k > 0 {
+                    vmax_after_first = vmax_after_first.max(v.abs());
+                }
+            }
+        }
+        vmax_after_first
+    }
+
+    /// Target-mode checks: the invariants, the hold exactly at the clipped target, the analytic
+    /// minimum time.
+    fn check_target(d: &Drive) {
+        check_profile(d);
+        let (t0, l0, v0, cmd) = d.origin();
+        let Command::Target(x) = cmd else {
+            panic!("not a target: {cmd:?}")
+        };
+        let end = d.segments().last().unwrap();
+        assert_eq!(end.l, x, "holds at the target exactly: {d:?}");
+        let lim = d.limits();
+        let stop = v0 * v0 / (2.0 * lim.a_max);
+        let onto_limit = (v0 > 0.0 && x == lim.l_max) || (v0 < 0.0 && x == lim.l_min);
+        let tmin = if onto_limit && stop > (x - l0).abs() {
+            // Braking onto a limit from a state that cannot stop before it by rounding only (read
+            // off a profile braking onto it): the drive brakes onto it rather than leave the
+            // limits. (The minimum time would overshoot and return, which takes ~sqrt(excess/a).)
+            assert!(stop - (x - l0).abs() <= lim.stop_slack(t0), "{d:?}");
+            v0.abs() / lim.a_max
+        } else {
+            min_time(l0, v0, x, lim.v_max, lim.a_max)
+        };
+        assert!(
+            close(arrival(d) - t0, tmin, 1e-9),
+            "time to target {} vs the minimum {tmin}: {d:?}",
+            arrival(d) - t0
+        );
+    }
+
+    /// Rate-mode checks: the invariants, the hold at the limit r heads for (or where it stopped),
+    /// |l̇| ≤ |r| once the first segment is over, a cruise only at r.
+    fn check_rate(d: &Drive) {
+        let vmax = check_profile(d);
+        let (_, _, v0, cmd) = d.origin();
+        let Command::Rate(r) = cmd else {
+            panic!("not a rate: {cmd:?}")
+        };
+        let lim = d.limits();
+        let segs = d.segments();
+        let end = segs.last().unwrap();
+        if r > 0.0 {
+            assert_eq!(end.l, lim.l_max, "{d:?}");
+        } else if r < 0.0 {
+            assert_eq!(end.l, lim.l_min, "{d:?}");
+        } else {
+            assert!(segs.len() <= 2, "r = 0: brake and hold: {d:?}");
+            assert!(
+                segs[0].a == -v0.signum() * lim.a_max || segs.len() == 1,
+                "{d:?}"
+            );
+        }
+        assert!(
+            vmax <= r.abs() * (1.0 + 1e-12),
+            "|l̇| ≤ |r| after the first segment: {d:?}"
+        );
+        for s in &segs[..segs.len() - 1] {
+            if s.a == 0.0 {
+                assert_eq!(s.v, r, "a cruise is at r: {d:?}");
+            }
+        }
+    }
+
+    fn times(d: &Drive) -> Vec<f64> {
+        d.segments().iter().map(|s| s.t).collect()
+    }
+
+    #[test]
+    fn at_rest_is_one_exact_hold_that_no_idle_command_moves() {
+        let l = 15.000000000000002;
+        let mut d = Drive::at_rest(0.0, l, LIM).unwrap();
+        assert_eq!(
+            d.segments(),
+            &[Segment {
+                t: 0.0,
+                l,
+                v: 0.0,
+                a: 0.0
+            }]
+        );
+        assert_eq!(d.command_now(), Command::Target(l));
+        for t in [0.0, 1e-3, 0.1, 7.3, 1e3, 1e7] {
+            assert_eq!(d.at(t), (l, 0.0, 0.0));
+            assert!(d.is_holding(t));
+            assert_eq!(d.next_switch_after(t), None);
+        }
+        let before = d;
+        d.command(3.0, Command::Target(l)).unwrap();
+        assert_eq!(d, before, "the same target keeps the profile");
+        d.command(4.0, Command::Rate(0.0)).unwrap();
+        assert_eq!(
+            d.segments(),
+            &[Segment {
+                t: 4.0,
+                l,
+                v: 0.0,
+                a: 0.0
+            }]
+        );
+        d.command(5.0, Command::Target(l)).unwrap();
+        assert_eq!(
+            d.segments(),
+            &[Segment {
+                t: 5.0,
+                l,
+                v: 0.0,
+                a: 0.0
+            }]
+        );
+        assert_eq!(d.at(1e4).0.to_bits(), l.to_bits());
+        // At the limit a rate heads for, already at rest: nothing to do either.
+        let mut top = Drive::at_rest(0.0, 25.0, LIM).unwrap();
+        top.command(1.0, Command::Rate(0.3)).unwrap();
+        assert_eq!(
+            top.segments(),
+            &[Segment {
+                t: 1.0,
+                l: 25.0,
+                v: 0.0,
+                a: 0.0
+            }]
+        );
+    }
+
+    #[test]
+    fn target_from_rest_accelerates_cruises_brakes_and_holds_exactly() {
+        // 15 → 22 m: 2 s to reach 0.5 m/s (0.5 m), 6 m of cruise (12 s), 2 s of braking.
+        let mut d = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        d.command(0.0, Command::Target(22.0)).unwrap();
+        check_target(&d);
+        assert_eq!(times(&d), [0.0, 2.0, 14.0, 16.0]);
+        let a: Vec<f64> = d.segments().iter().map(|s| s.a).collect();
+        assert_eq!(a, [0.25, 0.0, -0.25, 0.0]);
+        assert!(close(d.at(2.0).0, 15.5, 1e-15) && close(d.at(14.0).0, 21.5, 1e-15));
+        assert_eq!(d.at(16.0), (22.0, 0.0, 0.0));
+        assert_eq!(d.at(8.0).1, 0.5);
+        // Raising, issued later: 15 → 8 m.
+        let mut up = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        up.command(10.0, Command::Target(8.0)).unwrap();
+        check_target(&up);
+        assert_eq!(times(&up), [10.0, 12.0, 24.0, 26.0]);
+        assert_eq!(up.at(30.0), (8.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn short_target_is_a_triangle() {
+        // 0.5 m: peak sqrt(a·d) = sqrt(0.125) < V, no cruise.
+        let mut d = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        d.command(0.0, Command::Target(15.5)).unwrap();
+        check_target(&d);
+        let vp = 0.125f64.sqrt();
+        assert_eq!(d.segments().len(), 3);
+        assert!(close(d.segments()[1].t, vp / 0.25, 1e-15));
+        assert!(close(arrival(&d), 2.0 * vp / 0.25, 1e-15));
+        assert!(close(d.segments()[1].v, vp, 1e-15));
+    }
+
+    #[test]
+    fn moving_away_brakes_through_zero_in_one_segment() {
+        // Raising at 0.4 m/s, told to go to 22 m: +a from −0.4 through 0 up to V in one segment.
+        let mut d = moving(0.0, 15.0, -0.4, Command::Rate(-0.4));
+        d.command(0.0, Command::Target(22.0)).unwrap();
+        check_target(&d);
+        let s = d.segments();
+        assert_eq!(s.len(), 4);
+        assert_eq!((s[0].a, s[1].v), (0.25, 0.5));
+        assert!(close(s[1].t, 0.9 / 0.25, 1e-15));
+        // It stopped at 15 − 0.32 m, at 1.6 s, before coming back.
+        let (l, v, _) = d.at(1.6);
+        assert!(close(l, 15.0 - 0.32, 1e-15) && v.abs() < 1e-15, "{l} {v}");
+    }
+
+    #[test]
+    fn too_fast_to_stop_overshoots_and_returns() {
+        // At 0.5 m/s, 0.2 m from the target: stops 0.5 m on, at 15.5, and comes back to 15.2.
+        let mut d = moving(0.0, 15.0, 0.5, Command::Rate(0.5));
+        d.command(0.0, Command::Target(15.2)).unwrap();
+        check_target(&d);
+        assert_eq!(d.segments()[0].a, -0.25);
+        assert!(close(d.at(2.0).0, 15.5, 1e-15) && d.at(2.0).1 == 0.0);
+        assert_eq!(d.at(arrival(&d)).0, 15.2);
+        // Exactly able to stop: one braking segment, no overshoot.
+        let mut e = moving(0.0, 15.0, 0.5, Command::Rate(0.5));
+        e.command(0.0, Command::Target(15.5)).unwrap();
+        check_target(&e);
+        assert_eq!(e.segments().len(), 2);
+        assert_eq!(times(&e), [0.0, 2.0]);
+        // Moving at 0.3 m/s while the target is where it is: overshoot and return too.
+        let mut f = moving(0.0, 15.0, 0.3, Command::Rate(0.3));
+        f.command(0.0, Command::Target(15.0)).unwrap();
+        check_target(&f);
+    }
+
+    #[test]
+    fn rate_ramps_holds_and_brakes_to_stop_exactly_at_the_limit() {
+        // 0.3 m/s from rest at 15: 1.2 s ramp (0.18 m), cruise 9.64 m, 1.2 s brake onto 25 m.
+        let mut d = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        d.command(0.0, Command::Rate(0.3)).unwrap();
+        check_rate(&d);
+        let t2 = 1.2 + 9.64 / 0.3;
+        let t = times(&d);
+        assert_eq!(t.len(), 4);
+        assert!(close(t[1], 1.2, 1e-15) && close(t[2], t2, 1e-14) && close(t[3], t2 + 1.2, 1e-14));
+        assert_eq!(d.segments()[1].v, 0.3);
+        assert!(close(d.segments()[2].l, 25.0 - 0.18, 1e-14));
+        assert_eq!(d.at(1e3), (25.0, 0.0, 0.0));
+        // Downwards to l_min.
+        let mut u = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        u.command(0.0, Command::Rate(-0.5)).unwrap();
+        check_rate(&u);
+        assert_eq!(u.at(1e3), (2.0, 0.0, 0.0));
+        // Too little room for the ramp and the brake: the triangle's peak.
+        let mut n = Drive::at_rest(0.0, 24.9, LIM).unwrap();
+        n.command(0.0, Command::Rate(0.5)).unwrap();
+        check_rate(&n);
+        let vp = (0.25f64 * (25.0 - 24.9)).sqrt();
+        assert_eq!(n.segments().len(), 3);
+        assert!(close(n.segments()[1].v, vp, 1e-12) && close(arrival(&n), 2.0 * vp / 0.25, 1e-12));
+    }
+
+    #[test]
+    fn rate_reversal_goes_through_zero_in_one_segment() {
+        let mut d = moving(0.0, 15.0, 0.4, Command::Rate(0.4));
+        d.command(0.0, Command::Rate(-0.3)).unwrap();
+        check_rate(&d);
+        let s = d.segments();
+        assert_eq!(s.len(), 4);
+        assert_eq!((s[0].a, s[1].v), (-0.25, -0.3));
+        assert!(close(s[1].t, 0.7 / 0.25, 1e-15));
+        assert_eq!(d.at(1e3).0, 2.0);
+    }
+
+    #[test]
+    fn rate_below_the_current_speed_decelerates_to_it() {
+        let mut d = moving(0.0, 15.0, 0.5, Command::Rate(0.5));
+        d.command(0.0, Command::Rate(0.2)).unwrap();
+        check_rate(&d);
+        let s = d.segments();
+        assert_eq!(s.len(), 4);
+        assert_eq!((s[0].a, s[1].v, s[2].a), (-0.25, 0.2, -0.25));
+        assert!(close(s[1].t, 1.2, 1e-15));
+        // Exactly the room to stop: the deceleration runs straight into the brake (one segment).
+        let mut e = moving(0.0, 24.5, 0.5, Command::Rate(0.5));
+        e.command(0.0, Command::Rate(0.2)).unwrap();
+        check_rate(&e);
+        assert_eq!(times(&e), [0.0, 2.0]);
+        assert_eq!(e.at(2.0), (25.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn rate_zero_stops_where_it_can() {
+        let mut d = moving(0.0, 15.0, 0.4, Command::Rate(0.4));
+        d.command(0.0, Command::Rate(0.0)).unwrap();
+        check_rate(&d);
+        assert_eq!(times(&d), [0.0, 1.6]);
+        assert!(close(d.at(1.6).0, 15.32, 1e-15));
+        let mut u = moving(0.0, 15.0, -0.4, Command::Rate(-0.4));
+        u.command(0.0, Command::Rate(-0.0)).unwrap();
+        check_rate(&u);
+        assert!(close(u.at(5.0).0, 14.68, 1e-15));
+    }
+
+    #[test]
+    fn commands_are_clipped_and_the_same_command_keeps_the_profile() {
+        let mut d = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        d.command(0.0, Command::Target(22.0)).unwrap();
+        let first = d;
+        d.command(5.0, Command::Target(22.0)).unwrap();
+        assert_eq!(d, first);
+        d.command(6.0, Command::Target(40.0)).unwrap();
+        assert_eq!(d.command_now(), Command::Target(25.0));
+        check_target(&d);
+        let clipped = d;
+        d.command(7.0, Command::Target(26.0)).unwrap();
+        assert_eq!(d, clipped, "26 clips to the same 25");
+        d.command(8.0, Command::Target(-1.0)).unwrap();
+        assert_eq!(d.command_now(), Command::Target(2.0));
+        check_target(&d);
+        d.command(9.0, Command::Rate(0.9)).unwrap();
+        assert_eq!(d.command_now(), Command::Rate(0.5));
+        check_rate(&d);
+        let rate = d;
+        d.command(10.0, Command::Rate(0.6)).unwrap();
+        assert_eq!(d, rate);
+        d.command(11.0, Command::Rate(-7.0)).unwrap();
+        assert_eq!(d.command_now(), Command::Rate(-0.5));
+        // A new command starts from where the old profile was at that instant.
+        let old = d;
+        d.command(12.5, Command::Target(20.0)).unwrap();
+        let (l, v, _) = old.at(12.5);
+        assert_eq!(d.origin(), (12.5, l, v, Command::Target(20.0)));
+        check_target(&d);
+    }
+
+    #[test]
+    fn from_origin_round_trips_and_refuses_bad_states() {
+        let mut d = Drive::at_rest(0.0, 15.0, LIM).unwrap();
+        d.command(0.0, Command::Target(22.0)).unwrap();
+        d.command(3.3, Command::Rate(-0.2)).unwrap();
+        let (t, l, v, c) = d.origin();
+        assert_eq!(Drive::from_origin(t, l, v, c, LIM), Ok(d));
+        let bad = |t: f64, l: f64, v: f64, c: Command, lim: Limits| {
+            let e = Drive::from_origin(t, l, v, c, lim).unwrap_err();
+            assert!(!e.is_empty());
+            e
+        };
+        bad(f64::NAN, 15.0, 0.0, Command::Target(15.0), LIM);
+        bad(0.0, f64::INFINITY, 0.0, Command::Target(15.0), LIM);
+        bad(0.0, 15.0, f64::NAN, Command::Target(15.0), LIM);
+        bad(0.0, 15.0, 0.0, Command::Rate(f64::NAN), LIM);
+        assert!(bad(0.0, 1.0, 0.0, Command::Target(15.0), LIM).contains("outside"));
+        assert!(bad(0.0, 25.5, 0.0, Command::Target(15.0), LIM).contains("outside"));
+        assert!(bad(0.0, 15.0, 0.6, Command::Rate(0.5), LIM).contains("v_max"));
+        assert!(bad(0.0, 15.0, 0.0, Command::Target(30.0), LIM).contains("command"));
+        assert!(bad(0.0, 15.0, 0.0, Command::Rate(0.7), LIM).contains("command"));
+        assert!(bad(0.0, 24.9, 0.5, Command::Rate(0.5), LIM).contains("cannot stop"));
+        assert!(bad(0.0, 2.1, -0.5, Command::Rate(0.5), LIM).contains("cannot stop"));
+        let limits = |l_min, l_max, v_max, a_max| Limits {
+            l_min,
+            l_max,
+            v_max,
+            a_max,
+        };
+        bad(
+            0.0,
+            15.0,
+            0.0,
+            Command::Target(15.0),
+            limits(20.0, 10.0, 0.5, 0.25),
+        );
+        bad(
+            0.0,
+            15.0,
+            0.0,
+            Command::Target(15.0),
+            limits(2.0, 25.0, 0.0, 0.25),
+        );
+        bad(
+            0.0,
+            15.0,
+            0.0,
+            Command::Target(15.0),
+            limits(2.0, 25.0, 0.5, -1.0),
+        );
+        bad(
+            0.0,
+            15.0,
+            0.0,
+            Command::Target(15.0),
+            limits(2.0, f64::NAN, 0.5, 0.25),
+        );
+        assert!(Drive::at_rest(0.0, 1.0, LIM).is_err());
+        // Refused commands change nothing.
+        let before = d;
+        assert!(d.command(4.0, Command::Target(f64::NAN)).is_err());
+        assert!(
+            d.command(1.0, Command::Target(10.0)).is_err(),
+            "before the origin"
+        );
+        assert!(d.command(f64::INFINITY, Command::Target(10.0)).is_err());
+        assert_eq!(d, before);
+    }
+
+    /// A deterministic linear congruential generator (Knuth's MMIX constants).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.uniform()
+        }
+    }
+
+    #[test]
+    fn random_commands_from_reachable_states_keep_every_invariant() {
+        let mut rng = Lcg(0x5eed_c4a7);
+        for case in 0..200 {
+            let limits = if case == 0 {
+                LIM
+            } else {
+                let l_min = rng.range(0.5, 5.0);
+                Limits {
+                    l_min,
+                    l_max: l_min + rng.range(0.1, 30.0),
+                    v_max: rng.range(0.05, 2.0),
+                    a_max: rng.range(0.05, 1.0),
+                }
+            };
+            let l0 = rng.range(limits.l_min, limits.l_max);
+            let mut d = Drive::at_rest(0.0, l0, limits).unwrap();
+            let mut t = 0.0;
+            for _ in 0..60 {
+                // Mostly short gaps, so that commands land mid-profile (ramps, brakes, overshoots).
+                t += match rng.uniform() {
+                    u if u < 0.1 => 0.0,
+                    u if u < 0.8 => rng.range(0.0, 3.0),
+                    _ => rng.range(0.0, 60.0),
+                };
+                let span = limits.l_max - limits.l_min;
+                let cmd = match rng.uniform() {
+                    u if u < 0.1 => d.command_now(),
+                    u if u < 0.2 => Command::Rate(0.0),
+                    u if u < 0.3 => Command::Target(d.at(t).0),
+                    u if u < 0.65 => Command::Target(
+                        rng.range(limits.l_min - 0.1 * span, limits.l_max + 0.1 * span),
+                    ),
+                    _ => Command::Rate(rng.range(-1.3, 1.3) * limits.v_max),
+                };
+                let old = d;
+                d.command(t, cmd).unwrap();
+                if limits.clip(cmd) == old.command_now() {
+                    assert_eq!(d, old, "the same command keeps the profile");
+                    continue;
+                }
+                let (l, v, _) = old.at(t);
+                assert_eq!(d.origin(), (t, l, v, limits.clip(cmd)));
+                match cmd {
+                    Command::Target(_) => check_target(&d),
+                    Command::Rate(_) => check_rate(&d),
+                }
+                let (tc, lc, vc, c) = d.origin();
+                assert_eq!(
+                    Drive::from_origin(tc, lc, vc, c, limits),
+                    Ok(d),
+                    "round trip"
+                );
+            }
+        }
+    }
+}
