@@ -27,9 +27,17 @@ pub struct Coefficients {
 }
 
 impl Coefficients {
+    /// The coefficients at the start length `cable.length`.
     pub fn new(p: &Params) -> Coefficients {
-        let l = p.cable_length;
+        Coefficients::at_length(p, p.cable_length)
+    }
+
+    /// The coefficients at the hanging length l, with the cuboid's mass at that length,
+    /// m_C(t) = m_C − ρ (l − l0): paying out moves the cable from the drum on the cuboid to the
+    /// hanging part (docs/hoisting.md §1.3). At l = l0 this is exactly [`Coefficients::new`].
+    pub fn at_length(p: &Params, l: f64) -> Coefficients {
         let (rho, m_l, r_l, g) = (p.cable_rho, p.load_mass, p.load_radius, p.g);
+        let m_c = p.cuboid_mass - rho * (l - p.cable_length);
         let i_l = p.load_inertia();
 
         // Shape-function values and integrals for Φ = z² (docs/model-equations.md §4).
@@ -49,12 +57,12 @@ impl Coefficients {
         // The cuboid rides on the airship only with the consistent convention (docs/model-equations.md §9).
         let m_c_abs = match p.cuboid_energy {
             CuboidEnergy::Paper => 0.0,
-            CuboidEnergy::Consistent => p.cuboid_mass,
+            CuboidEnergy::Consistent => m_c,
         };
         let k_ff = p.cable_e * p.cable_i * j7;
         Coefficients {
             a0: p.airship_mass + m_l + rho * l + m_c_abs,
-            a1: p.cuboid_mass + m_l + rho * l,
+            a1: m_c + m_l + rho * l,
             a2: 2.0 * (rho * l + m_l + m_c_abs),
             a3: i_l + m_l * (l + r_l).powi(2) + rho * l.powi(3) / 3.0,
             a4: rho * (j2 - j6) + m_l * pp * pp - m_l * (l + r_l) * qq,

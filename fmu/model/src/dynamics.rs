@@ -5,6 +5,7 @@ use nalgebra::{Matrix4, Vector4};
 
 use super::coefficients::Coefficients;
 use super::error::ModelError;
+use super::hoisting::{self, Reeling};
 use super::params::{Params, Variant};
 
 /// Generalised coordinates X = (x_A, x_C, θ, δ) or their rates.
@@ -56,13 +57,23 @@ impl Model {
         &self.params
     }
 
+    /// The coefficients at the start length `cable.length`.
     pub fn coefficients(&self) -> &Coefficients {
         &self.coefficients
     }
 
+    /// The coefficients at hanging length l (docs/hoisting.md §4: every right-hand side uses
+    /// the current l); at the start length, the ones computed once.
+    pub fn coefficients_at(&self, l: f64) -> Coefficients {
+        if l == self.params.cable_length {
+            self.coefficients
+        } else {
+            Coefficients::at_length(&self.params, l)
+        }
+    }
+
     /// The variable entries at δ, with (s, co) = (sin θ, cos θ).
-    fn mass_terms(&self, s: f64, co: f64, delta: f64) -> MassTerms {
-        let c = &self.coefficients;
+    fn mass_terms(&self, c: &Coefficients, s: f64, co: f64, delta: f64) -> MassTerms {
         match self.params.variant {
             Variant::Full => MassTerms {
                 m13: 0.5 * ((c.a8 + c.a9 * delta * delta) * co + c.a10 * delta * s),
@@ -97,8 +108,7 @@ impl Model {
         }
     }
 
-    fn assemble(&self, m: &MassTerms) -> Matrix4<f64> {
-        let c = &self.coefficients;
+    fn assemble(c: &Coefficients, m: &MassTerms) -> Matrix4<f64> {
         let (h2, h7) = (0.5 * c.a2, 0.5 * c.a7);
         #[rustfmt::skip]
         let mass = Matrix4::new(
@@ -110,15 +120,24 @@ impl Model {
         mass
     }
 
-    /// M(X) of the chosen variant (docs/model-equations.md §5.1).
+    /// M(X) of the chosen variant (docs/model-equations.md §5.1) at the start length.
     pub fn mass_matrix(&self, x: &Vec4) -> Matrix4<f64> {
-        let (s, co) = x[2].sin_cos();
-        self.assemble(&self.mass_terms(s, co, x[3]))
+        self.mass_matrix_with(&self.coefficients, x)
     }
 
-    /// Potential energy V(X) (docs/model-equations.md §3, §5.3).
+    /// M(X; l) for the coefficients at l.
+    pub fn mass_matrix_with(&self, c: &Coefficients, x: &Vec4) -> Matrix4<f64> {
+        let (s, co) = x[2].sin_cos();
+        Model::assemble(c, &self.mass_terms(c, s, co, x[3]))
+    }
+
+    /// Potential energy V(X) (docs/model-equations.md §3, §5.3) at the start length.
     pub fn potential(&self, x: &Vec4) -> f64 {
-        let c = &self.coefficients;
+        Model::potential_with(&self.coefficients, x)
+    }
+
+    /// V(X; l) for the coefficients at l.
+    pub fn potential_with(c: &Coefficients, x: &Vec4) -> f64 {
         let (s, co) = x[2].sin_cos();
         let d = x[3];
         0.5 * c.k_ff * d * d + c.g_rr * co + 0.5 * c.g_rf * d * d * co + c.g_ff * d * s
@@ -134,19 +153,64 @@ impl Model {
         self.mass_matrix(x) * v
     }
 
+    /// M(X; l) Ẋ for the coefficients at l (the fixed-length part of the momenta).
+    pub fn momenta_with(&self, c: &Coefficients, x: &Vec4, v: &Vec4) -> Vec4 {
+        self.mass_matrix_with(c, x) * v
+    }
+
     /// Ẍ = M⁻¹(τ − C − Q − BẊ) for generalised forces τ = (F_A + F_gust, F_C, 0, 0);
     /// `None` where M(X) is not positive definite.
     pub fn accelerations(&self, x: &Vec4, v: &Vec4, tau: &Vec4) -> Option<Vec4> {
-        let (m, r) = self.balance(x, v, tau);
-        self.solve(&m, r)
+        let (m, r) = self.balance(&self.coefficients, x, v, tau);
+        Model::solve(&self.coefficients, &m, r)
+    }
+
+    /// Ẍ while the drive imposes (l, l̇, l̈) = `reel`, for the coefficients `c` at `reel.l`:
+    /// M(X; l) Ẍ = τ − C − Q − BẊ − H (docs/hoisting.md §4). At rest H is skipped, so this is
+    /// [`Model::accelerations`] at l.
+    pub fn accelerations_reeling(
+        &self,
+        c: &Coefficients,
+        reel: &Reeling,
+        x: &Vec4,
+        v: &Vec4,
+        tau: &Vec4,
+    ) -> Option<Vec4> {
+        let (m, mut r) = self.balance(c, x, v, tau);
+        if reel.moving() {
+            let h = hoisting::h(&self.params, c, reel, x, v);
+            for (ri, hi) in r.iter_mut().zip(h) {
+                *ri -= hi;
+            }
+        }
+        Model::solve(c, &m, r)
+    }
+
+    /// The residual M(X; l)Ẍ + C + Q + BẊ + H − τ of the equations of motion for the
+    /// coefficients `c` at `reel.l`: zero at the accelerations [`Model::accelerations_reeling`]
+    /// gives (for tests and the derivation's checks).
+    pub fn residual(
+        &self,
+        c: &Coefficients,
+        reel: &Reeling,
+        x: &Vec4,
+        v: &Vec4,
+        acc: &Vec4,
+        tau: &Vec4,
+    ) -> Vec4 {
+        let (m, r) = self.balance(c, x, v, tau);
+        let mut res = Model::assemble(c, &m) * acc - Vec4::from(r);
+        if reel.moving() {
+            res += Vec4::from(hoisting::h(&self.params, c, reel, x, v));
+        }
+        res
     }
 
     /// The mass-matrix entries at X and the right-hand side r = τ − C − Q − BẊ.
-    fn balance(&self, x: &Vec4, v: &Vec4, tau: &Vec4) -> (MassTerms, [f64; 4]) {
-        let c = &self.coefficients;
+    fn balance(&self, c: &Coefficients, x: &Vec4, v: &Vec4, tau: &Vec4) -> (MassTerms, [f64; 4]) {
         let delta = x[3];
         let (s, co) = x[2].sin_cos();
-        let m = self.mass_terms(s, co, delta);
+        let m = self.mass_terms(c, s, co, delta);
         let (u, td, dd) = (v[0] + v[1], v[2], v[3]);
 
         // Christoffel form (docs/model-equations.md §5.2); u = u_A + u_C.
@@ -170,8 +234,7 @@ impl Model {
     /// (θ̈, δ̈) = N⁻¹(r₃₄ − U w) and (ẍ_A, ẍ_C) solve a 2×2 system with the Schur complement
     /// s = wᵀN⁻¹w. M is positive definite exactly when N and that 2×2 matrix are, which is
     /// checked on the way; `None` otherwise. About half the work of a general 4×4 Cholesky.
-    fn solve(&self, m: &MassTerms, r: [f64; 4]) -> Option<Vec4> {
-        let c = &self.coefficients;
+    fn solve(c: &Coefficients, m: &MassTerms, r: [f64; 4]) -> Option<Vec4> {
         let (h2, h7) = (0.5 * c.a2, 0.5 * c.a7);
         let det_n = m.m33 * c.a11 - h7 * h7;
         if !(m.m33 > 0.0 && det_n > 0.0) {
@@ -196,10 +259,10 @@ impl Model {
         Some(Vec4::new(xa, xc, rt - u * wt, rd - u * wd))
     }
 
-    /// Absolute position (x, z) of the load centre (docs/model-equations.md §1); z is measured up from the
-    /// suspension point G'.
-    pub fn load_position(&self, x: &Vec4) -> (f64, f64) {
-        let (l, r) = (self.params.cable_length, self.params.load_radius);
+    /// Absolute position (x, z) of the load centre at hanging length l (docs/model-equations.md §1);
+    /// z is measured up from the suspension point G'.
+    pub fn load_position(&self, x: &Vec4, l: f64) -> (f64, f64) {
+        let r = self.params.load_radius;
         let (theta, delta) = (x[2], x[3]);
         let (s, co) = theta.sin_cos();
         let phi = 2.0 * l * delta; // end tangent angle w_z(l)
@@ -249,8 +312,12 @@ mod tests {
                 );
                 let tau = Vec4::new(300.0 * lcg(&mut seed), 30.0 * lcg(&mut seed), 0.0, 0.0);
                 let acc = model.accelerations(&x, &v, &tau).unwrap();
-                let (terms, r) = model.balance(&x, &v, &tau);
-                let lu = model.assemble(&terms).lu().solve(&Vec4::from(r)).unwrap();
+                let c = *model.coefficients();
+                let (terms, r) = model.balance(&c, &x, &v, &tau);
+                let lu = Model::assemble(&c, &terms)
+                    .lu()
+                    .solve(&Vec4::from(r))
+                    .unwrap();
                 assert!(
                     (lu - acc).norm() <= 1e-9 * acc.norm().max(1e-12),
                     "{variant:?}"

@@ -1,0 +1,152 @@
+//! What a varying hanging length adds to the equations (docs/hoisting.md §4–§5): the closed
+//! system's coordinates are q = (x_A, x_C, θ, δ, l) with l prescribed by the drive, its mass
+//! matrix is the fixed-length M(X; l) bordered by the l column n and the l–l entry m_ll, and
+//! Lagrange's equations give
+//! - in the X rows, the terms H that vanish at l̇ = l̈ = 0 (the same for every variant, §4);
+//! - in the l row, the force F_l the drive applies (§5).
+//!
+//! The closed forms below are those of fmu/model/derivation/hoisting.py, which derives them from
+//! the kinematics and checks them against Lagrange's equations formed directly; every line cites
+//! the equation of docs/hoisting.md it implements.
+
+use super::coefficients::Coefficients;
+use super::dynamics::Vec4;
+use super::params::{CuboidEnergy, Params};
+
+/// The hanging length and its rates at one instant, as the drive imposes them (m, m/s, m/s²).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Reeling {
+    pub l: f64,
+    pub l_dot: f64,
+    pub l_ddot: f64,
+}
+
+impl Reeling {
+    /// At rest at length l.
+    pub fn at_rest(l: f64) -> Reeling {
+        Reeling {
+            l,
+            l_dot: 0.0,
+            l_ddot: 0.0,
+        }
+    }
+
+    /// Whether any hoisting term is nonzero. At rest they all vanish exactly, and the code
+    /// skips them, so that a simulation that never hoists computes what it always did.
+    pub fn moving(&self) -> bool {
+        self.l_dot != 0.0 || self.l_ddot != 0.0
+    }
+}
+
+/// The l column n = (n1, n1, n3, n4) of the 5×5 mass matrix and its l–l entry (eq. 4.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Column {
+    pub n1: f64,
+    pub n3: f64,
+    pub n4: f64,
+    pub m_ll: f64,
+}
+
+/// The coefficients the hoisting terms need beyond a0 … a11, at the current l.
+struct Extra {
+    /// m_L + ρ l: the hanging mass.
+    hanging: f64,
+    /// I_L + m_L r_L²: the load's moment of inertia about the cable end.
+    i_end: f64,
+    /// ∂a0/∂l = ∂(a2/2)/∂l: ρ with `paper` (the stored cable moves at ẋ_C, the hanging cable at
+    /// ẋ_A + ẋ_C), 0 with `consistent` (eq. 4.4).
+    slip: f64,
+}
+
+fn extra(p: &Params, l: f64) -> Extra {
+    Extra {
+        hanging: p.load_mass + p.cable_rho * l,
+        i_end: p.load_inertia() + p.load_mass * p.load_radius * p.load_radius,
+        slip: match p.cuboid_energy {
+            CuboidEnergy::Paper => p.cable_rho,
+            CuboidEnergy::Consistent => 0.0,
+        },
+    }
+}
+
+/// n and m_ll at (θ, δ; l), with (s, co) = (sin θ, cos θ) (eq. 4.2).
+pub fn column(p: &Params, c: &Coefficients, l: f64, s: f64, co: f64, delta: f64) -> Column {
+    let e = extra(p, l);
+    Column {
+        n1: e.hanging * s + c.a8 * delta * co - c.a5 * delta * delta * s,
+        n3: (c.a3 + e.i_end) * delta,
+        n4: (c.a7 + c.a9) * delta,
+        m_ll: p.cable_rho * (p.cable_length + p.hoist.stored)
+            + p.load_mass
+            + 4.0 * e.i_end * delta * delta,
+    }
+}
+
+/// H(X, Ẋ; l, l̇, l̈) of the X rows (eq. 4.3–4.6), for coefficients `c` at `r.l`.
+pub fn h(p: &Params, c: &Coefficients, r: &Reeling, x: &Vec4, v: &Vec4) -> [f64; 4] {
+    let (s, co) = x[2].sin_cos();
+    let d = x[3];
+    let (ua, uc, td, dd) = (v[0], v[1], v[2], v[3]);
+    let (ld, ldd) = (r.l_dot, r.l_ddot);
+    let e = extra(p, r.l);
+    let n = column(p, c, r.l, s, co, d);
+    // ∂n1/∂θ, ∂n1/∂δ, ∂n1/∂l (with ∂a8/∂l = 2(m_L + ρl), ∂a5/∂l = 2 a8).
+    let n1_t = e.hanging * co - c.a8 * d * s - c.a5 * d * d * co;
+    let n1_d = c.a8 * co - 2.0 * c.a5 * d * s;
+    let n1_l = p.cable_rho * s + 2.0 * e.hanging * d * co - 2.0 * c.a8 * d * d * s;
+    // Rows 1 and 2 share everything but the slip of the paper's cuboid energy (eq. 4.4).
+    let common = n.n1 * ldd + ld * (2.0 * n1_t * td + 2.0 * n1_d * dd) + ld * ld * n1_l;
+    [
+        common + e.slip * ld * (ua + uc),
+        common + e.slip * ld * ua,
+        // Row 3 (eq. 4.5): ∂m33/∂l = a8 + a9 δ², and no ẋ_A, ẋ_C.
+        n.n3 * ldd + ld * ((c.a8 + c.a9 * d * d) * td + 4.0 * c.a3 * dd) + ld * ld * c.a8 * d,
+        // Row 4 (eq. 4.6): ∂a11/∂l = 2 a7.
+        n.n4 * ldd + ld * (c.a5 * td + 2.0 * c.a7 * dd) + ld * ld * c.a5 * d,
+    ]
+}
+
+/// F_l, the generalised force the drive applies along l (eq. 5.1), from the full model's
+/// closed-system Lagrangian whatever the variant, with the variant's accelerations `acc`.
+pub fn drive_force(
+    p: &Params,
+    c: &Coefficients,
+    r: &Reeling,
+    x: &Vec4,
+    v: &Vec4,
+    acc: &Vec4,
+) -> f64 {
+    let (s, co) = x[2].sin_cos();
+    let d = x[3];
+    let (ua, uc, td, dd) = (v[0], v[1], v[2], v[3]);
+    let e = extra(p, r.l);
+    let n = column(p, c, r.l, s, co, d);
+    let g = p.g;
+    // ∂V/∂l with ∂K_ff/∂l = 4EI, ∂G_rr/∂l = −g(m_L + ρl), ∂G_rf/∂l = 2g a5, ∂G_ff/∂l = g a8.
+    let dv_dl = 2.0 * p.cable_e * p.cable_i * d * d - g * e.hanging * co
+        + g * c.a5 * d * d * co
+        + g * c.a8 * d * s;
+    n.n1 * (acc[0] + acc[1]) + n.n3 * acc[2] + n.n4 * acc[3] + n.m_ll * r.l_ddot
+        - 0.5 * e.slip * ua * (ua + 2.0 * uc)
+        - 0.5 * (c.a8 + c.a9 * d * d) * td * td
+        - c.a5 * td * dd
+        + c.a9 * dd * dd
+        + 8.0 * e.i_end * d * dd * r.l_dot
+        + dv_dl
+}
+
+/// What l̇ adds to the kinetic energy, l̇ n·Ẋ + ½ m_ll l̇² (eq. 5.3), and to the momenta
+/// p_A, p_C, n1 l̇ (eq. 5.4).
+pub fn kinetic_and_momentum(
+    p: &Params,
+    c: &Coefficients,
+    r: &Reeling,
+    x: &Vec4,
+    v: &Vec4,
+) -> (f64, f64) {
+    let (s, co) = x[2].sin_cos();
+    let n = column(p, c, r.l, s, co, x[3]);
+    let ld = r.l_dot;
+    let cross = n.n1 * (v[0] + v[1]) + n.n3 * v[2] + n.n4 * v[3];
+    (ld * cross + 0.5 * n.m_ll * ld * ld, n.n1 * ld)
+}
