@@ -1,11 +1,12 @@
 //! What pushes the system: the paper's PD stabiliser (eq. 28/29) or external forces for the
-//! thrusters and the crane, and the Ricker gust plus an external gust force (docs/model-equations.md §5.4).
+//! thrusters and the crane, and the Ricker gust plus an external gust force (docs/model-equations.md §5.4);
+//! and the held inputs, the hoisting rate among them.
 
 use std::f64::consts::PI;
 
 use super::params::{ix, Control, Gust};
 
-/// Forces set from outside the model and held constant between steps (zero-order hold), N.
+/// Inputs set from outside the model and held constant between steps (zero-order hold).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Inputs {
     /// Thruster force, used when `Control::airship_internal` is false (`in.FA`).
@@ -14,6 +15,9 @@ pub struct Inputs {
     pub fc: f64,
     /// External gust force, always added to the wavelet (`in.Fgust`).
     pub fgust: f64,
+    /// Hoisting rate the drive follows when `hoist.internal` is false, m/s; positive pays out
+    /// (lowers the load) (`in.hoistRate`, docs/hoisting.md §3).
+    pub hoist_rate: f64,
 }
 
 impl Inputs {
@@ -23,6 +27,7 @@ impl Inputs {
             ("in.FA", self.fa),
             ("in.FC", self.fc),
             ("in.Fgust", self.fgust),
+            ("in.hoistRate", self.hoist_rate),
         ] {
             if !value.is_finite() {
                 return Err(super::error::ModelError::Input { name, value });

@@ -15,6 +15,8 @@ pub enum ModelError {
     MassMatrix { t: f64, theta: f64, delta: f64 },
     /// An input force (named as in the FMU interface) is not finite.
     Input { name: &'static str, value: f64 },
+    /// The hoist drive refused a state or command (docs/hoisting.md §3).
+    Hoist { reason: String },
     /// A step size that is not a finite positive number.
     StepSize { h: f64 },
     /// The advance needs more internal steps than the work cap allows.
@@ -41,6 +43,7 @@ impl fmt::Display for ModelError {
             ModelError::Input { name, value } => {
                 write!(f, "input {name} = {value}: must be a finite number")
             }
+            ModelError::Hoist { reason } => write!(f, "hoist: {reason}"),
             ModelError::StepSize { h } => {
                 write!(f, "step size h = {h}: must be a finite number > 0")
             }

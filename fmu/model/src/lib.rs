@@ -4,6 +4,8 @@
 //! - [`params`]: every parameter with its default, domain and public name;
 //! - [`coefficients`]: the constants a0 … a11, K_ff, G_ff, G_rf, G_rr, B44 (§4);
 //! - [`dynamics`]: M(X), C(X, Ẋ), Q(X), B, energies and momenta (§5);
+//! - [`hoist`]: the hoist drive, l(t) as exact piecewise polynomials (docs/hoisting.md §3);
+//! - [`hoisting`]: what a varying l adds: H, the drive force, energies (docs/hoisting.md §4–§5);
 //! - [`actuation`]: the PD stabiliser, external forces and the Ricker gust (§5.4);
 //! - [`simulation`]: state, clock and the adaptive Dormand–Prince 5(4) stepper (docs/solver.md);
 //! - [`outputs`]: what is reported at each instant;
@@ -16,6 +18,7 @@ pub mod dynamics;
 pub mod enumeration;
 pub mod error;
 pub mod hoist;
+pub mod hoisting;
 pub mod linear;
 pub mod outputs;
 pub mod params;

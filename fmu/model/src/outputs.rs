@@ -4,6 +4,7 @@
 use super::actuation::Forces;
 use super::cdpm::CraneState;
 use super::dynamics::{Model, Vec4};
+use super::hoisting::{self, Reeling};
 use super::simulation::State;
 use crate::Enumerated;
 
@@ -22,44 +23,68 @@ pub struct Outputs {
     pub load_x: f64,
     pub load_z: f64,
     pub tip: f64,
-    /// Axial force at the top of the hoisting cable, N.
+    /// Axial force at the top of the hoisting cable, N (docs/hoisting.md §5).
     pub cable_tension: f64,
+    /// The hanging length and its rates.
+    pub reel: Reeling,
+    /// m_C(t): the cuboid with the drum and the cable still on it, kg.
+    pub cuboid_mass: f64,
+    /// −F_l: the force with which the drive holds the load up, N.
+    pub hoist_force: f64,
+    /// F_l l̇: the power the drive delivers to the system, W.
+    pub hoist_power: f64,
     /// The eight crane cables.
     pub crane: CraneState,
 }
 
 impl Outputs {
-    /// The planar outputs; `crane` is left at its default (use [`Outputs::with_crane`]).
-    pub fn new(model: &Model, t: f64, y: &State, dy: &State, forces: &Forces) -> Outputs {
+    /// The planar outputs while the drive imposes `reel`; `crane` is left at its default (use
+    /// [`Outputs::with_crane`]).
+    pub fn new(
+        model: &Model,
+        t: f64,
+        y: &State,
+        dy: &State,
+        forces: &Forces,
+        reel: &Reeling,
+    ) -> Outputs {
         let x = Vec4::new(y[0], y[1], y[2], y[3]);
         let v = Vec4::new(y[4], y[5], y[6], y[7]);
-        let p = model.momenta(&x, &v);
-        let (load_x, load_z) = model.load_position(&x);
+        let acc = Vec4::new(dy[4], dy[5], dy[6], dy[7]);
         let params = model.params();
-        let l = params.cable_length;
-        let (m_l, rho, g) = (params.load_mass, params.cable_rho, params.g);
-        let hanging = m_l + rho * l;
-        // Hoisting-cable tension at the pivot, treating load and cable as a pendulum on the
-        // accelerating pivot (δ neglected): the weight and the pivot's inertial force along the
-        // cable, plus the centripetal force of the swinging load (at l + r_L) and cable (its
-        // first moment ρ l²/2): T = (m_L + ρl)(g cos θ − a_p sin θ) + (m_L (l + r_L) + ρ l²/2) θ̇².
-        let (s, c) = y[2].sin_cos();
-        let a_pivot = dy[4] + dy[5];
-        let cable_tension = hanging * (g * c - a_pivot * s)
-            + (m_l * (l + params.load_radius) + 0.5 * rho * l * l) * y[6] * y[6];
+        let l = reel.l;
+        let c = model.coefficients_at(l);
+        let p = model.momenta_with(&c, &x, &v);
+        let (load_x, load_z) = model.load_position(&x, l);
+        // The l̇ terms of T and of the momenta (docs/hoisting.md §5), skipped at rest so that a
+        // run that never hoists reports what it always did.
+        let (mut kinetic, mut p_a, mut p_c) = (0.5 * v.dot(&p), p[0], p[1]);
+        if reel.moving() {
+            let (t_l, p_l) = hoisting::kinetic_and_momentum(params, &c, reel, &x, &v);
+            kinetic += t_l;
+            p_a += p_l;
+            p_c += p_l;
+        }
+        let f_l = hoisting::drive_force(params, &c, reel, &x, &v, &acc);
+        let stored = params.hoist.stored - (l - params.cable_length);
         Outputs {
             time: t,
             y: (*y).into(),
-            acc: [dy[4], dy[5], dy[6], dy[7]],
+            acc: acc.into(),
             forces: *forces,
-            kinetic: 0.5 * v.dot(&p),
-            potential: model.potential(&x),
-            p_a: p[0],
-            p_c: p[1],
+            kinetic,
+            potential: Model::potential_with(&c, &x),
+            p_a,
+            p_c,
             load_x,
             load_z,
             tip: l * l * y[3],
-            cable_tension,
+            // The drive's force less the stored cable's spin inertia (docs/hoisting.md §5).
+            cable_tension: -f_l + params.cable_rho * stored * reel.l_ddot,
+            reel: *reel,
+            cuboid_mass: params.cuboid_mass - params.cable_rho * (l - params.cable_length),
+            hoist_force: -f_l,
+            hoist_power: f_l * reel.l_dot,
             crane: CraneState::default(),
         }
     }
@@ -68,8 +93,9 @@ impl Outputs {
     /// which is why [`Outputs::new`] leaves them out: most readers want the planar outputs).
     pub fn with_crane(mut self, model: &Model) -> Outputs {
         let p = model.params();
-        // The weight the crane carries: cuboid, load and hoisting cable.
-        let weight = (p.cuboid_mass + (p.load_mass + p.cable_rho * p.cable_length)) * p.g;
+        // The weight the crane carries: cuboid with its drum, load and hanging cable
+        // (docs/hoisting.md §8; constant while hoisting, as the cable only moves between them).
+        let weight = (self.cuboid_mass + (p.load_mass + p.cable_rho * self.reel.l)) * p.g;
         self.crane = p
             .crane
             .state(self.y[1], self.y[5], self.acc[1], self.forces.fc, weight);
@@ -77,12 +103,14 @@ impl Outputs {
     }
 }
 
-/// The model's inputs, by public name: the external forces F_A, F_C and the gust's (N).
-pub const INPUTS: [&str; 3] = ["in.FA", "in.FC", "in.Fgust"];
+/// The model's inputs, by public name: the external forces F_A, F_C and the gust's (N), and
+/// the hoisting rate (m/s).
+pub const INPUTS: [&str; 4] = ["in.FA", "in.FC", "in.Fgust", "in.hoistRate"];
 const ALL: &[&str] = &INPUTS;
 const FA: &[&str] = &[INPUTS[0]];
 const FC: &[&str] = &[INPUTS[1]];
 const GUST: &[&str] = &[INPUTS[2]];
+const RATE: &[&str] = &[INPUTS[3]];
 
 /// Whether an output comes from the crane's cables (computed by [`Outputs::with_crane`]). The
 /// FMU asks on every output read until the cables are computed: a set built once from the
@@ -111,10 +139,11 @@ pub struct OutputSpec {
     pub get: fn(&Outputs) -> f64,
     pub kind: OutputKind,
     /// The inputs the output depends on directly, within one instant: the accelerations solve
-    /// M Ẍ = τ − …, and τ holds all three forces, so do the hoisting-cable tension (pivot
-    /// acceleration) and the winch accelerations (ẍ_C); each force output is its input when the
-    /// matching source is external (the gust always adds its input); the crane's cable tensions
-    /// balance w_req = (F_C, 0, weight), so they follow F_C.
+    /// M Ẍ = τ − H − …, and τ holds all three forces and H the l̈ a new hoisting rate starts at
+    /// once, so do the hoisting-cable tension and the drive's force and power (which hold Ẍ and
+    /// l̈) and the winch accelerations (ẍ_C); l̈ follows the rate; each force output is its input
+    /// when the matching source is external (the gust always adds its input); the crane's cable
+    /// tensions balance w_req = (F_C, 0, weight), so they follow F_C.
     pub feedthrough: &'static [&'static str],
     /// Computed only with the crane's cables ([`Outputs::with_crane`]).
     pub crane: bool,
@@ -172,11 +201,17 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("force.FA", "N", "Airship thruster force F_A", o => o.forces.fa; feeds FA),
     out!("force.FC", "N", "Crane force F_C on the cuboid", o => o.forces.fc; feeds FC),
     out!("force.gust", "N", "Gust force on the airship (wavelet plus external)", o => o.forces.gust; feeds GUST),
-    out!("energy.T", "J", "Kinetic energy 1/2 X'^T M X'", o => o.kinetic),
+    out!("energy.T", "J", "Kinetic energy of the closed system, 1/2 q'^T M q' with q = (X, l)", o => o.kinetic),
     out!("energy.V", "J", "Potential energy (bending and gravity)", o => o.potential),
-    out!("momentum.pA", "N.s", "Generalised momentum (M X')_1", o => o.p_a),
-    out!("momentum.pC", "N.s", "Generalised momentum (M X')_2", o => o.p_c),
-    out!("cable.tension", "N", "Axial tension at the top of the hoisting cable (the winch tension)", o => o.cable_tension; feeds ALL),
+    out!("momentum.pA", "N.s", "Generalised momentum dT/dxA' (constant without forces, also while hoisting)", o => o.p_a),
+    out!("momentum.pC", "N.s", "Generalised momentum dT/dxC' (constant without forces, also while hoisting)", o => o.p_c),
+    out!("cable.tension", "N", "Axial tension at the top of the hanging cable: hoist.force less the stored cable's spin inertia", o => o.cable_tension; feeds ALL),
+    out!("cable.l", "m", "Hanging cable length l", o => o.reel.l),
+    out!("cable.lDot", "m/s", "Hoisting rate (positive: paying out, lowering the load)", o => o.reel.l_dot),
+    out!("cable.lDdot", "m/s2", "Hoisting acceleration", o => o.reel.l_ddot; feeds RATE),
+    out!("cuboid.mass", "kg", "Cuboid mass with the drum and the cable still on it, m_C - rho (l - l0)", o => o.cuboid_mass),
+    out!("hoist.force", "N", "Force with which the hoist holds the load up (-F_l)", o => o.hoist_force; feeds ALL),
+    out!("hoist.power", "W", "Power the hoist delivers to the system, F_l l' (negative while lowering)", o => o.hoist_power; feeds ALL),
     OutputSpec {
         name: "cdpm.status",
         unit: "",

@@ -86,6 +86,31 @@ pub struct Solver {
     pub max_steps: u64,
 }
 
+/// The hoist that pays the load's cable out and winds it in (docs/hoisting.md §1, §3, §6).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Hoist {
+    /// s0: cable still on the drum at t = 0 that can be paid out, m.
+    pub stored: f64,
+    /// The shortest hanging length the drive winds in to, m.
+    pub l_min: f64,
+    /// Largest hoisting speed |l̇|, m/s.
+    pub v_max: f64,
+    /// Hoisting acceleration |l̈| of every ramp, m/s².
+    pub a_max: f64,
+    /// The drive follows `target` on its time-optimal profile (true) or the input
+    /// `in.hoistRate` (false).
+    pub internal: bool,
+    /// The hanging length the internal drive goes to; `None`: `cable.length`, i.e. no motion.
+    pub target: Option<f64>,
+}
+
+impl Hoist {
+    /// The longest hanging length, l0 + s0: everything stored paid out.
+    pub fn l_max(&self, cable_length: f64) -> f64 {
+        cable_length + self.stored
+    }
+}
+
 /// Indices of the 8-component state y = (x_A, x_C, θ, δ, ẋ_A, ẋ_C, θ̇, δ̇).
 pub mod ix {
     pub const XA: usize = 0;
@@ -122,6 +147,8 @@ pub struct Params {
     pub initial: [f64; 8],
     /// The eight-cable crane that carries the cuboid (docs/crane-equations.md): geometry and tension method.
     pub crane: Crane,
+    /// The hoist: stored cable, drive limits and what it follows.
+    pub hoist: Hoist,
 }
 
 impl Default for Params {
@@ -168,6 +195,14 @@ impl Default for Params {
             },
             initial: [0.0; 8],
             crane: Crane::default(),
+            hoist: Hoist {
+                stored: 10.0,
+                l_min: 2.0,
+                v_max: 0.5,
+                a_max: 0.25,
+                internal: true,
+                target: None,
+            },
         }
     }
 }
@@ -728,6 +763,59 @@ pub const PARAMS: &[Param] = &[
             set: |p, v| p.solver.max_steps = v.max(0) as u64,
         }),
     },
+    real!(
+        "cable.stored",
+        "s_0",
+        "m",
+        NonNegative,
+        Fixed,
+        "Cable on the hoist drum at t = 0 that can be paid out (part of cuboid.m)",
+        hoist.stored
+    ),
+    real!(
+        "hoist.lMin",
+        "l_min",
+        "m",
+        Positive,
+        Fixed,
+        "Shortest hanging cable length the hoist winds in to",
+        hoist.l_min
+    ),
+    real!(
+        "hoist.vMax",
+        "v_max",
+        "m/s",
+        Positive,
+        Fixed,
+        "Largest hoisting speed",
+        hoist.v_max
+    ),
+    real!(
+        "hoist.aMax",
+        "a_max",
+        "m/s2",
+        Positive,
+        Fixed,
+        "Hoisting acceleration of every ramp",
+        hoist.a_max
+    ),
+    boolean!(
+        HOIST_INTERNAL,
+        "The hoist goes to hoist.target (true) or follows the rate in.hoistRate (false)",
+        hoist.internal
+    ),
+    Param {
+        name: HOIST_TARGET,
+        symbol: "l_target",
+        unit: "m",
+        description: "Hanging cable length the hoist goes to (clipped to [hoist.lMin, cable.length + cable.stored]; default cable.length: no motion)",
+        tunability: Tunability::Tunable,
+        kind: Kind::Real(Real {
+            domain: Finite,
+            get: |p| p.hoist_target(),
+            set: |p, v| p.hoist.target = Some(v),
+        }),
+    },
 ];
 
 /// The parameter of that name, if any.
@@ -763,6 +851,8 @@ pub const CUBOID_ENERGY: &str = "cuboidEnergy";
 pub const AIRSHIP_INTERNAL: &str = "ctrl.airshipInternal";
 pub const CRANE_INTERNAL: &str = "ctrl.craneInternal";
 pub const TENSION_METHOD: &str = "cdpm.method";
+pub const HOIST_INTERNAL: &str = "hoist.internal";
+pub const HOIST_TARGET: &str = "hoist.target";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.
@@ -874,6 +964,11 @@ impl Params {
             .unwrap_or(0.4 * self.load_mass * self.load_radius * self.load_radius)
     }
 
+    /// The internal drive's target: the one set, or `cable.length` (no motion).
+    pub fn hoist_target(&self) -> f64 {
+        self.hoist.target.unwrap_or(self.cable_length)
+    }
+
     /// Sets a parameter by its public name from a number ([`Param::set_number`]).
     pub fn set(&mut self, name: &str, value: f64) -> Result<(), String> {
         match param(name) {
@@ -949,6 +1044,28 @@ impl Params {
                     value,
                     reason,
                 })?;
+        }
+        // The hoist's range holds the start length, and the cuboid's mass holds the cable
+        // stored on its drum (docs/hoisting.md §1.3): m_C(t) = m_C − ρ (l − l0) stays > 0.
+        let h = &self.hoist;
+        if h.l_min > self.cable_length {
+            return Err(ModelError::Parameter {
+                name: "hoist.lMin",
+                value: h.l_min,
+                reason: format!("must be at most cable.length = {}", self.cable_length),
+            });
+        }
+        if self.cable_rho * h.stored >= self.cuboid_mass {
+            return Err(ModelError::Parameter {
+                name: "cable.stored",
+                value: h.stored,
+                reason: format!(
+                    "the stored cable's mass rho * cable.stored = {} kg must be less than \
+                     cuboid.m = {} kg, which includes it",
+                    self.cable_rho * h.stored,
+                    self.cuboid_mass
+                ),
+            });
         }
         if let Err(reason) = self.crane.geometry.validate() {
             return Err(ModelError::Parameter {

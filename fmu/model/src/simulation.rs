@@ -1,11 +1,15 @@
-//! A running simulation: the state, a drift-free clock, the held inputs, and the adaptive
-//! Runge–Kutta stepper that advances them over any interval h > 0 with bounded work.
+//! A running simulation: the state, a drift-free clock, the held inputs, the hoist drive, and
+//! the adaptive Runge–Kutta stepper that advances them over any interval h > 0 with bounded
+//! work, stepping exactly onto every switching instant of the drive.
 
 use nalgebra::SVector;
 
 use super::actuation::{forces, Forces, Inputs};
+use super::coefficients::Coefficients;
 use super::dynamics::{Model, Vec4};
 use super::error::ModelError;
+use super::hoist::{Command, Drive, Limits, Segment};
+use super::hoisting::Reeling;
 use super::outputs::Outputs;
 use super::params::Params;
 
@@ -78,6 +82,56 @@ fn step_factor(norm: f64) -> f64 {
     }
 }
 
+/// The drive's limits from the parameters (docs/hoisting.md §3).
+fn limits(p: &Params) -> Limits {
+    Limits {
+        l_min: p.hoist.l_min,
+        l_max: p.hoist.l_max(p.cable_length),
+        v_max: p.hoist.v_max,
+        a_max: p.hoist.a_max,
+    }
+}
+
+/// What the drive follows: the target (internal) or the rate input.
+fn command(p: &Params, inputs: &Inputs) -> Command {
+    if p.hoist.internal {
+        Command::Target(p.hoist_target())
+    } else {
+        Command::Rate(inputs.hoist_rate)
+    }
+}
+
+/// A drive refusal as a model error.
+fn hoist_error(reason: String) -> ModelError {
+    ModelError::Hoist { reason }
+}
+
+/// One polynomial piece of the drive, and the coefficients when they do not change on it.
+struct Piece {
+    segment: Segment,
+    /// At rest the hanging length is constant: the coefficients are computed once per piece.
+    fixed: Option<Coefficients>,
+}
+
+impl Piece {
+    fn new(model: &Model, segment: Segment) -> Piece {
+        let fixed = segment.is_rest().then(|| model.coefficients_at(segment.l));
+        Piece { segment, fixed }
+    }
+
+    /// The coefficients at l: a hoisting piece recomputes them in every right-hand side
+    /// (docs/hoisting.md §4), from l's closed forms.
+    fn coefficients(&self, model: &Model, l: f64) -> Coefficients {
+        self.fixed.unwrap_or_else(|| model.coefficients_at(l))
+    }
+}
+
+/// The hoist's state on one polynomial piece at time t.
+fn reeling(seg: &Segment, t: f64) -> Reeling {
+    let (l, l_dot, l_ddot) = seg.at(t);
+    Reeling { l, l_dot, l_ddot }
+}
+
 /// The model with its state in time.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Simulation {
@@ -85,9 +139,20 @@ pub struct Simulation {
     y: State,
     clock: Clock,
     inputs: Inputs,
+    /// The hoist drive: l(t), l̇(t), l̈(t) as exact piecewise polynomials.
+    drive: Drive,
     /// The step-size controller's next internal step, s (solver state).
     step: f64,
     stats: SolverStats,
+}
+
+/// The stepper's progress through one advance: the state, the controller's step, the work.
+struct Run {
+    y: State,
+    step: f64,
+    stats: SolverStats,
+    /// Internal steps taken in this advance, against the work cap.
+    taken: u64,
 }
 
 /// Work done by the stepper since the simulation was created (for benchmarks and diagnostics;
@@ -102,12 +167,28 @@ pub struct SolverStats {
 impl Simulation {
     /// A simulation at t = 0 in the parameters' initial state, with zero inputs.
     pub fn new(params: Params) -> Result<Simulation, ModelError> {
+        Simulation::starting_at(params, 0.0)
+    }
+
+    /// A simulation at time t0 in the parameters' initial state, with zero inputs; the hoist
+    /// hangs at `cable.length` and starts following its command at t0.
+    pub fn starting_at(params: Params, t0: f64) -> Result<Simulation, ModelError> {
+        if !t0.is_finite() {
+            return Err(ModelError::NonFinite { t: t0 });
+        }
         let model = Model::new(params)?;
+        let inputs = Inputs::default();
+        let mut drive =
+            Drive::at_rest(t0, params.cable_length, limits(&params)).map_err(hoist_error)?;
+        drive
+            .command(t0, command(&params, &inputs))
+            .map_err(hoist_error)?;
         Ok(Simulation {
             y: State::from(params.initial),
             model,
-            clock: Clock::default(),
-            inputs: Inputs::default(),
+            clock: Clock::from_parts(t0, 0.0),
+            inputs,
+            drive,
             step: FIRST_STEP,
             stats: SolverStats::default(),
         })
@@ -123,9 +204,46 @@ impl Simulation {
 
     /// Replaces the parameters, keeping time, state and inputs (for tunable changes between
     /// steps). Refused parameters leave the simulation as it was.
+    /// A new hoist target or mode takes effect now, from the current l and l̇.
     pub fn set_params(&mut self, params: Params) -> Result<(), ModelError> {
-        self.model = Model::new(params)?;
+        let model = Model::new(params)?;
+        let drive = self.redirected(&params, &self.inputs)?;
+        self.model = model;
+        self.drive = drive;
         Ok(())
+    }
+
+    /// The drive after the parameters or inputs given, from now on.
+    fn redirected(&self, params: &Params, inputs: &Inputs) -> Result<Drive, ModelError> {
+        let t = self.time();
+        let mut drive = self.drive;
+        if limits(params) != drive.limits() {
+            let (l, v, _) = drive.at(t);
+            drive = Drive::from_origin(t, l, v, drive.command_now(), limits(params))
+                .map_err(hoist_error)?;
+        }
+        drive
+            .command(t, command(params, inputs))
+            .map_err(hoist_error)?;
+        Ok(drive)
+    }
+
+    /// The hoist drive.
+    pub fn drive(&self) -> &Drive {
+        &self.drive
+    }
+
+    /// Restores a saved drive (FMU state): its origin and command, checked against the limits.
+    pub fn restore_drive(&mut self, origin: (f64, f64, f64, Command)) -> Result<(), ModelError> {
+        let (t, l, v, cmd) = origin;
+        self.drive =
+            Drive::from_origin(t, l, v, cmd, limits(self.model.params())).map_err(hoist_error)?;
+        Ok(())
+    }
+
+    /// (l, l̇, l̈) now (just after a switch at a switching instant).
+    pub fn reeling(&self) -> Reeling {
+        reeling(&self.drive.segment_at(self.time()), self.time())
     }
 
     pub fn time(&self) -> f64 {
@@ -168,9 +286,11 @@ impl Simulation {
         self.inputs
     }
 
-    /// Sets the held external forces; a non-finite one is refused and nothing changes.
+    /// Sets the held inputs; a non-finite one is refused and nothing changes. A new hoisting
+    /// rate takes effect now when the drive follows the rate.
     pub fn set_inputs(&mut self, inputs: Inputs) -> Result<(), ModelError> {
         inputs.check()?;
+        self.drive = self.redirected(self.model.params(), &inputs)?;
         self.inputs = inputs;
         Ok(())
     }
@@ -181,15 +301,29 @@ impl Simulation {
         forces(&p.control, &p.gust, &self.inputs, t, y.as_slice())
     }
 
-    /// ẏ = f(t, y), and the forces used for it.
+    /// ẏ = f(t, y), and the forces used for it, with the drive's piece in force at t.
     pub fn derivative(&self, t: f64, y: &State) -> Result<(State, Forces), ModelError> {
+        let piece = Piece::new(&self.model, self.drive.segment_at(t));
+        self.derivative_on(&piece, t, y)
+    }
+
+    /// ẏ = f(t, y) on one polynomial piece of the drive: the stepper keeps the piece for a whole
+    /// interval between switching instants, so no stage ever sees the l̈ of the next one.
+    fn derivative_on(
+        &self,
+        piece: &Piece,
+        t: f64,
+        y: &State,
+    ) -> Result<(State, Forces), ModelError> {
         let f = self.forces_at(t, y);
         let x = Vec4::new(y[0], y[1], y[2], y[3]);
         let v = Vec4::new(y[4], y[5], y[6], y[7]);
         let tau = Vec4::new(f.fa + f.gust, f.fc, 0.0, 0.0);
+        let reel = reeling(&piece.segment, t);
+        let c = piece.coefficients(&self.model, reel.l);
         let a = self
             .model
-            .accelerations(&x, &v, &tau)
+            .accelerations_reeling(&c, &reel, &x, &v, &tau)
             .ok_or(ModelError::MassMatrix {
                 t,
                 theta: y[2],
@@ -203,8 +337,10 @@ impl Simulation {
 
     /// Advances time and state by h with the adaptive Dormand–Prince 5(4) pair (Hairer, Nørsett
     /// and Wanner, Solving ODEs I, §II.5, with the step-size control of §II.4), the last internal
-    /// step clipped to land exactly on t + h. The controller's proposed step is carried from one
-    /// advance to the next. On any error the simulation is left exactly as it was.
+    /// step clipped to land exactly on t + h. The interval is cut at the drive's switching
+    /// instants, where l̈ jumps: each piece is integrated on its own polynomial and ends exactly
+    /// on its switch (docs/hoisting.md §3). The controller's proposed step is carried from one
+    /// piece and one advance to the next. On any error the simulation is left exactly as it was.
     pub fn advance(&mut self, h: f64) -> Result<(), ModelError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::StepSize { h });
@@ -216,16 +352,48 @@ impl Simulation {
             return Err(ModelError::WorkCap { h, cap });
         }
         let t0 = self.time();
-        let mut y = self.y;
-        let mut step = self.step.min(solver.max_step);
-        let mut k1 = self.derivative(t0, &y)?.0;
+        let mut run = Run {
+            y: self.y,
+            step: self.step.min(solver.max_step),
+            stats: self.stats,
+            taken: 0,
+        };
+        // Offsets of the pieces' ends from t0. A switch closer to a piece's ends than the
+        // stepper's smallest step is not cut there: the drive itself is exact in time, and
+        // integrating 1e-13 s on the neighbouring polynomial changes nothing measurable.
+        let min_piece = 1e-13 * t0.abs().max(1.0);
+        let mut start = 0.0;
+        while start < h {
+            let t = t0 + start;
+            let end = match self.drive.next_switch_after(t) {
+                Some(ts) if ts - t0 < h - min_piece && ts - t > min_piece => ts - t0,
+                _ => h,
+            };
+            let piece = Piece::new(&self.model, self.drive.segment_at(t));
+            self.integrate(&piece, t, end - start, &mut run)?;
+            start = end;
+        }
+        self.y = run.y;
+        self.step = run.step;
+        self.stats = run.stats;
+        self.clock.add(h);
+        Ok(())
+    }
+
+    /// Integrates one piece of length h from time t0, adapting the step, the last internal step
+    /// clipped to land exactly on its end.
+    fn integrate(&self, piece: &Piece, t0: f64, h: f64, run: &mut Run) -> Result<(), ModelError> {
+        let solver = self.model.params().solver;
+        let cap = solver.max_steps;
+        let mut y = run.y;
+        let mut step = run.step;
+        let mut k1 = self.derivative_on(piece, t0, &y)?.0;
         let mut done = 0.0;
-        let mut taken = 0u64;
-        let mut stats = self.stats;
+        let mut stats = run.stats;
         stats.evaluations += 1;
         while done < h {
-            taken += 1;
-            if taken > cap {
+            run.taken += 1;
+            if run.taken > cap {
                 return Err(ModelError::WorkCap { h, cap });
             }
             let remaining = h - done;
@@ -235,7 +403,7 @@ impl Simulation {
             if hs <= 1e-14 * t.abs().max(1.0) {
                 return Err(ModelError::StepUnderflow { t, step: hs });
             }
-            let (y_new, k7, err) = self.dopri_step(t, &y, &k1, hs)?;
+            let (y_new, k7, err) = self.dopri_step(piece, t, &y, &k1, hs)?;
             stats.evaluations += 6;
             let norm = error_norm(&err, &y, &y_new, solver.tolerance);
             if norm <= 1.0 {
@@ -259,10 +427,12 @@ impl Simulation {
                 step = hs * step_factor(norm).min(1.0);
             }
         }
-        self.y = y;
-        self.step = step;
-        self.stats = stats;
-        self.clock.add(h);
+        *run = Run {
+            y,
+            step,
+            stats,
+            taken: run.taken,
+        };
         Ok(())
     }
 
@@ -270,6 +440,7 @@ impl Simulation {
     /// f at its end (FSAL: the next step's k1) and the local error estimate.
     fn dopri_step(
         &self,
+        piece: &Piece,
         t: f64,
         y: &State,
         k1: &State,
@@ -279,7 +450,7 @@ impl Simulation {
             if !y.iter().all(|v| v.is_finite()) {
                 return Err(ModelError::NonFinite { t });
             }
-            Ok(self.derivative(t + dt, &y)?.0)
+            Ok(self.derivative_on(piece, t + dt, &y)?.0)
         };
         let k2 = f(h / 5.0, y + k1 * (h / 5.0))?;
         let k3 = f(0.3 * h, y + (k1 * (3.0 / 40.0) + k2 * (9.0 / 40.0)) * h)?;
@@ -332,7 +503,14 @@ impl Simulation {
     pub fn planar_outputs(&self) -> Result<Outputs, ModelError> {
         let t = self.time();
         let (dy, forces) = self.derivative(t, &self.y)?;
-        Ok(Outputs::new(&self.model, t, &self.y, &dy, &forces))
+        Ok(Outputs::new(
+            &self.model,
+            t,
+            &self.y,
+            &dy,
+            &forces,
+            &self.reeling(),
+        ))
     }
 }
 
