@@ -14,6 +14,7 @@ use model_description::DefaultExperiment;
 use std::sync::OnceLock;
 
 use crane_model::cdpm::Geometry;
+use crane_model::hoist::Command;
 use crane_model::params::{
     param, real_param, Domain, Tunability, DEFAULT_TOLERANCE, PARAMS, TOLERANCE,
 };
@@ -74,11 +75,9 @@ impl Crane {
     /// The simulation, built from the parameters at the start time if it does not exist yet.
     fn simulation(&mut self) -> Result<&mut Simulation, String> {
         if self.sim.is_none() {
-            let mut sim = Simulation::new(self.params).map_err(|e| e.to_string())?;
+            let mut sim =
+                Simulation::starting_at(self.params, self.start_time).map_err(|e| e.to_string())?;
             sim.set_inputs(self.inputs).map_err(|e| e.to_string())?;
-            let y = *sim.state();
-            sim.restore(Clock::from_parts(self.start_time, 0.0), y, sim.next_step())
-                .map_err(|e| e.to_string())?;
             self.sim = Some(sim);
         }
         Ok(self.sim.as_mut().expect("built above"))
@@ -257,10 +256,13 @@ impl FmuModel for Crane {
         }
         out.put_u8(p.load_inertia.is_some() as u8);
         out.put_f64(p.load_inertia.unwrap_or(0.0));
+        // Whether hoist.target was set (else it follows cable.length).
+        out.put_u8(p.hoist.target.is_some() as u8);
         for v in [
             self.inputs.fa,
             self.inputs.fc,
             self.inputs.fgust,
+            self.inputs.hoist_rate,
             self.start_time,
         ] {
             out.put_f64(v);
@@ -277,6 +279,18 @@ impl FmuModel for Crane {
                     out.put_f64(*v);
                 }
                 out.put_f64(sim.next_step());
+                // The drive: where its command was issued, and the command (the profile
+                // follows from them exactly).
+                let (t, l, v, cmd) = sim.drive().origin();
+                for x in [t, l, v] {
+                    out.put_f64(x);
+                }
+                let (kind, value) = match cmd {
+                    Command::Target(x) => (0, x),
+                    Command::Rate(r) => (1, r),
+                };
+                out.put_u8(kind);
+                out.put_f64(value);
             }
         }
     }
@@ -301,11 +315,17 @@ impl FmuModel for Crane {
             1 => Some(inertia),
             b => return Err(format!("serialized state: bad load.I flag {b}")),
         };
+        match r.u8()? {
+            0 => p.hoist.target = None,
+            1 => {}
+            b => return Err(format!("serialized state: bad hoist.target flag {b}")),
+        }
         p.validate().map_err(|e| format!("serialized state: {e}"))?;
         let inputs = Inputs {
             fa: r.f64()?,
             fc: r.f64()?,
             fgust: r.f64()?,
+            hoist_rate: r.f64()?,
         };
         let start_time = r.f64()?;
         if !start_time.is_finite() {
@@ -332,10 +352,18 @@ impl FmuModel for Crane {
                     y[k] = r.f64()?;
                 }
                 let step = r.f64()?;
-                let mut sim = Simulation::new(p).map_err(|e| format!("serialized state: {e}"))?;
+                let (t, l, v) = (r.f64()?, r.f64()?, r.f64()?);
+                let cmd = match (r.u8()?, r.f64()?) {
+                    (0, x) => Command::Target(x),
+                    (1, x) => Command::Rate(x),
+                    (b, _) => return Err(format!("serialized state: bad hoist command {b}")),
+                };
+                let mut sim = Simulation::starting_at(p, clock.now())
+                    .map_err(|e| format!("serialized state: {e}"))?;
                 sim.set_inputs(inputs)
                     .map_err(|e| format!("serialized state: {e}"))?;
                 sim.restore(clock, y, step)
+                    .and_then(|()| sim.restore_drive((t, l, v, cmd)))
                     .map_err(|e| format!("serialized state: {e}"))?;
                 Some(sim)
             }

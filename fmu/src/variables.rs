@@ -8,7 +8,7 @@ use model_description::{Causality, Initial, Variability};
 use super::Crane;
 use crane_model::outputs::{OutputKind, INPUTS};
 use crane_model::params::{Kind, Param, Tunability, LOAD_INERTIA, LOAD_INERTIA_DESCRIPTION};
-use crane_model::{all_outputs, PARAMS};
+use crane_model::{all_outputs, Inputs, PARAMS};
 use fmi2::{Value, Variable};
 
 /// The table, built on first use and shared, immutable, by every instance.
@@ -95,12 +95,31 @@ fn build() -> Vec<Variable<Crane>> {
             set: None,
         },
     });
-    let input_descriptions = [
-        "External thruster force F_A, used when ctrl.airshipInternal = false",
-        "External crane force F_C, used when ctrl.craneInternal = false",
-        "External gust force, always added to the Ricker wavelet",
+    // The inputs, in the order of the model's INPUTS: unit, description, the field.
+    type Field = fn(&mut Inputs) -> &mut f64;
+    let inputs: [(&str, &str, Field); 4] = [
+        (
+            "N",
+            "External thruster force F_A, used when ctrl.airshipInternal = false",
+            |i| &mut i.fa,
+        ),
+        (
+            "N",
+            "External crane force F_C, used when ctrl.craneInternal = false",
+            |i| &mut i.fc,
+        ),
+        (
+            "N",
+            "External gust force, always added to the Ricker wavelet",
+            |i| &mut i.fgust,
+        ),
+        (
+            "m/s",
+            "Hoisting rate the hoist follows when hoist.internal = false (positive: paying out)",
+            |i| &mut i.hoist_rate,
+        ),
     ];
-    for (k, (name, description)) in INPUTS.into_iter().zip(input_descriptions).enumerate() {
+    for (name, (unit, description, field)) in INPUTS.into_iter().zip(inputs) {
         t.push(Variable {
             name,
             value_reference: 0,
@@ -110,17 +129,12 @@ fn build() -> Vec<Variable<Crane>> {
             initial: None,
             depends_on: &[],
             value: Value::Real {
-                unit: "N",
+                unit,
                 min: None,
                 max: None,
-                get: Box::new(move |m| [m.inputs.fa, m.inputs.fc, m.inputs.fgust][k]),
-                set: Some(Box::new(move |m, v| {
-                    m.set_input(|i| match k {
-                        0 => i.fa = v,
-                        1 => i.fc = v,
-                        _ => i.fgust = v,
-                    })
-                })),
+                // The field of a copy: reading needs no mutable access to the instance.
+                get: Box::new(move |m| *field(&mut { m.inputs })),
+                set: Some(Box::new(move |m, v| m.set_input(|i| *field(i) = v))),
             },
         });
     }
@@ -159,8 +173,31 @@ fn build() -> Vec<Variable<Crane>> {
             value,
         });
     }
-    for (vr, v) in t.iter_mut().enumerate() {
-        v.value_reference = vr as u32;
-    }
+    number(&mut t);
     t
+}
+
+/// Value references from the register (fmu/value_references.txt), so that a variable keeps its
+/// number whatever is added around it. A variable missing there gets a number after every
+/// registered one (fmu/tests/fmi_table.rs refuses that: it must be registered).
+fn number(t: &mut [Variable<Crane>]) {
+    let register: Vec<(u32, &str)> = include_str!("../value_references.txt")
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| {
+            let mut f = l.split_whitespace();
+            let vr = f.next()?.parse().ok()?;
+            Some((vr, f.nth(1)?))
+        })
+        .collect();
+    let mut next = register.iter().map(|r| r.0 + 1).max().unwrap_or(0);
+    for v in t {
+        v.value_reference = match register.iter().find(|r| r.1 == v.name) {
+            Some(r) => r.0,
+            None => {
+                next += 1;
+                next - 1
+            }
+        };
+    }
 }

@@ -75,17 +75,26 @@ fn declared_feedthrough_matches_a_numerical_probe() {
     let mut p = Params::default();
     p.control.airship_internal = false;
     p.control.crane_internal = false;
+    // Hoisting at 0.3 m/s, so that the drive's outputs (power: F_l l̇) respond to the forces.
+    p.hoist.internal = false;
+    let rate = Inputs {
+        hoist_rate: 0.3,
+        ..Inputs::default()
+    };
     let mut sim = Simulation::new(p).unwrap();
+    sim.set_inputs(rate).unwrap();
     sim.advance(25.0).unwrap();
     let base = sim.outputs().unwrap();
-    let inputs = ["in.FA", "in.FC", "in.Fgust"];
+    let inputs = ["in.FA", "in.FC", "in.Fgust", "in.hoistRate"];
     for (k, input) in inputs.iter().enumerate() {
         let mut s = sim.clone();
-        let mut i = Inputs::default();
+        let mut i = rate;
         match k {
             0 => i.fa = 10.0,
             1 => i.fc = 10.0,
-            _ => i.fgust = 10.0,
+            2 => i.fgust = 10.0,
+            // A new rate starts a ramp at once: l̈ jumps.
+            _ => i.hoist_rate = 0.1,
         }
         s.set_inputs(i).unwrap();
         let o = s.outputs().unwrap();
@@ -118,11 +127,12 @@ fn declared_feedthrough_matches_a_numerical_probe() {
 }
 
 /// Value references are a contract with every saved master configuration: each variable keeps
-/// its number and base type. `fmu/tests/value_references.txt` is the register (one
-/// `vr type name` line per variable); a new variable is appended there with a new number.
+/// its number and base type. `fmu/value_references.txt` is the register (one `vr type name`
+/// line per variable) the table takes its numbers from; a new variable is appended there with a
+/// new number, and a registered one may never go.
 #[test]
 fn value_references_are_those_registered() {
-    let register = include_str!("value_references.txt");
+    let register = include_str!("../value_references.txt");
     let registered: Vec<(u32, &str, &str)> = register
         .lines()
         .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
@@ -138,7 +148,7 @@ fn value_references_are_those_registered() {
         assert_eq!(
             row.map(|r| (r.0, r.1)),
             Some((v.value_reference, v.value.type_name())),
-            "{}: register fmu/tests/value_references.txt",
+            "{}: register fmu/value_references.txt",
             v.name
         );
     }
@@ -321,9 +331,15 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
     let with = |extra: &[(&'static str, f64)]| -> Vec<(&'static str, f64)> {
         swinging.iter().chain(extra).copied().collect()
     };
-    let external = with(&[("ctrl.airshipInternal", 0.0), ("ctrl.craneInternal", 0.0)]);
+    // The hoist follows in.hoistRate (0: at rest until perturbed) with the external forces,
+    // and starts towards 20 m at t = 0 with the internal ones (so that its parameters act).
+    let external = with(&[
+        ("ctrl.airshipInternal", 0.0),
+        ("ctrl.craneInternal", 0.0),
+        ("hoist.internal", 0.0),
+    ]);
     // The closed form is the method that uses cdpm.tMax away from the limits.
-    let internal = with(&[("cdpm.method", 1.0)]);
+    let internal = with(&[("cdpm.method", 1.0), ("hoist.target", 20.0)]);
     let mut moved_something = std::collections::BTreeSet::new();
     for (settings, inputs_act) in [(&external, true), (&internal, false)] {
         let mut base = instance(settings);
@@ -359,7 +375,12 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
                     table[unknowns[u].index as usize - 1].value,
                     Value::Real { .. }
                 );
-                if known.causality == Causality::Input && inputs_act && !integer {
+                // The drive starts from rest: at the first instant l̇ = 0, so its power
+                // F_l l̇ is 0 whatever the forces (it feeds through once l̇ ≠ 0: the probe
+                // of the steps above).
+                let power_at_rest = name == "hoist.power";
+                if known.causality == Causality::Input && inputs_act && !integer && !power_at_rest
+                {
                     // A status code need not change for a small perturbation; a Real must
                     // change exactly when it feeds through.
                     assert_eq!(changed, declared(u, k), "{name} on {}", known.name);
@@ -368,7 +389,9 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
         }
     }
     // The probe is not vacuous: every known moved some unknown, except the solver's settings,
-    // which act only once a step is taken.
+    // which act only once a step is taken, and the hoist's shortest length, speed limit and
+    // target, which shape its profile after the first instant (where it starts at rest and
+    // accelerates at hoist.aMax whatever they are).
     let still: Vec<&str> = table
         .iter()
         .filter(|v| is_known(v) && !moved_something.contains(v.name))
@@ -376,6 +399,13 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
         .collect();
     assert_eq!(
         still,
-        ["solver.tolerance", "solver.maxStep", "solver.maxSteps"]
+        [
+            "solver.tolerance",
+            "solver.maxStep",
+            "solver.maxSteps",
+            "hoist.lMin",
+            "hoist.vMax",
+            "hoist.target"
+        ]
     );
 }
