@@ -256,8 +256,10 @@ impl FmuModel for Crane {
         }
         out.put_u8(p.load_inertia.is_some() as u8);
         out.put_f64(p.load_inertia.unwrap_or(0.0));
-        // Whether hoist.target was set (else it follows cable.length).
+        // Whether hoist.target and hoist.speed were set (else they follow cable.length and
+        // hoist.vMax).
         out.put_u8(p.hoist.target.is_some() as u8);
+        out.put_u8(p.hoist.speed.is_some() as u8);
         for v in [
             self.inputs.fa,
             self.inputs.fc,
@@ -285,12 +287,14 @@ impl FmuModel for Crane {
                 for x in [t, l, v] {
                     out.put_f64(x);
                 }
-                let (kind, value) = match cmd {
-                    Command::Target(x) => (0, x),
-                    Command::Rate(r) => (1, r),
+                let (kind, value, speed) = match cmd {
+                    Command::Target(x) => (0, x, 0.0),
+                    Command::Rate(r) => (1, r, 0.0),
+                    Command::TargetAt(x, speed) => (2, x, speed),
                 };
                 out.put_u8(kind);
                 out.put_f64(value);
+                out.put_f64(speed);
             }
         }
     }
@@ -315,10 +319,15 @@ impl FmuModel for Crane {
             1 => Some(inertia),
             b => return Err(format!("serialized state: bad load.I flag {b}")),
         };
-        match r.u8()? {
-            0 => p.hoist.target = None,
-            1 => {}
-            b => return Err(format!("serialized state: bad hoist.target flag {b}")),
+        for (flag, name) in [
+            (&mut p.hoist.target, "hoist.target"),
+            (&mut p.hoist.speed, "hoist.speed"),
+        ] {
+            match r.u8()? {
+                0 => *flag = None,
+                1 => {}
+                b => return Err(format!("serialized state: bad {name} flag {b}")),
+            }
         }
         p.validate().map_err(|e| format!("serialized state: {e}"))?;
         let inputs = Inputs {
@@ -353,10 +362,11 @@ impl FmuModel for Crane {
                 }
                 let step = r.f64()?;
                 let (t, l, v) = (r.f64()?, r.f64()?, r.f64()?);
-                let cmd = match (r.u8()?, r.f64()?) {
-                    (0, x) => Command::Target(x),
-                    (1, x) => Command::Rate(x),
-                    (b, _) => return Err(format!("serialized state: bad hoist command {b}")),
+                let cmd = match (r.u8()?, r.f64()?, r.f64()?) {
+                    (0, x, _) => Command::Target(x),
+                    (1, x, _) => Command::Rate(x),
+                    (2, x, speed) => Command::TargetAt(x, speed),
+                    (b, ..) => return Err(format!("serialized state: bad hoist command {b}")),
                 };
                 let mut sim = Simulation::starting_at(p, clock.now())
                     .map_err(|e| format!("serialized state: {e}"))?;

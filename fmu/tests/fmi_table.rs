@@ -379,8 +379,7 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
                 // F_l l̇ is 0 whatever the forces (it feeds through once l̇ ≠ 0: the probe
                 // of the steps above).
                 let power_at_rest = name == "hoist.power";
-                if known.causality == Causality::Input && inputs_act && !integer && !power_at_rest
-                {
+                if known.causality == Causality::Input && inputs_act && !integer && !power_at_rest {
                     // A status code need not change for a small perturbation; a Real must
                     // change exactly when it feeds through.
                     assert_eq!(changed, declared(u, k), "{name} on {}", known.name);
@@ -389,8 +388,8 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
         }
     }
     // The probe is not vacuous: every known moved some unknown, except the solver's settings,
-    // which act only once a step is taken, and the hoist's shortest length, speed limit and
-    // target, which shape its profile after the first instant (where it starts at rest and
+    // which act only once a step is taken, and the hoist's shortest length, speed limit,
+    // target and cruise speed, which shape its profile after the first instant (where it starts at rest and
     // accelerates at hoist.aMax whatever they are).
     let still: Vec<&str> = table
         .iter()
@@ -405,7 +404,8 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
             "solver.maxSteps",
             "hoist.lMin",
             "hoist.vMax",
-            "hoist.target"
+            "hoist.target",
+            "hoist.speed"
         ]
     );
 }

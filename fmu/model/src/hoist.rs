@@ -65,6 +65,9 @@ impl Limits {
     pub fn clip(&self, cmd: Command) -> Command {
         match cmd {
             Command::Target(x) => Command::Target(x.clamp(self.l_min, self.l_max)),
+            Command::TargetAt(x, speed) => {
+                Command::TargetAt(x.clamp(self.l_min, self.l_max), speed.min(self.v_max))
+            }
             Command::Rate(r) => Command::Rate(r.clamp(-self.v_max, self.v_max)),
         }
     }
@@ -86,9 +89,23 @@ pub enum Command {
     /// Go to this hanging length (m) on the time-optimal profile and hold there
     /// (`hoist.internal` = true, `hoist.target`).
     Target(f64),
+    /// Go to this hanging length (m) as `Target` does, cruising at most at this speed (m/s,
+    /// > 0; above v_max clipped to it): `hoist.speed`.
+    TargetAt(f64, f64),
     /// Follow this rate l̇ (m/s, positive pays out) until the limit it heads for
     /// (`hoist.internal` = false, `in.hoistRate`).
     Rate(f64),
+}
+
+impl Command {
+    /// The length or rate, and the cruise speed a target asks for (∞: the drive's v_max).
+    fn values(self) -> (f64, f64) {
+        match self {
+            Command::Target(x) => (x, f64::INFINITY),
+            Command::TargetAt(x, speed) => (x, speed),
+            Command::Rate(r) => (r, f64::INFINITY),
+        }
+    }
 }
 
 /// One polynomial piece of a profile, from its start time `t` on:
@@ -170,10 +187,12 @@ impl Drive {
         limits: Limits,
     ) -> Result<Drive, String> {
         limits.check()?;
-        let value = match cmd {
-            Command::Target(x) | Command::Rate(x) => x,
+        let (value, speed) = cmd.values();
+        let speed_ok = match cmd {
+            Command::TargetAt(..) => speed > 0.0 && speed.is_finite(),
+            Command::Target(_) | Command::Rate(_) => true,
         };
-        if !(t.is_finite() && l.is_finite() && v.is_finite() && value.is_finite()) {
+        if !(t.is_finite() && l.is_finite() && v.is_finite() && value.is_finite() && speed_ok) {
             return Err(format!(
                 "hoist drive state must be finite, got t = {t}, l = {l}, l̇ = {v}, {cmd:?}"
             ));
@@ -225,11 +244,12 @@ impl Drive {
     /// does not restart it. Refuses (changing nothing) a NaN value, a non-finite `t` and a `t`
     /// before the origin (the profile before it was the previous command's).
     pub fn command(&mut self, t: f64, cmd: Command) -> Result<(), String> {
-        let value = match cmd {
-            Command::Target(x) | Command::Rate(x) => x,
-        };
+        let (value, speed) = cmd.values();
         if value.is_nan() {
             return Err(format!("hoist command {cmd:?} is not a number"));
+        }
+        if !(speed > 0.0) {
+            return Err(format!("hoist command {cmd:?}: the speed must be > 0"));
         }
         if !t.is_finite() || t < self.origin.0 {
             return Err(format!(
@@ -316,8 +336,9 @@ impl Drive {
         };
         match self.command {
             // Not moving, nothing to do: one rest segment with l exactly as it is.
-            Command::Target(x) if x == l && v == 0.0 => p.hold(t, l),
-            Command::Target(x) => {
+            Command::Target(x) | Command::TargetAt(x, _) if x == l && v == 0.0 => p.hold(t, l),
+            Command::Target(x) | Command::TargetAt(x, _) => {
+                let cap = self.command.values().1.min(v_max);
                 let d = x - l;
                 // Heading for the limit that is the target: the state can stop inside the limits
                 // (the invariant), so "too fast to stop" there is rounding (within the slack of
@@ -332,7 +353,7 @@ impl Drive {
                 } else {
                     d.signum()
                 };
-                approach(&mut p, s, x, v_max, a);
+                approach(&mut p, s, x, cap, a);
             }
             // (A float pattern compares with ==, so −0.0 is rate 0 too.)
             Command::Rate(0.0) => {
@@ -1038,6 +1059,9 @@ mod tests {
                 assert_eq!(d.origin(), (t, l, v, limits.clip(cmd)));
                 match cmd {
                     Command::Target(_) => check_target(&d),
+                    Command::TargetAt(..) => {
+                        check_profile(&d);
+                    }
                     Command::Rate(_) => check_rate(&d),
                 }
                 let (tc, lc, vc, c) = d.origin();
@@ -1048,5 +1072,37 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A target at a speed below v_max cruises at that speed and arrives in the minimum time
+    /// for it; a lower speed mid-motion decelerates to it; above v_max it is v_max.
+    #[test]
+    fn a_target_at_a_speed_cruises_at_it() {
+        let lim = LIM;
+        let mut d = Drive::at_rest(0.0, 15.0, lim).unwrap();
+        d.command(0.0, Command::TargetAt(22.0, 0.2)).unwrap();
+        check_profile(&d);
+        let top = d.segments().iter().map(|s| s.v.abs()).fold(0.0, f64::max);
+        assert_eq!(top, 0.2);
+        assert!(close(
+            arrival(&d),
+            min_time(15.0, 0.0, 22.0, 0.2, lim.a_max),
+            1e-9
+        ));
+        assert_eq!(d.segments().last().unwrap().l, 22.0);
+        // Cruising at v_max, then slowed to 0.1: the first segment decelerates.
+        let mut e = Drive::at_rest(0.0, 15.0, lim).unwrap();
+        e.command(0.0, Command::Target(22.0)).unwrap();
+        e.command(5.0, Command::TargetAt(22.0, 0.1)).unwrap();
+        check_profile(&e);
+        assert_eq!(e.segment_at(5.0).a, -lim.a_max);
+        assert_eq!(e.segments().last().unwrap().l, 22.0);
+        let mut f = Drive::at_rest(0.0, 15.0, lim).unwrap();
+        f.command(0.0, Command::TargetAt(22.0, 9.0)).unwrap();
+        assert_eq!(f.command_now(), Command::TargetAt(22.0, lim.v_max));
+        assert!(f.command(0.0, Command::TargetAt(22.0, 0.0)).is_err());
+        assert!(f.command(0.0, Command::TargetAt(22.0, f64::NAN)).is_err());
+        let (t, l, v, cmd) = e.origin();
+        assert_eq!(Drive::from_origin(t, l, v, cmd, lim).unwrap(), e);
     }
 }

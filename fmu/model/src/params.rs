@@ -102,6 +102,8 @@ pub struct Hoist {
     pub internal: bool,
     /// The hanging length the internal drive goes to; `None`: `cable.length`, i.e. no motion.
     pub target: Option<f64>,
+    /// The internal drive's cruise speed towards the target; `None`: `v_max`.
+    pub speed: Option<f64>,
 }
 
 impl Hoist {
@@ -202,6 +204,7 @@ impl Default for Params {
                 a_max: 0.25,
                 internal: true,
                 target: None,
+                speed: None,
             },
         }
     }
@@ -816,6 +819,18 @@ pub const PARAMS: &[Param] = &[
             set: |p, v| p.hoist.target = Some(v),
         }),
     },
+    Param {
+        name: HOIST_SPEED,
+        symbol: "v_target",
+        unit: "m/s",
+        description: "Cruise speed of the hoist towards hoist.target (above hoist.vMax clipped to it; default hoist.vMax)",
+        tunability: Tunability::Tunable,
+        kind: Kind::Real(Real {
+            domain: Positive,
+            get: |p| p.hoist.speed.unwrap_or(p.hoist.v_max),
+            set: |p, v| p.hoist.speed = Some(v),
+        }),
+    },
 ];
 
 /// The parameter of that name, if any.
@@ -853,6 +868,7 @@ pub const CRANE_INTERNAL: &str = "ctrl.craneInternal";
 pub const TENSION_METHOD: &str = "cdpm.method";
 pub const HOIST_INTERNAL: &str = "hoist.internal";
 pub const HOIST_TARGET: &str = "hoist.target";
+pub const HOIST_SPEED: &str = "hoist.speed";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.

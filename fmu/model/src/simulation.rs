@@ -95,7 +95,10 @@ fn limits(p: &Params) -> Limits {
 /// What the drive follows: the target (internal) or the rate input.
 fn command(p: &Params, inputs: &Inputs) -> Command {
     if p.hoist.internal {
-        Command::Target(p.hoist_target())
+        match p.hoist.speed {
+            None => Command::Target(p.hoist_target()),
+            Some(speed) => Command::TargetAt(p.hoist_target(), speed),
+        }
     } else {
         Command::Rate(inputs.hoist_rate)
     }
