@@ -248,7 +248,7 @@ impl Drive {
         if value.is_nan() {
             return Err(format!("hoist command {cmd:?} is not a number"));
         }
-        if !(speed > 0.0) {
+        if speed.is_nan() || speed <= 0.0 {
             return Err(format!("hoist command {cmd:?}: the speed must be > 0"));
         }
         if !t.is_finite() || t < self.origin.0 {
