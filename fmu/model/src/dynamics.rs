@@ -53,6 +53,16 @@ impl Model {
         Ok(model)
     }
 
+    /// A model without the parameter and mass-matrix checks, for limits the checks refuse
+    /// (the point-mass limit of docs/hoisting.md §7.4 has a singular M).
+    #[cfg(test)]
+    pub(crate) fn unchecked(params: Params) -> Model {
+        Model {
+            coefficients: Coefficients::new(&params),
+            params,
+        }
+    }
+
     pub fn params(&self) -> &Params {
         &self.params
     }

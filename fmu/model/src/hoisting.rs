@@ -150,3 +150,57 @@ pub fn kinetic_and_momentum(
     let cross = n.n1 * (v[0] + v[1]) + n.n3 * v[2] + n.n4 * v[3];
     (ld * cross + 0.5 * n.m_ll * ld * ld, n.n1 * ld)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dynamics::Model;
+    use crate::params::Variant;
+
+    /// docs/hoisting.md §7.4: with a massless cable, a point load (r_L = I_L = 0) and δ held at
+    /// 0, row 3 is the variable-length pendulum on an accelerating pivot,
+    /// m_L l (l θ̈ + 2 l̇ θ̇ + g sin θ + cos θ (ẍ_A + ẍ_C)) = 0, whatever l, l̇, l̈.
+    #[test]
+    fn row_3_is_the_variable_length_pendulum_in_the_point_mass_limit() {
+        let mut p = Params {
+            variant: Variant::Full,
+            cable_rho: 1e-12,
+            load_radius: 0.0,
+            load_inertia: Some(0.0),
+            ..Params::default()
+        };
+        p.hoist.stored = 0.0;
+        let model = Model::unchecked(p);
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let reel = Reeling {
+                l: 10.0 + 8.0 * rnd(),
+                l_dot: 0.5 * rnd(),
+                l_ddot: 0.25 * rnd(),
+            };
+            let c = Coefficients::at_length(&p, reel.l);
+            let x = Vec4::new(rnd(), rnd(), 0.8 * rnd(), 0.0);
+            let v = Vec4::new(rnd(), rnd(), rnd(), 0.0);
+            let acc = Vec4::new(rnd(), rnd(), rnd(), 0.0);
+            let res = model.residual(&c, &reel, &x, &v, &acc, &Vec4::zeros());
+            let (s, co) = x[2].sin_cos();
+            let l = reel.l;
+            let pendulum = p.load_mass
+                * l
+                * (l * acc[2] + 2.0 * reel.l_dot * v[2] + p.g * s + co * (acc[0] + acc[1]));
+            let scale =
+                p.load_mass * l * (l * acc[2].abs() + 1.0 + p.g + acc[0].abs() + acc[1].abs());
+            assert!(
+                (res[2] - pendulum).abs() <= 1e-9 * scale,
+                "{} vs {pendulum}",
+                res[2]
+            );
+        }
+    }
+}

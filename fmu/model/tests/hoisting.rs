@@ -298,3 +298,43 @@ fn a_drive_at_rest_changes_nothing_bit_for_bit() {
         }
     }
 }
+
+/// docs/hoisting.md §8: while the load is lowered 15 → 25 m, the crane carries the cuboid with
+/// its drum, the load and the hanging cable, (m_C(t) + m_L + ρl) g: the same weight as at rest,
+/// since the cable only moves from the drum to the hanging part. The eight tensions are those
+/// of that constant weight at the cuboid's state, balance the wrench, and stay feasible.
+#[test]
+fn the_crane_carries_the_same_weight_while_lowering() {
+    let p = Params::default();
+    let weight = (p.cuboid_mass + p.load_mass + p.cable_rho * p.cable_length) * p.g;
+    let out = reference_run("lower", p);
+    let mut moving = 0;
+    for o in &out {
+        let hanging = o.cuboid_mass + p.load_mass + p.cable_rho * o.reel.l;
+        assert!(
+            (hanging * p.g - weight).abs() <= 1e-12 * weight,
+            "t = {}",
+            o.time
+        );
+        if o.reel.l_dot != 0.0 {
+            moving += 1;
+        }
+        let want = p.crane.state(o.y[1], o.y[5], o.acc[1], o.forces.fc, weight);
+        for k in 0..8 {
+            let (a, b) = (o.crane.tension[k], want.tension[k]);
+            assert!(
+                (a - b).abs() <= 1e-9 * b.abs(),
+                "t = {} cable {k}: {a} vs {b}",
+                o.time
+            );
+        }
+        assert!(
+            o.crane.residual <= 1e-9,
+            "t = {}: residual {}",
+            o.time,
+            o.crane.residual
+        );
+        assert_eq!(o.crane.status, want.status);
+    }
+    assert!(moving > 300, "the run hoists ({moving} rows moving)");
+}
