@@ -1,5 +1,5 @@
 //! Criterion benchmarks of the model: one right-hand-side evaluation and one 10 ms advance at
-//! the default solver settings, for each variant. Figures: docs/performance.md.
+//! the default solver settings, for each variant; the crane; hoisting. Figures: docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
@@ -45,6 +45,42 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+/// Hoisting (docs/hoisting.md): one 10 ms advance while the drive cruises (the coefficients
+/// recomputed in every right-hand side) and one across a switching instant (two pieces), and
+/// every output, crane included, while hoisting.
+fn hoisting(c: &mut Criterion) {
+    let mut p = Params::default();
+    p.hoist.target = Some(25.0);
+    let mut sim = Simulation::new(p).unwrap();
+    // Cruising at 0.5 m/s in the gust response (the ramp ends at t = 2 s, the brake starts at 20 s).
+    for _ in 0..1500 {
+        sim.advance(0.01).unwrap();
+    }
+    c.bench_function("hoisting/advance_10ms", |b| {
+        b.iter_batched_ref(
+            || sim.clone(),
+            |s| s.advance(black_box(0.01)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    c.bench_function("hoisting/outputs_all", |b| b.iter(|| sim.outputs().unwrap()));
+    c.bench_function("hoisting/outputs_planar", |b| {
+        b.iter(|| sim.planar_outputs().unwrap())
+    });
+    let mut at_switch = Simulation::new(p).unwrap();
+    for _ in 0..1995 {
+        at_switch.advance(0.01).unwrap();
+    }
+    // 19.95 s: the next advance crosses the brake's start at 20 s.
+    c.bench_function("hoisting/advance_10ms_across_a_switch", |b| {
+        b.iter_batched_ref(
+            || at_switch.clone(),
+            |s| s.advance(black_box(0.0125)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+}
+
 /// The crane per step: kinematics and tension distribution at a state of the gust response.
 fn crane(c: &mut Criterion) {
     use crane_model::cdpm::Method;
@@ -87,6 +123,6 @@ fn crane(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
-    targets = bench, crane
+    targets = bench, crane, hoisting
 }
 criterion_main!(benches);
