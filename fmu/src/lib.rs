@@ -137,6 +137,12 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
+    /// 2: the hoist (its parameters, whether hoist.target and hoist.speed were set, the rate
+    /// input, the drive's origin and command). 1: the release before hoisting.
+    const STATE_LAYOUT: u32 = 2;
+    /// The release before hoisting (layout 1): its states load, with the hoist at rest at
+    /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs).
+    const EARLIER_STATES: &'static [&'static str] = &["{1f885eb0-49fa-7cff-f69b-dda3b5888edc}"];
     const LICENSE: &'static str = "MIT OR Apache-2.0";
 
     fn table() -> &'static [Variable<Crane>] {
@@ -299,13 +305,25 @@ impl FmuModel for Crane {
         }
     }
 
-    fn load(&mut self, r: &mut ByteReader) -> Result<(), String> {
+    fn load(&mut self, layout: u32, r: &mut ByteReader) -> Result<(), String> {
+        // Layout 1 knew neither the hoist's parameters (the rows from cable.stored on, appended
+        // to the table) nor its flags, rate input and drive: those keep their defaults, the
+        // hoist at rest at cable.length.
+        let hoisting = layout >= 2;
+        let rows = if hoisting {
+            PARAMS.len()
+        } else {
+            PARAMS
+                .iter()
+                .position(|row| row.name == "cable.stored")
+                .unwrap_or(PARAMS.len())
+        };
         // The geometry's points come from this instance's resources, the rest from the state.
         let mut p = Params {
             crane: self.params.crane,
             ..Params::default()
         };
-        for row in PARAMS {
+        for row in &PARAMS[..rows] {
             row.set_number(&mut p, r.f64()?)
                 .map_err(|e| format!("serialized state: {e}"))?;
         }
@@ -319,10 +337,11 @@ impl FmuModel for Crane {
             1 => Some(inertia),
             b => return Err(format!("serialized state: bad load.I flag {b}")),
         };
-        for (flag, name) in [
+        let flags = [
             (&mut p.hoist.target, "hoist.target"),
             (&mut p.hoist.speed, "hoist.speed"),
-        ] {
+        ];
+        for (flag, name) in flags.into_iter().filter(|_| hoisting) {
             match r.u8()? {
                 0 => *flag = None,
                 1 => {}
@@ -334,7 +353,7 @@ impl FmuModel for Crane {
             fa: r.f64()?,
             fc: r.f64()?,
             fgust: r.f64()?,
-            hoist_rate: r.f64()?,
+            hoist_rate: if hoisting { r.f64()? } else { 0.0 },
         };
         let start_time = r.f64()?;
         if !start_time.is_finite() {
@@ -361,20 +380,23 @@ impl FmuModel for Crane {
                     y[k] = r.f64()?;
                 }
                 let step = r.f64()?;
-                let (t, l, v) = (r.f64()?, r.f64()?, r.f64()?);
-                let cmd = match (r.u8()?, r.f64()?, r.f64()?) {
-                    (0, x, _) => Command::Target(x),
-                    (1, x, _) => Command::Rate(x),
-                    (2, x, speed) => Command::TargetAt(x, speed),
-                    (b, ..) => return Err(format!("serialized state: bad hoist command {b}")),
-                };
                 let mut sim = Simulation::starting_at(p, clock.now())
                     .map_err(|e| format!("serialized state: {e}"))?;
                 sim.set_inputs(inputs)
                     .map_err(|e| format!("serialized state: {e}"))?;
                 sim.restore(clock, y, step)
-                    .and_then(|()| sim.restore_drive((t, l, v, cmd)))
                     .map_err(|e| format!("serialized state: {e}"))?;
+                if hoisting {
+                    let (t, l, v) = (r.f64()?, r.f64()?, r.f64()?);
+                    let cmd = match (r.u8()?, r.f64()?, r.f64()?) {
+                        (0, x, _) => Command::Target(x),
+                        (1, x, _) => Command::Rate(x),
+                        (2, x, speed) => Command::TargetAt(x, speed),
+                        (b, ..) => return Err(format!("serialized state: bad hoist command {b}")),
+                    };
+                    sim.restore_drive((t, l, v, cmd))
+                        .map_err(|e| format!("serialized state: {e}"))?;
+                }
                 Some(sim)
             }
             b => return Err(format!("serialized state: bad simulation flag {b}")),
@@ -421,7 +443,8 @@ mod tests {
         let mut bytes = Vec::new();
         a.save(&mut bytes);
         let mut b = Crane::instantiate(None).unwrap();
-        b.load(&mut ByteReader::new(&bytes)).unwrap();
+        b.load(Crane::STATE_LAYOUT, &mut ByteReader::new(&bytes))
+            .unwrap();
         let note = b.setup_experiment(0.0, Some(1e-6)).unwrap().unwrap();
         assert!(note.contains("ignored"), "{note}");
         assert_eq!(b.params.solver.tolerance, 1e-8);
@@ -449,7 +472,7 @@ mod tests {
         a.save(&mut bytes);
         let mut b = Crane::instantiate(None).unwrap();
         let mut r = ByteReader::new(&bytes);
-        b.load(&mut r).unwrap();
+        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
         r.finish().unwrap();
         assert_eq!(b.params, a.params);
         assert_eq!(
@@ -461,7 +484,9 @@ mod tests {
             let mut c = Crane::instantiate(None).unwrap();
             let mut r = ByteReader::new(&bytes[..cut]);
             assert!(
-                c.load(&mut r).and_then(|()| r.finish()).is_err(),
+                c.load(Crane::STATE_LAYOUT, &mut r)
+                    .and_then(|()| r.finish())
+                    .is_err(),
                 "cut at {cut}"
             );
         }

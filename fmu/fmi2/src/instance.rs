@@ -571,6 +571,8 @@ impl<M: FmuModel> Instance<M> {
             magic: &M::STATE_MAGIC,
             model: M::MODEL_NAME,
             guid: &self.guid,
+            layout: M::STATE_LAYOUT,
+            earlier: M::EARLIER_STATES,
         }
     }
 
@@ -585,15 +587,18 @@ impl<M: FmuModel> Instance<M> {
     }
 
     pub fn deserialize(&mut self, bytes: &[u8], slot: &mut fmi2FMUstate) -> Outcome {
-        let (phase, payload) = state::decode(self.origin(), bytes).map_err(Failure::Refused)?;
+        let frame = state::decode(self.origin(), bytes).map_err(Failure::Refused)?;
+        let phase = frame.phase;
         let phase = Phase::from_u8(phase)
             .filter(|p| *p != Phase::Fatal)
             .ok_or_else(|| {
                 Failure::Refused(format!("serialized state has an invalid phase {phase}"))
             })?;
         let mut model = self.model.clone();
-        let mut reader = state::ByteReader::new(payload);
-        model.load(&mut reader).map_err(Failure::Refused)?;
+        let mut reader = state::ByteReader::new(frame.payload);
+        model
+            .load(frame.layout, &mut reader)
+            .map_err(Failure::Refused)?;
         reader.finish().map_err(Failure::Refused)?;
         let ptr = Box::into_raw(Box::new(Snapshot { phase, model }));
         self.states.insert(ptr as usize);

@@ -85,9 +85,16 @@ pub trait FmuModel: Clone + Send + Sized + 'static {
     /// works on (so it is kept only if every value of the call is accepted): a model can tell a
     /// value the master chose from a default, e.g. a tolerance fmi2SetupExperiment would set.
     fn variable_set(&mut self, _name: &str) {}
+    /// The layout of what [`FmuModel::save`] writes: raised whenever it changes, so that
+    /// [`FmuModel::load`] can still read the layouts of earlier releases.
+    const STATE_LAYOUT: u32 = 1;
+    /// The GUIDs of earlier releases whose serialized states this one still reads (their
+    /// layout is in the frame); a state of any other GUID is refused.
+    const EARLIER_STATES: &'static [&'static str] = &[];
     /// Appends everything needed to continue bit-identically (time, state, parameters, inputs,
-    /// solver state) in a portable byte format.
+    /// solver state) in a portable byte format, of layout [`FmuModel::STATE_LAYOUT`].
     fn save(&self, out: &mut Vec<u8>);
-    /// Restores what [`FmuModel::save`] wrote; refuses anything inconsistent.
-    fn load(&mut self, input: &mut ByteReader) -> Result<(), String>;
+    /// Restores what [`FmuModel::save`] wrote in `layout` (this release's or an earlier one's);
+    /// refuses anything inconsistent.
+    fn load(&mut self, layout: u32, input: &mut ByteReader) -> Result<(), String>;
 }

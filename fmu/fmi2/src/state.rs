@@ -7,24 +7,38 @@
 //! | 8 | the model's magic ([`crate::FmuModel::STATE_MAGIC`]) |
 //! | 4 | format version (u32) |
 //! | 4 + n | GUID length (u32) and its UTF-8 bytes |
+//! | 4 | the model's payload layout ([`crate::FmuModel::STATE_LAYOUT`], u32; from format version 2 on: a version-1 frame holds layout 1) |
 //! | 1 | instance phase (see `instance::Phase`) |
 //! | 8 + m | payload length (u64) and the model's payload ([`crate::FmuModel::save`]) |
 //! | 8 | FNV-1a 64 checksum of everything before it |
 //!
 //! Reading checks each field and the checksum before anything is restored, so a buffer from
-//! another FMU or version, a truncated, corrupted or random one is refused, never trusted.
+//! another FMU or version, a truncated, corrupted or random one is refused, never trusted. A
+//! state of an earlier release is read when the model lists that release's GUID
+//! ([`crate::FmuModel::EARLIER_STATES`]) and knows its layout.
 
 use crate::variables::fnv1a64;
 
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const CHECKSUM_SEED: u64 = 0xcbf2_9ce4_8422_2325;
 
-/// Who wrote a state: the model's magic and name (for the refusal's message) and the FMU's GUID.
+/// Who wrote a state: the model's magic and name (for the refusal's message), the FMU's GUID
+/// and payload layout, and the earlier releases' GUIDs it still reads.
 #[derive(Clone, Copy, Debug)]
 pub struct Origin<'a> {
     pub magic: &'a [u8; 8],
     pub model: &'a str,
     pub guid: &'a str,
+    pub layout: u32,
+    pub earlier: &'a [&'a str],
+}
+
+/// A checked frame: the phase, the payload's layout and the payload.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame<'a> {
+    pub phase: u8,
+    pub layout: u32,
+    pub payload: &'a [u8],
 }
 
 /// Frames a payload.
@@ -35,6 +49,7 @@ pub fn encode(origin: Origin, phase: u8, payload: &[u8]) -> Vec<u8> {
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(guid.len() as u32).to_le_bytes());
     out.extend_from_slice(guid.as_bytes());
+    out.extend_from_slice(&origin.layout.to_le_bytes());
     out.push(phase);
     out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
     out.extend_from_slice(payload);
@@ -43,8 +58,8 @@ pub fn encode(origin: Origin, phase: u8, payload: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Checks the framing and returns (phase, payload).
-pub fn decode<'a>(origin: Origin, bytes: &'a [u8]) -> Result<(u8, &'a [u8]), String> {
+/// Checks the framing and returns the frame.
+pub fn decode<'a>(origin: Origin, bytes: &'a [u8]) -> Result<Frame<'a>, String> {
     let guid = origin.guid;
     if bytes.len() < 8 + 4 + 4 + 1 + 8 + 8 {
         return Err(format!(
@@ -61,14 +76,15 @@ pub fn decode<'a>(origin: Origin, bytes: &'a [u8]) -> Result<(u8, &'a [u8]), Str
         ));
     }
     let version = r.u32()?;
-    if version != FORMAT_VERSION {
+    if !(1..=FORMAT_VERSION).contains(&version) {
         return Err(format!(
-            "serialized state format version {version}, this FMU reads version {FORMAT_VERSION}"
+            "serialized state format version {version}, this FMU reads versions 1 to {FORMAT_VERSION}"
         ));
     }
     let n = r.u32()? as usize;
     let their_guid = r.take(n)?;
-    if their_guid != guid.as_bytes() {
+    let earlier = origin.earlier.iter().any(|g| g.as_bytes() == their_guid);
+    if their_guid != guid.as_bytes() && !earlier {
         let shown: String = String::from_utf8_lossy(their_guid)
             .chars()
             .take(40)
@@ -80,11 +96,22 @@ pub fn decode<'a>(origin: Origin, bytes: &'a [u8]) -> Result<(u8, &'a [u8]), Str
     if u64::from_le_bytes(sum.try_into().unwrap()) != fnv1a64(body, CHECKSUM_SEED) {
         return Err("serialized state is corrupted (checksum mismatch)".into());
     }
+    let layout = if version >= 2 { r.u32()? } else { 1 };
+    if layout == 0 || layout > origin.layout {
+        return Err(format!(
+            "serialized state has payload layout {layout}, this FMU reads layouts 1 to {}",
+            origin.layout
+        ));
+    }
     let phase = r.u8()?;
     let m = r.u64()?;
     let payload = r.take(usize::try_from(m).map_err(|_| "payload length overflows")?)?;
     r.finish()?;
-    Ok((phase, payload))
+    Ok(Frame {
+        phase,
+        layout,
+        payload,
+    })
 }
 
 /// Bounds-checked little-endian reads.
@@ -166,6 +193,8 @@ mod tests {
             magic: b"TESTSTAT",
             model: "Test",
             guid,
+            layout: 3,
+            earlier: &["{old}"],
         }
     }
 
@@ -173,7 +202,12 @@ mod tests {
     fn frames_round_trip_and_damage_is_refused() {
         let payload = [1u8, 2, 3, 4, 5];
         let bytes = encode(origin("{g}"), 3, &payload);
-        assert_eq!(decode(origin("{g}"), &bytes).unwrap(), (3, &payload[..]));
+        let frame = Frame {
+            phase: 3,
+            layout: 3,
+            payload: &payload[..],
+        };
+        assert_eq!(decode(origin("{g}"), &bytes).unwrap(), frame);
         assert!(decode(origin("{other}"), &bytes)
             .unwrap_err()
             .contains("GUID"));
@@ -189,7 +223,48 @@ mod tests {
             assert!(decode(origin("{g}"), &b).is_err(), "flipped byte {i}");
         }
         let mut v = bytes.clone();
-        v[8] = 2;
+        v[8] = 3;
         assert!(decode(origin("{g}"), &v).is_err());
+    }
+
+    /// A version-1 frame (no layout field) of an earlier release listed by the model is read as
+    /// layout 1; an unlisted GUID, a newer layout and layout 0 are refused.
+    #[test]
+    fn earlier_releases_and_layouts() {
+        let payload = [9u8; 4];
+        let old = |guid: &str, version: u32| {
+            let mut out = b"TESTSTAT".to_vec();
+            out.extend_from_slice(&version.to_le_bytes());
+            out.extend_from_slice(&(guid.len() as u32).to_le_bytes());
+            out.extend_from_slice(guid.as_bytes());
+            out.push(3);
+            out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+            out.extend_from_slice(&payload);
+            let sum = fnv1a64(&out, CHECKSUM_SEED);
+            out.extend_from_slice(&sum.to_le_bytes());
+            out
+        };
+        let v1 = old("{old}", 1);
+        let frame = decode(origin("{g}"), &v1).unwrap();
+        assert_eq!(
+            (frame.phase, frame.layout, frame.payload),
+            (3, 1, &payload[..])
+        );
+        assert!(decode(origin("{g}"), &old("{other}", 1))
+            .unwrap_err()
+            .contains("GUID"));
+        let newer = Origin {
+            layout: 4,
+            ..origin("{g}")
+        };
+        let bytes = encode(newer, 3, &payload);
+        assert!(decode(origin("{g}"), &bytes)
+            .unwrap_err()
+            .contains("layout 4"));
+        let zero = Origin {
+            layout: 0,
+            ..origin("{g}")
+        };
+        assert!(decode(origin("{g}"), &encode(zero, 3, &payload)).is_err());
     }
 }

@@ -63,7 +63,9 @@ fn hoisting(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
-    c.bench_function("hoisting/outputs_all", |b| b.iter(|| sim.outputs().unwrap()));
+    c.bench_function("hoisting/outputs_all", |b| {
+        b.iter(|| sim.outputs().unwrap())
+    });
     c.bench_function("hoisting/outputs_planar", |b| {
         b.iter(|| sim.planar_outputs().unwrap())
     });

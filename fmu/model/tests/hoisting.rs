@@ -112,7 +112,7 @@ fn reference_run(case: &str, params: Params) -> Vec<Outputs> {
     out
 }
 
-/// Every reference column within the trajectory bounds of tests/reference.rs, relative to the
+/// Every reference column within the trajectory bounds of fmu/model/tests/reference.rs, relative to the
 /// column's peak: 1e-8 for the rigid coordinates, their rates and the forces, 1e-7 for δ, δ̇;
 /// l, l̇, l̈ are exact piecewise polynomials in both (rounding only).
 #[test]

@@ -251,7 +251,7 @@ impl FmuModel for Oscillator {
             out.put_f64(v);
         }
     }
-    fn load(&mut self, input: &mut ByteReader) -> Result<(), String> {
+    fn load(&mut self, _layout: u32, input: &mut ByteReader) -> Result<(), String> {
         let mut f = || input.f64();
         *self = Oscillator {
             m: f()?,

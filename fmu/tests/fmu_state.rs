@@ -1,0 +1,124 @@
+//! Serialized FMU states across releases and while hoisting (docs/fmu.md, FMU state).
+
+use crane_fmu::Crane;
+use fmi2::description::model_guid;
+use fmi2::instance::Instance;
+use fmi2::types::fmi2FMUstate;
+use fmi2::variables::BaseType;
+use fmi2::{FmuModel, Value};
+use model_description::Causality;
+
+fn instance() -> Box<Instance<Crane>> {
+    let mut inst =
+        Instance::<Crane>::new("state", &model_guid::<Crane>(), None, None, false).unwrap();
+    inst.setup_experiment(None, 0.0, None).unwrap();
+    inst.enter_initialization().unwrap();
+    inst.exit_initialization().unwrap();
+    inst
+}
+
+/// Every Real output, by name.
+fn outputs(inst: &mut Instance<Crane>) -> Vec<(&'static str, f64)> {
+    Crane::table()
+        .iter()
+        .filter(|v| v.causality == Causality::Output && matches!(v.value, Value::Real { .. }))
+        .map(|v| {
+            let mut x = [0.0];
+            inst.get(
+                BaseType::Real,
+                &[v.value_reference],
+                &mut x,
+                |v, m| match v {
+                    Value::Real { get, .. } => get(m),
+                    _ => unreachable!(),
+                },
+            )
+            .unwrap();
+            (v.name, x[0])
+        })
+        .collect()
+}
+
+fn steps(inst: &mut Instance<Crane>, from: usize, to: usize) {
+    for k in from..to {
+        inst.do_step(k as f64 * 0.01, 0.01).unwrap();
+    }
+}
+
+fn set_real(inst: &mut Instance<Crane>, name: &str, x: f64) {
+    let v = Crane::table().iter().find(|v| v.name == name).unwrap();
+    inst.set(
+        BaseType::Real,
+        &[v.value_reference],
+        &[x],
+        |v, m, x| match v {
+            Value::Real { set, .. } => set.as_ref().map(|s| s(m, x)),
+            _ => None,
+        },
+    )
+    .unwrap();
+}
+
+/// A state the release before hoisting serialized at t = 25 s of the default gust run (payload
+/// layout 1, format version 1, that release's GUID) loads into this FMU, and continuing from it
+/// gives bit for bit what this FMU computes without the interruption (no hoisting: the same
+/// equations), every output but `cable.tension`, whose formula changed (docs/hoisting.md §5).
+#[test]
+fn a_state_of_the_release_before_hoisting_still_loads() {
+    let bytes = include_bytes!("data/state_layout1.bin");
+    assert_eq!(&bytes[8..12], &1u32.to_le_bytes(), "a version-1 frame");
+    let mut restored = instance();
+    let mut slot: fmi2FMUstate = std::ptr::null_mut();
+    restored.deserialize(bytes, &mut slot).unwrap();
+    restored.set_state(slot).unwrap();
+    assert_eq!(restored.time(), 25.0);
+    steps(&mut restored, 2500, 2600);
+    let mut straight = instance();
+    steps(&mut straight, 0, 2600);
+    let (a, b) = (outputs(&mut restored), outputs(&mut straight));
+    assert!(a.len() > 50);
+    for ((name, x), (_, y)) in a.iter().zip(&b) {
+        if *name != "cable.tension" {
+            assert_eq!(x.to_bits(), y.to_bits(), "{name}: {x} vs {y}");
+        }
+    }
+    // The hoist of a layout-1 state hangs at rest at cable.length.
+    let get = |o: &[(&str, f64)], n: &str| o.iter().find(|(m, _)| *m == n).unwrap().1;
+    assert_eq!(get(&a, "cable.l"), 15.0);
+    assert_eq!(get(&a, "cable.lDot"), 0.0);
+    // A state of another GUID is still refused.
+    let mut other = bytes.to_vec();
+    other[17] ^= 1; // inside the GUID text
+    let mut slot2: fmi2FMUstate = std::ptr::null_mut();
+    assert!(restored.deserialize(&other, &mut slot2).is_err());
+}
+
+/// A state saved in the middle of a hoisting profile (during the first ramp) restores the drive
+/// exactly: continuing, in the same instance and in a new one from the bytes, equals the run
+/// that was never interrupted, bit for bit, every output.
+#[test]
+fn a_state_saved_while_hoisting_continues_bit_identically() {
+    let mut a = instance();
+    steps(&mut a, 0, 500);
+    set_real(&mut a, "hoist.target", 25.0);
+    steps(&mut a, 500, 630);
+    let mut slot: fmi2FMUstate = std::ptr::null_mut();
+    a.get_state(&mut slot).unwrap();
+    let bytes = a.serialize(slot).unwrap();
+    steps(&mut a, 630, 1200);
+    let straight = outputs(&mut a);
+    assert!(straight.iter().any(|(n, x)| *n == "cable.l" && *x > 17.5));
+
+    a.set_state(slot).unwrap();
+    steps(&mut a, 630, 1200);
+    let mut b = instance();
+    let mut slot_b: fmi2FMUstate = std::ptr::null_mut();
+    b.deserialize(&bytes, &mut slot_b).unwrap();
+    b.set_state(slot_b).unwrap();
+    steps(&mut b, 630, 1200);
+    for run in [outputs(&mut a), outputs(&mut b)] {
+        for ((name, x), (_, y)) in run.iter().zip(&straight) {
+            assert_eq!(x.to_bits(), y.to_bits(), "{name}: {x} vs {y}");
+        }
+    }
+}
