@@ -5,7 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crane_bridge::scenario::FIGURES;
+use crane_bridge::scenario::{ENERGY_FIGURE, FIGURES, HOIST_FIGURES};
 use crane_model::Enumerated;
 use crane_model::{all_outputs, Params, Simulation, Variant};
 
@@ -210,6 +210,207 @@ fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
         let a = std::fs::read(lib_dir.join(&name)).unwrap();
         let b = std::fs::read(fmu_dir.join(&name)).unwrap();
         assert!(a == b, "{name} differs between the library and the FMU");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// A CSV file as (header, rows).
+fn table(csv: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    (header, rows)
+}
+
+fn column(t: &(Vec<String>, Vec<Vec<f64>>), name: &str) -> Vec<f64> {
+    let j = t.0.iter().position(|c| c == name).unwrap();
+    t.1.iter().map(|r| r[j]).collect()
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+const LOADING: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/loading.toml");
+
+#[test]
+fn the_loading_scenario_lowers_the_load_identically_through_both_engines() {
+    let fmu = common::packaged_fmu();
+    let out = scratch("loading");
+    let (lib_dir, fmu_dir) = (out.join("lib"), out.join("fmu"));
+    let mut stdout = String::new();
+    for (dir, extra) in [
+        (&lib_dir, vec![]),
+        (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap(), "--no-plots"]),
+    ] {
+        let mut args = vec!["--scenario", LOADING, "--out", dir.to_str().unwrap()];
+        args.extend(extra);
+        let run = crane_scenario(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        if stdout.is_empty() {
+            stdout = String::from_utf8_lossy(&run.stdout).into_owned();
+        }
+    }
+    let cases = ["stabilised", "unstabilised", "no_swing_feedback", "free"];
+    let mut files: Vec<String> = cases
+        .iter()
+        .map(|c| format!("scenario_{c}_full.csv"))
+        .collect();
+    files.push("energy_free_full.csv".into());
+    for name in &files {
+        let a = std::fs::read(lib_dir.join(name)).unwrap();
+        let b = std::fs::read(fmu_dir.join(name)).unwrap();
+        assert!(a == b, "{name} differs between the library and the FMU");
+        assert!(stdout.contains(lib_dir.join(name).to_str().unwrap()));
+    }
+
+    // l(t): held at 15 m until the command at 5 s, 25 m at the end, at most 0.5 m/s.
+    let loaded: Vec<_> = cases[..3]
+        .iter()
+        .map(|c| table(&lib_dir.join(format!("scenario_{c}_full.csv"))))
+        .collect();
+    for t in &loaded {
+        let (time, l, l_dot) = (
+            column(t, "time"),
+            column(t, "cable.l"),
+            column(t, "cable.lDot"),
+        );
+        assert_eq!(time.len(), 10_001);
+        for (t, l) in time.iter().zip(&l) {
+            if *t <= 5.0 {
+                assert_eq!(*l, 15.0, "t = {t}");
+            }
+        }
+        assert!((l[l.len() - 1] - 25.0).abs() < 1e-12, "{}", l[l.len() - 1]);
+        assert!((max_abs(&l_dot) - 0.5).abs() < 1e-12, "{}", max_abs(&l_dot));
+        // Cruising from 7 s to 25 s, braked onto 25 m by 27 s.
+        assert!((l_dot[1500] - 0.5).abs() < 1e-12 && l[2700] == 25.0);
+    }
+
+    // The swing. The brief expected the stabiliser to reduce max |θ|; in this model it does
+    // not: the PD law holds the cuboid (x_C) against the gust-driven airship, which drives the
+    // pendulum's suspension point, while with F_C = 0 the cuboid slides and isolates the load
+    // (the paper's fixed-length scenario shows the same: 0.0412 rad against 0.0115 rad).
+    // Measured: stabilised 4.777e-2 rad, F_C = 0 9.040e-3 rad, θ/δ gains 0 4.643e-2 rad.
+    let theta: Vec<f64> = loaded
+        .iter()
+        .map(|t| max_abs(&column(t, "cable.theta")))
+        .collect();
+    let x_c: Vec<f64> = loaded
+        .iter()
+        .map(|t| max_abs(&column(t, "cuboid.x")))
+        .collect();
+    for (got, want) in theta.iter().zip([4.777e-2, 9.040e-3, 4.643e-2]) {
+        assert!(
+            (got / want - 1.0).abs() < 1e-3,
+            "max |theta| {got} against {want}"
+        );
+    }
+    assert!(theta[0] > theta[1] && theta[0] > theta[2], "{theta:?}");
+    assert!(
+        x_c[0] < 0.5 * x_c[1],
+        "the stabiliser holds the cuboid: {x_c:?}"
+    );
+    for (c, th) in cases.iter().zip(&theta) {
+        assert!(stdout.contains(&format!("case {c} (full model): max |theta| = {th:.4e}")));
+    }
+
+    // The free run's energy balance against E0 − E_eq, E_eq = V at rest at l0 = G_rr(l0).
+    let rest = Simulation::new(Params {
+        variant: Variant::Full,
+        ..Params::default()
+    })
+    .unwrap()
+    .outputs()
+    .unwrap();
+    assert!(
+        (rest.potential + 7737.64).abs() < 0.01,
+        "{}",
+        rest.potential
+    );
+    let free = table(&lib_dir.join("scenario_free_full.csv"));
+    let e0 = column(&free, "energy.T")[0] + column(&free, "energy.V")[0];
+    let above = e0 - rest.potential;
+    assert!((above - 10.2404).abs() < 1e-4, "{above}");
+    let l = column(&free, "cable.l");
+    assert!((l[l.len() - 1] - 22.0).abs() < 1e-12);
+    let energy = table(&lib_dir.join("energy_free_full.csv"));
+    let residual = max_abs(&column(&energy, "residual"));
+    // Measured: 2.9e-10 J = 2.8e-11 of E0 − E_eq at the 10 ms output step.
+    assert!(residual < 1e-9 * above, "residual {residual} J");
+    assert!(stdout.contains("energy balance, case free (full model)"));
+
+    for fig in FIGURES.iter().chain(&HOIST_FIGURES) {
+        let path = lib_dir.join(fig.file);
+        assert!(stdout.contains(path.to_str().unwrap()), "{}", fig.file);
+        common::assert_plot_png(&path);
+    }
+    common::assert_plot_png(&lib_dir.join(ENERGY_FIGURE));
+    assert!(!fmu_dir.join(ENERGY_FIGURE).exists());
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn bad_timed_commands_are_refused_with_their_reason() {
+    let out = scratch("timed");
+    std::fs::create_dir_all(&out).unwrap();
+    let result = out.join("result");
+    for (k, (at, needle)) in [
+        (
+            "t = 5.0\nset = { \"no.such\" = 1.0 }",
+            "timed command at t = 5 s: 'no.such' is neither a tunable parameter",
+        ),
+        (
+            "t = 5.0\nset = { \"cable.length\" = 20.0 }",
+            "timed command at t = 5 s: parameter 'cable.length' is not tunable",
+        ),
+        (
+            "t = 5.003\nset = { \"hoist.target\" = 25.0 }",
+            "timed command at t = 5.003 s: t is not on the communication grid",
+        ),
+        (
+            "t = 50.0\nset = { \"in.hoistRate\" = 0.5 }",
+            "timed command at t = 50 s: t is after the horizon (10 s)",
+        ),
+        (
+            "t = 1.0\nset = { \"in.hoistRate\" = \"fast\" }",
+            "input in.hoistRate: 'fast' is not a finite number",
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let file = out.join(format!("bad{k}.toml"));
+        std::fs::write(
+            &file,
+            format!("horizon = 10.0\n[[cases]]\nname = \"c\"\n[[cases.at]]\n{at}\n"),
+        )
+        .unwrap();
+        let run = crane_scenario(&[
+            "--scenario",
+            file.to_str().unwrap(),
+            "--out",
+            result.to_str().unwrap(),
+        ]);
+        assert_eq!(run.status.code(), Some(2), "{at}");
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            err.contains(&format!("case 'c': {needle}")) || err.contains(needle),
+            "{at}: {err}"
+        );
+        assert!(!result.exists(), "{at} wrote output");
     }
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -232,6 +232,7 @@ fn save(dir: &Path, n: u64, record: Record, plot: bool, config: &Config) -> Resu
         std::fs::create_dir_all(&figs).map_err(|e| format!("{}: {e}", figs.display()))?;
         let run = Run {
             variant: variant(config),
+            case: None,
             columns: record.columns,
             rows: record.rows,
         };

@@ -1,4 +1,5 @@
-//! `crane-scenario`: runs the paper's gust scenario and writes its CSV files and Figs 10–14.
+//! `crane-scenario`: runs the paper's gust scenario (or one from a file: timed commands, cases)
+//! and writes its CSV files, Figs 10–16, the hoisting figures and free runs' energy balance.
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -6,7 +7,8 @@ use std::process::ExitCode;
 
 use clap::{Arg, ArgAction, ArgMatches, Command};
 use crane_bridge::scenario::{
-    parse_models, write_csv, write_plots, Engine, Scenario, ScenarioFile,
+    energy_balance, parse_models, write_csv, write_energy_plot, write_plots, write_table, Engine,
+    Run, Scenario, ScenarioFile,
 };
 use crane_model::params::{Kind, LOAD_INERTIA, LOAD_INERTIA_DESCRIPTION, MODEL};
 use crane_model::{Enumerated, Params, PARAMS};
@@ -32,8 +34,22 @@ command line. A scenario file (.toml or .json) may set `models`, `horizon`, `out
     \"load.m\" = 120.0
     \"ctrl.craneInternal\" = false
 
-Writes <out>/scenario_<model>.csv (columns: time and every output by its FMU name), \
-<out>/fig10_gust.png ... fig14_delta.png and <out>/parameters.json.";
+Timed commands set a tunable parameter or an input (in.FA, in.FC, in.Fgust, in.hoistRate) at a \
+communication point t (a multiple of the output step), before that point's outputs are read:
+
+    [[at]]
+    t = 5.0
+    set = { \"hoist.target\" = 25.0 }
+
+Cases (`[[cases]]` with `name`, optional `parameters`, `[[cases.at]]` and `energy_balance = \
+true` for a free run) run one after the other, each on every model, their settings on top of \
+everything else. bridge/scenarios/loading.toml lowers the load from 15 m to 25 m with and \
+without the stabiliser, plus a free run.
+
+Writes <out>/scenario_<model>.csv (scenario_<case>_<model>.csv with cases; columns: time and \
+every output by its FMU name), <out>/fig10_gust.png ... fig16, crane_tensions.png, when the \
+load is hoisted hoist_length.png, hoist_tension.png and hoist_power.png, for free runs \
+energy_<case>_<model>.csv and energy_balance.png, and <out>/parameters.json.";
 
 fn command() -> Command {
     let mut cmd = Command::new("crane-scenario")
@@ -175,7 +191,7 @@ fn run(m: &ArgMatches) -> Result<(), String> {
     std::fs::create_dir_all(&s.output_dir)
         .map_err(|e| format!("{}: {e}", s.output_dir.display()))?;
 
-    let total = (s.steps()? * s.models.len()) as u64;
+    let total = (s.steps()? * s.run_count()?) as u64;
     let target = if std::io::stderr().is_terminal() {
         ProgressDrawTarget::stderr()
     } else {
@@ -205,22 +221,119 @@ fn run(m: &ArgMatches) -> Result<(), String> {
     let json = serde_json::to_string_pretty(&s.params).map_err(|e| e.to_string())?;
     std::fs::write(&params_path, json + "\n").map_err(io)?;
     written.push(params_path);
+    // Free runs are checks: their energy balance, not the scenario's figures.
+    let plans = s.plans()?;
+    let free = |k: usize| plans[k / s.models.len()].energy_balance;
+    let mut notes = Vec::new();
+    let mut balances = Vec::new();
+    for (k, r) in runs.iter().enumerate() {
+        let case = r.case.as_deref().unwrap_or("");
+        if free(k) {
+            let b = energy_balance(r)?;
+            check_free(r, &plans[k / s.models.len()].params)?;
+            let path = s
+                .output_dir
+                .join(format!("energy_{case}_{}.csv", r.variant.name()));
+            let columns = ["time", "energy", "work", "residual"].map(String::from);
+            let rows: Vec<Vec<f64>> = (0..b.time.len())
+                .map(|i| vec![b.time[i], b.energy[i], b.work[i], b.residual[i]])
+                .collect();
+            write_table(&path, &columns, &rows).map_err(io)?;
+            written.push(path);
+            let params = crane_model::Params {
+                variant: r.variant,
+                ..plans[k / s.models.len()].params
+            };
+            let at_rest = crane_model::Simulation::new(crane_model::Params {
+                initial: [0.0; 8],
+                ..params
+            })
+            .and_then(|sim| sim.outputs())
+            .map_err(|e| e.to_string())?;
+            let above = b.energy[0] - at_rest.potential;
+            notes.push(format!(
+                "  energy balance, case {case} ({} model): max |E - E(0) - integral of hoist.power| = {:.3e} J = {:.2e} of E(0) - E_eq = {above:.4} J",
+                r.variant.name(),
+                b.max_residual(),
+                b.max_residual() / above
+            ));
+            balances.push((r, b));
+        } else if !case.is_empty() {
+            let max = |name: &str| r.values(name).fold(0.0, |m: f64, v| m.max(v.abs()));
+            notes.push(format!(
+                "  case {case} ({} model): max |theta| = {:.4e} rad, max |delta| = {:.4e} 1/m, max |l'| = {} m/s, l from {} m to {} m",
+                r.variant.name(),
+                max("cable.theta"),
+                max("cable.delta"),
+                max("cable.lDot"),
+                r.values("cable.l").next().unwrap_or(f64::NAN),
+                r.values("cable.l").last().unwrap_or(f64::NAN),
+            ));
+        }
+    }
     if !m.get_flag("no-plots") {
-        written.extend(write_plots(&s.output_dir, &runs)?);
+        let plotted: Vec<Run> = runs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !free(*k))
+            .map(|(_, r)| Run {
+                variant: r.variant,
+                case: r.case.clone(),
+                columns: r.columns.clone(),
+                rows: r.rows.clone(),
+            })
+            .collect();
+        if !plotted.is_empty() {
+            written.extend(write_plots(&s.output_dir, &plotted)?);
+        }
+        if !balances.is_empty() {
+            let pairs: Vec<_> = balances.iter().map(|(r, b)| (*r, b)).collect();
+            written.push(write_energy_plot(&s.output_dir, &pairs)?);
+        }
     }
     let names: Vec<_> = s.models.iter().map(|v| v.name()).collect();
     let through = match &engine {
         Engine::Library => "the model library".to_string(),
         Engine::Fmu(p) => format!("the FMU {}", p.display()),
     };
+    let what = if s.cases.is_empty() {
+        "the gust scenario".to_string()
+    } else {
+        let cases: Vec<_> = s.cases.iter().map(|c| c.name.as_str()).collect();
+        format!("the cases {}", cases.join(", "))
+    };
     println!(
-        "Simulated {} s of the gust scenario ({} model) through {through} in {:.3} s; wrote:",
+        "Simulated {} s of {what} ({} model) through {through} in {:.3} s; wrote:",
         s.horizon,
         names.join(" and "),
         elapsed.as_secs_f64()
     );
     for p in written {
         println!("  {}", p.display());
+    }
+    for n in notes {
+        println!("{n}");
+    }
+    Ok(())
+}
+
+/// A free run: no force on the airship or the cuboid, no gust, no cable damping, so that the
+/// hoist's work is the only change of energy.
+fn check_free(r: &Run, p: &crane_model::Params) -> Result<(), String> {
+    if p.damping != 0.0 {
+        return Err(format!(
+            "case {}: energy_balance needs a free run, but cable.ke = {} (set it to 0)",
+            r.case.as_deref().unwrap_or(""),
+            p.damping
+        ));
+    }
+    for name in ["force.FA", "force.FC", "force.gust"] {
+        if r.values(name).any(|v| v != 0.0) {
+            return Err(format!(
+                "case {}: energy_balance needs a free run, but {name} is not 0 (set the gains, gust.A and the inputs to 0)",
+                r.case.as_deref().unwrap_or("")
+            ));
+        }
     }
     Ok(())
 }

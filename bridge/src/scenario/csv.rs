@@ -6,9 +6,13 @@ use std::path::{Path, PathBuf};
 
 use super::Run;
 
-/// Writes `<dir>/scenario_<variant>.csv` and returns its path.
+/// Writes `<dir>/scenario_<variant>.csv` (`scenario_<case>_<variant>.csv` for a case's run)
+/// and returns its path.
 pub fn write_csv(dir: &Path, run: &Run) -> std::io::Result<PathBuf> {
-    let path = dir.join(format!("scenario_{}.csv", run.variant.name()));
+    let path = dir.join(match &run.case {
+        Some(c) => format!("scenario_{c}_{}.csv", run.variant.name()),
+        None => format!("scenario_{}.csv", run.variant.name()),
+    });
     write_table(&path, &run.columns, &run.rows)?;
     Ok(path)
 }

@@ -1,6 +1,8 @@
 //! The paper's Figs 10–16 as PNG files, and the crane's cable tensions: Figs 10–14 one
 //! quantity with every run on the same axes; Figs 15–16 and the tensions the eight winches of
-//! the first run, rear (1–4) and front (5–8) in two colours as in the paper.
+//! the first run, rear (1–4) and front (5–8) in two colours as in the paper. When a run hoists,
+//! the hoisting figures (l, the cable tension, the drive's power) too; and the energy balance
+//! of free runs.
 
 use crane_model::Enumerated;
 use std::path::{Path, PathBuf};
@@ -10,7 +12,7 @@ use crane_model::Variant;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
-use super::Run;
+use super::{Balance, Run};
 
 /// Width and height of every figure, pixels.
 pub const PLOT_SIZE: (u32, u32) = (1200, 700);
@@ -111,6 +113,31 @@ pub const FIGURES: [Figure; 8] = [
     ),
 ];
 
+/// Drawn as well when a run hoists (its cable length changes); θ and δ are Figs 13–14.
+pub const HOIST_FIGURES: [Figure; 3] = [
+    per_run(
+        "hoist_length.png",
+        "Hanging cable length l(t)",
+        "l [m]",
+        "cable.l",
+    ),
+    per_run(
+        "hoist_tension.png",
+        "Axial tension at the top of the hanging cable",
+        "cable.tension [N]",
+        "cable.tension",
+    ),
+    per_run(
+        "hoist_power.png",
+        "Power the hoist drive delivers to the system (negative while lowering)",
+        "hoist.power [W]",
+        "hoist.power",
+    ),
+];
+
+/// The energy balance of free runs ([`write_energy_plot`]).
+pub const ENERGY_FIGURE: &str = "energy_balance.png";
+
 /// One drawn line.
 struct Line {
     label: Option<String>,
@@ -126,8 +153,8 @@ fn lines(fig: &Figure, runs: &[Run]) -> Vec<Line> {
             .iter()
             .enumerate()
             .map(|(k, run)| Line {
-                label: Some(label(run.variant).to_string()),
-                colour: colour(run.variant),
+                label: Some(run_label(run)),
+                colour: run_colour(run, k),
                 width: 3u32.saturating_sub(k as u32).max(1),
                 points: run.values("time").zip(run.values(output)).collect(),
             })
@@ -171,6 +198,30 @@ fn label(v: Variant) -> &'static str {
     }
 }
 
+/// A run's legend: its model, and its case if it has one.
+fn run_label(run: &Run) -> String {
+    match &run.case {
+        Some(c) => format!("{c} ({})", run.variant.name()),
+        None => label(run.variant).to_string(),
+    }
+}
+
+/// Runs of cases are told apart by their order, the others by their model.
+fn run_colour(run: &Run, k: usize) -> RGBColor {
+    const CASES: [RGBColor; 6] = [
+        RGBColor(0, 90, 181),
+        RGBColor(220, 50, 32),
+        RGBColor(0, 150, 70),
+        RGBColor(230, 150, 0),
+        RGBColor(130, 60, 170),
+        RGBColor(90, 90, 90),
+    ];
+    match run.case {
+        Some(_) => CASES[k % CASES.len()],
+        None => colour(run.variant),
+    }
+}
+
 fn colour(v: Variant) -> RGBColor {
     match v {
         Variant::Reduced => RGBColor(0, 90, 181),
@@ -200,7 +251,15 @@ fn tick(v: &f64, span: f64) -> String {
 }
 
 fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::error::Error>> {
-    let lines = lines(fig, runs);
+    draw_lines(path, fig.title, fig.y_label, lines(fig, runs))
+}
+
+fn draw_lines(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    lines: Vec<Line>,
+) -> Result<(), Box<dyn std::error::Error>> {
     let values = lines
         .iter()
         .flat_map(|l| l.points.iter().map(|p| p.1))
@@ -215,16 +274,16 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
         lo.abs().max(1.0)
     };
     let (lo, hi) = (lo - pad, hi + pad);
-    let t_end = runs
+    let t_end = lines
         .iter()
-        .filter_map(|r| r.values("time").last())
+        .filter_map(|l| l.points.last().map(|p| p.0))
         .fold(0.0, f64::max)
         .max(1e-9);
 
     let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
     root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(fig.title, ("sans-serif", 30))
+        .caption(title, ("sans-serif", 30))
         .margin(25)
         .margin_right(45)
         .x_label_area_size(60)
@@ -234,7 +293,7 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
     chart
         .configure_mesh()
         .x_desc("time [s]")
-        .y_desc(fig.y_label)
+        .y_desc(y_label)
         .axis_desc_style(("sans-serif", 22))
         .label_style(("sans-serif", 18))
         .y_label_formatter(&|v| tick(v, span))
@@ -262,17 +321,56 @@ fn draw(path: &Path, fig: &Figure, runs: &[Run]) -> Result<(), Box<dyn std::erro
     Ok(())
 }
 
-/// Draws every figure of [`FIGURES`] into `dir` and returns the paths.
+/// Whether a run's hanging cable length changes.
+fn hoists(run: &Run) -> bool {
+    let mut l = run.values("cable.l");
+    l.next().is_some_and(|l0| l.any(|l| l != l0))
+}
+
+/// Draws every figure of [`FIGURES`] into `dir`, and those of [`HOIST_FIGURES`] if a run
+/// hoists, and returns the paths.
 pub fn write_plots(dir: &Path, runs: &[Run]) -> Result<Vec<PathBuf>, String> {
     register_embedded_font();
+    let hoisting = runs.iter().any(hoists);
     FIGURES
         .iter()
+        .chain(HOIST_FIGURES.iter().filter(|_| hoisting))
         .map(|fig| {
             let path = dir.join(fig.file);
             draw(&path, fig, runs).map_err(|e| format!("{}: {e}", path.display()))?;
             Ok(path)
         })
         .collect()
+}
+
+/// Draws the energy-balance residual E(t) − E(0) − ∫ hoist.power dt of each free run (its
+/// legend, its balance) into `dir`/[`ENERGY_FIGURE`] and returns the path.
+pub fn write_energy_plot(dir: &Path, runs: &[(&Run, &Balance)]) -> Result<PathBuf, String> {
+    register_embedded_font();
+    let path = dir.join(ENERGY_FIGURE);
+    let lines = runs
+        .iter()
+        .enumerate()
+        .map(|(k, (run, b))| Line {
+            label: Some(run_label(run)),
+            colour: run_colour(run, k),
+            width: 2,
+            points: b
+                .time
+                .iter()
+                .copied()
+                .zip(b.residual.iter().copied())
+                .collect(),
+        })
+        .collect();
+    draw_lines(
+        &path,
+        "Energy balance of the free run: E(t) − E(0) − ∫ hoist.power dt",
+        "residual [J]",
+        lines,
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(path)
 }
 
 /// A heat map of the crane's workspace on one horizontal slice: feasible cells coloured by
