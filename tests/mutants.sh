@@ -3,7 +3,8 @@
 # Slow, so not part of tests/run.sh.
 #
 #   tests/mutants.sh                         the modules the project measures (MODULES below)
-#   tests/mutants.sh bridge/src/gust.rs ...  these files of the bridge crate
+#   tests/mutants.sh bridge/src/gust.rs ...  these files (of the bridge, crane-model or fmi2 crate:
+#                                            the package follows from the path)
 #
 # Installs cargo-mutants (pinned, from crates.io) into target/tools, mutates each file in a copy
 # of the tree (dev profile: opt-level 1, dependencies at 3) and prints caught / missed /
@@ -11,8 +12,10 @@
 # lists the mutants no test caught, log/ the build and test output of each).
 #
 # Environment:
-#   MUTANTS_TESTS=lib   (default) run only the bridge lib's unit tests for each mutant: fast, and
+#   MUTANTS_TESTS=lib   (default) run only the package's lib unit tests for each mutant: fast, and
 #                       what the unit-level modules are measured with;
+#   MUTANTS_TESTS=lib+NAME[+NAME...]  the lib's unit tests and these integration test targets
+#                       (e.g. lib+hoisting for fmu/model/tests/hoisting.rs);
 #   MUTANTS_TESTS=all   run every test of the bridge crate, integration tests included: these
 #                       start real processes and host the packaged FMU ($CRANE_FMU, packaged here
 #                       into target/fmu/CraneAirship.fmu if missing);
@@ -26,6 +29,16 @@ TOOL=target/tools/bin/cargo-mutants
 # The modules whose score docs/testing.md records.
 MODULES=(bridge/src/thrust.rs bridge/src/gust.rs bridge/src/noise.rs)
 
+# The package a file belongs to.
+package_of() {
+  case "$1" in
+    bridge/*) echo bridge ;;
+    fmu/model/*) echo crane-model ;;
+    fmu/fmi2/*) echo fmi2 ;;
+    *) echo "no package is measured for $1" >&2; exit 2 ;;
+  esac
+}
+
 if [ "$("$TOOL" mutants --version 2>/dev/null || true)" != "cargo-mutants $VERSION" ]; then
   echo "== installing cargo-mutants $VERSION into target/tools"
   cargo install --locked --root target/tools "cargo-mutants@$VERSION"
@@ -36,12 +49,17 @@ files=("$@")
 file_args=()
 for f in "${files[@]}"; do
   [ -f "$f" ] || { echo "no such file: $f" >&2; exit 2; }
-  file_args+=(--file "$f")
+  file_args+=(--file "$f" --package "$(package_of "$f")")
 done
 
 test_args=()
 case "${MUTANTS_TESTS:-lib}" in
   lib) test_args=(--cargo-arg=--lib) ;; # build and test the lib target only
+  lib+*)
+    test_args=(--cargo-arg=--lib)
+    IFS=+ read -ra names <<<"${MUTANTS_TESTS#lib+}"
+    for n in "${names[@]}"; do test_args+=("--cargo-arg=--test=$n"); done
+    ;;
   all)
     if [ -z "${CRANE_FMU:-}" ]; then
       if [ ! -f target/fmu/CraneAirship.fmu ]; then
@@ -51,7 +69,7 @@ case "${MUTANTS_TESTS:-lib}" in
       export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
     fi
     ;;
-  *) echo "MUTANTS_TESTS must be lib or all" >&2; exit 2 ;;
+  *) echo "MUTANTS_TESTS must be lib, lib+NAME... or all" >&2; exit 2 ;;
 esac
 timeout_args=()
 [ -z "${MUTANTS_TIMEOUT:-}" ] || timeout_args=(--timeout "$MUTANTS_TIMEOUT")
@@ -64,7 +82,7 @@ start=$(date +%s)
 status=0
 # Exit 2 means some mutants were missed, 3 timeouts: the table below says which; other codes
 # (a failing baseline, a usage error) stop the script.
-"$TOOL" mutants --package bridge "${file_args[@]}" --profile dev --jobs "${MUTANTS_JOBS:-2}" \
+"$TOOL" mutants "${file_args[@]}" --profile dev --jobs "${MUTANTS_JOBS:-2}" \
   --output target/mutants --no-shuffle "${timeout_args[@]}" "${test_args[@]}" ||
   status=$?
 wall=$(($(date +%s) - start))
