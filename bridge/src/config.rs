@@ -302,6 +302,9 @@ pub struct Gcs {
     /// Accepted PARAM_SET values are saved here (TOML) and read back at start-up; empty: not
     /// saved.
     pub param_file: String,
+    /// The hanging cable length (m) DO_WINCH DELIVER lowers the load to, then holds (clipped
+    /// to the hoist's range, `hoist.lMin` … `cable.length` + `cable.stored`, with a notice).
+    pub deliver_length: f64,
     pub signing: Signing,
 }
 
@@ -702,6 +705,12 @@ impl Config {
                     "{name} = {v}: must be 0 (off) or between 0.001 and 1000 Hz"
                 ));
             }
+        }
+        if !(g.deliver_length.is_finite() && g.deliver_length > 0.0) {
+            return Err(format!(
+                "gcs.deliver_length = {}: must be a positive length, m",
+                g.deliver_length
+            ));
         }
         for m in &g.signing.accept_unsigned {
             if !READ_ONLY.contains(&m.as_str()) {

@@ -209,7 +209,8 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     hb = station.recv("HEARTBEAT")
     assert hb is not None, bridge.log()
     assert (hb.type, hb.autopilot, hb.get_srcSystem()) == (mavlink2.MAV_TYPE_WINCH, mavlink2.MAV_AUTOPILOT_INVALID, 1)
-    assert hb.system_status == mavlink2.MAV_STATE_ACTIVE and hb.custom_mode == 5  # stabiliser on: HOLD
+    assert hb.system_status == mavlink2.MAV_STATE_ACTIVE  # stabiliser on
+    assert hb.custom_mode == 5  # the hoist holds (WINCH_HOLD)
     assert "NOT signed" in bridge.log()
 
     # The complete list: consistent count, every index once, all REAL32, names <= 16 characters.
@@ -257,11 +258,12 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
 
     # Commands: exactly one ACK each (all answers before the marker's), also for an id the
     # dialect does not know.
-    cases = [((DO_WINCH, 1, 0), mavlink2.MAV_RESULT_ACCEPTED),   # RELAXED: stabiliser off
-             ((DO_WINCH, 1, 5), mavlink2.MAV_RESULT_ACCEPTED),   # HOLD: on
+    # (The hoist's actions are test_winch.py's: here only ones that leave it at rest.)
+    cases = [((DO_WINCH, 1, 0), mavlink2.MAV_RESULT_DENIED),   # RELAXED: would drop the load
+             ((DO_WINCH, 1, 5), mavlink2.MAV_RESULT_ACCEPTED),   # HOLD
              ((DO_WINCH, 1, 2, 0, 0), mavlink2.MAV_RESULT_ACCEPTED),  # RATE_CONTROL at 0 m/s
-             ((DO_WINCH, 1, 2, 0, 0.5), mavlink2.MAV_RESULT_UNSUPPORTED),  # hoisting
-             ((DO_WINCH, 1, 4), mavlink2.MAV_RESULT_UNSUPPORTED),  # DELIVER
+             ((DO_WINCH, 1, 2, 0, float("nan")), mavlink2.MAV_RESULT_DENIED),  # a NaN rate
+             ((DO_WINCH, 1, 7), mavlink2.MAV_RESULT_DENIED),  # LOAD_LINE
              ((UNKNOWN_COMMAND, 1), mavlink2.MAV_RESULT_UNSUPPORTED),
              ((mavlink2.MAV_CMD_REQUEST_MESSAGE, 148), mavlink2.MAV_RESULT_ACCEPTED),
              ((mavlink2.MAV_CMD_REQUEST_MESSAGE, 300), mavlink2.MAV_RESULT_ACCEPTED),
@@ -301,14 +303,20 @@ def test_pymavlink_station_sees_fetches_tunes_and_commands_the_crane(loop):
     station.command(DO_WINCH, 1, 0, target=(1, 170))
     station.command(DO_WINCH, 1, 0, target=(2, CRANE))
     assert station.acks_before_marker() == []
-    # The last DO_WINCH left the stabiliser on (RATE_CONTROL at 0, then HOLD by COMMAND_INT).
-    hb = station.recv("HEARTBEAT", 2)
+    # The stabiliser is a parameter: off and on again (the heartbeat's state follows).
+    assert station.set("CTRL_CRANE_ON", 0.0).param_value == 0.0
+    assert station.recv("HEARTBEAT", 2).system_status == mavlink2.MAV_STATE_STANDBY
+    assert station.text("Crane STANDBY: stabiliser off") is not None
+    assert station.set("CTRL_CRANE_ON", 0.5).param_value == 0.0  # 0 or 1 only
+    assert station.set("CTRL_CRANE_ON", 1.0).param_value == 1.0
+    # The drive holds (RATE_CONTROL at 0, then HOLD by COMMAND_INT), the stabiliser is on.
+    hb = station.recv("HEARTBEAT", 2, lambda h: h.system_status == mavlink2.MAV_STATE_ACTIVE)
     assert hb.system_status == mavlink2.MAV_STATE_ACTIVE and hb.custom_mode == 5, station.received("STATUSTEXT")
 
     code, log = bridge.stop()
     assert code == 0, log
     s = json.loads(stats.read_text())["gcs"][0]
-    assert s["messages_in"]["PARAM_SET"] == 3 and s["not_for_us"] == 2, s
+    assert s["messages_in"]["PARAM_SET"] == 6 and s["not_for_us"] == 2, s
     # Each case and its marker, two for others and the markers after COMMAND_INT and after them.
     assert s["messages_in"]["COMMAND_LONG"] == 2 * len(cases) + 4 and s["messages_in"]["COMMAND_INT"] == 1, s
     assert s["refused"] == {"unsigned": 0, "bad_signature": 0, "replayed": 0}
@@ -566,7 +574,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
     """MAVProxy 1.8.75 first asks for the parameters by MAVFTP (its `param_ftp` default):
     OpenFileRO of `@PARAM/param.pck`. The crane has no files and answers with a NAK
     (FileNotFound), the request's sequence number plus one, its session and opcode; MAVProxy
-    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: all 18
+    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: all 19
     parameters (docs/gcs.md's table)."""
     cfg = config(tmp_path)
     stats = tmp_path / "stats.json"
@@ -576,7 +584,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
     mp = MavProxy(address, tmp_path)
     try:
         mp.wait_for("Detected vehicle 1:169")
-        received = mp.wait_for("Received 18 parameters")
+        received = mp.wait_for("Received 19 parameters")
         assert "(ftp)" not in received
         before = mp.lines[:mp.lines.index(received)]
         ops = [m.groups() for m in map(FTP_OP.match, before) if m]
@@ -595,7 +603,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
         assert any("ftp open failed" in line for line in before), "".join(before)
         since = mp.mark()
         mp.send("param fetch")
-        mp.wait_for("Received 18 parameters", since=since)
+        mp.wait_for("Received 19 parameters", since=since)
         since = bridge.mark()
         mp.send("param set CTRL_KP_THETA 250")
         bridge.wait_for("parameter CTRL_KP_THETA = 250", 20, since=since)
@@ -673,14 +681,18 @@ def ground_station_port():
         return None
 
 
-def test_mavsdk_winch_plugin_holds_and_relaxes_the_crane(fmu_path, tmp_path):
+def test_mavsdk_winch_plugin_drives_the_hoist(fmu_path, tmp_path):
+    """MAVSDK-Python's Winch plugin against the crane's hoist (docs/gcs.md, "The winch"): every
+    action it has, each answered by the crane's ACK (SUCCESS, or an error for a DENIED one),
+    and its status subscription (WINCH_STATUS) following the hanging length."""
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
-    from mavsdk.plugins.winch import Winch
+    from mavsdk.plugins.winch import Winch, WinchError
 
     cfg = config(tmp_path)
     bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg)])
     host, port = bridge.gcs_address()
     pilot = Autopilot(bridge, cfg, "--speed", "20")
+    statuses = []
     try:
         with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as m:
             # MAVSDK connects to the endpoint (its heartbeats make it a peer): no fixed port.
@@ -691,12 +703,39 @@ def test_mavsdk_winch_plugin_holds_and_relaxes_the_crane(fmu_path, tmp_path):
                 time.sleep(0.1)
             assert systems, "MAVSDK saw no system"
             winch = Winch(systems[0])
-            since = bridge.mark()
-            winch.relax(1)  # raises WinchError unless the result is SUCCESS
-            bridge.wait_for("Crane STANDBY: stabiliser off", 5, since=since)
-            since = bridge.mark()
+            winch.subscribe_status(lambda s, _: statuses.append(s))
+
+            def until(done, timeout=30):
+                end = time.monotonic() + timeout
+                while time.monotonic() < end:
+                    if statuses and done(statuses[-1]):
+                        return statuses[-1]
+                    time.sleep(0.02)
+                pytest.fail(f"no such winch status; last: {statuses[-1:]}")
+
+            until(lambda s: s.line_length_m == 15.0)
+            # Denied by the crane: a freewheeling drum, line loading.
+            for refused in (winch.relax, winch.load_line, winch.abandon_line, winch.load_payload):
+                with pytest.raises(WinchError):
+                    refused(1)
+            winch.relative_length_control(1, 1.0, 0.5)  # raises WinchError unless SUCCESS
+            until(lambda s: s.line_length_m == 16.0 and s.speed_m_s == 0.0)
+            winch.rate_control(1, -0.25)
+            until(lambda s: s.speed_m_s == -0.25)
             winch.hold(1)
-            bridge.wait_for("Crane ACTIVE: stabiliser on", 5, since=since)
+            held = until(lambda s: s.speed_m_s == 0.0 and not s.status_flags.moving)
+            assert 12.0 < held.line_length_m < 16.0, held
+            winch.deliver(1)  # to gcs.deliver_length, 20 m
+            until(lambda s: s.line_length_m == 20.0 and s.speed_m_s == 0.0)
+            since = bridge.mark()
+            winch.retract(1)
+            bridge.wait_for("winch Retract", 5, since=since)
+            retracted = until(lambda s: s.status_flags.fully_retracted and s.speed_m_s == 0.0, 60)
+            assert retracted.line_length_m == 2.0
+            winch.lock(1)
+            locked = until(lambda s: s.status_flags.locked)
+            assert locked.status_flags.clutch_engaged and not locked.status_flags.moving
+            assert any(s.status_flags.retracting for s in statuses)
     finally:
         pilot.proc.kill()
         code, log = bridge.stop()
@@ -721,8 +760,8 @@ def test_signing_right_key_works_both_ways_and_unsigned_wrong_key_or_replayed_ch
     hb = good.recv("HEARTBEAT")
     assert hb is not None and hb._signed and hb._link_id == 7
     assert good.set("CTRL_KP_XC", 150.0).param_value == 150.0
-    good.command(DO_WINCH, 1, 0)
-    assert [a.result for a in good.acks(DO_WINCH)] == [mavlink2.MAV_RESULT_ACCEPTED]
+    good.command(DO_WINCH, 1, 0)  # RELAXED: denied, but answered
+    assert [a.result for a in good.acks(DO_WINCH)] == [mavlink2.MAV_RESULT_DENIED]
 
     # Unsigned and wrong-key PARAM_SET and COMMAND_LONG: refused, nothing answers.
     plain = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=255, source_component=191)
@@ -731,11 +770,13 @@ def test_signing_right_key_works_both_ways_and_unsigned_wrong_key_or_replayed_ch
     for conn in (plain, wrong):
         conn.mav.param_set_send(1, CRANE, b"CTRL_KP_XC", 10.0, mavlink2.MAV_PARAM_TYPE_REAL32)
         conn.mav.command_long_send(1, CRANE, DO_WINCH, 0, 1, 5, 0, 0, 0, 0, 0)
-    # Replayed: a signed COMMAND_LONG (HOLD), answered, then its frame twice more: refused.
+    # Replayed: a signed COMMAND_LONG (HOLD: no run here, so no drive to hold, and
+    # TEMPORARILY_REJECTED), answered, then its frame twice more: refused.
     msg = good.m.mav.command_long_encode(1, CRANE, DO_WINCH, 0, 1, 5, 0, 0, 0, 0, 0)
     good.m.mav.send(msg)
     frame = bytes(msg.get_msgbuf())
-    assert [a.result for a in good.acks(DO_WINCH)] == [mavlink2.MAV_RESULT_ACCEPTED]
+    assert [a.result for a in good.acks(DO_WINCH)] == [mavlink2.MAV_RESULT_TEMPORARILY_REJECTED]
+    assert good.text("Winch: no run, the hoist moves only in a run") is not None
     good.m.write(frame)
     good.m.write(frame)
     assert good.acks(DO_WINCH) == []

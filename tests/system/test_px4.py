@@ -291,7 +291,7 @@ def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(flight
         pytest.skip("UDP 14550 is in use: PX4's GCS link sends only there")
     pytest.importorskip("mavsdk")
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
-    from mavsdk.plugins.winch import Winch
+    from mavsdk.plugins.winch import Winch, WinchError
 
     f = flight()
     px4, pilot, bridge = f.px4, f.pilot, f.bridge
@@ -309,10 +309,14 @@ def test_mavsdk_sees_px4_and_the_crane_and_switches_the_crane_while_armed(flight
         pilot.fly()
         arm_when_ready(px4, pilot)
         winch = Winch(system)
-        winch.relax(1)
-        bridge.wait_for("Crane STANDBY: stabiliser off", 5)
+        # The crane's hoist: RELAXED is denied (a freewheeling drum drops the load), HOLD and a
+        # small pay-out are its to do (docs/gcs.md, "The winch").
+        with pytest.raises(WinchError):
+            winch.relax(1)
+        since = bridge.mark()
+        winch.relative_length_control(1, 0.5, 0.25)
+        bridge.wait_for("winch RelativeLength", 5, since=since)
         winch.hold(1)
-        bridge.wait_for("Crane ACTIVE: stabiliser on", 5)
         assert pilot.armed()
         assert pilot.disarm(force=True)[0] == 0
 

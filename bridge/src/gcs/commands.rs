@@ -11,6 +11,7 @@ use mavlink::MessageData;
 use crate::wire::framer::RawFrame;
 
 use super::telemetry::{Stream, MAX_INTERVAL_US};
+use super::winch::{num, Request};
 
 // Ids and values from the generated dialect: the raw payload carries plain numbers, and a
 // constant pattern is what `match` needs.
@@ -36,9 +37,16 @@ pub const HEARTBEAT_ID: u32 = HEARTBEAT_DATA::ID;
 pub const AUTOPILOT_VERSION_ID: u32 = AUTOPILOT_VERSION_DATA::ID;
 
 /// WINCH_ACTIONS, as DO_WINCH's param2 (a float) carries them.
-const WINCH_RELAXED: f32 = WinchActions::WINCH_RELAXED as u32 as f32;
-const WINCH_RATE_CONTROL: f32 = WinchActions::WINCH_RATE_CONTROL as u32 as f32;
-const WINCH_HOLD: f32 = WinchActions::WINCH_HOLD as u32 as f32;
+const WINCH_RELAXED: u32 = WinchActions::WINCH_RELAXED as u32;
+const WINCH_RELATIVE_LENGTH_CONTROL: u32 = WinchActions::WINCH_RELATIVE_LENGTH_CONTROL as u32;
+const WINCH_RATE_CONTROL: u32 = WinchActions::WINCH_RATE_CONTROL as u32;
+const WINCH_LOCK: u32 = WinchActions::WINCH_LOCK as u32;
+const WINCH_DELIVER: u32 = WinchActions::WINCH_DELIVER as u32;
+const WINCH_HOLD: u32 = WinchActions::WINCH_HOLD as u32;
+const WINCH_RETRACT: u32 = WinchActions::WINCH_RETRACT as u32;
+const WINCH_LOAD_LINE: u32 = WinchActions::WINCH_LOAD_LINE as u32;
+const WINCH_ABANDON_LINE: u32 = WinchActions::WINCH_ABANDON_LINE as u32;
+const WINCH_LOAD_PAYLOAD: u32 = WinchActions::WINCH_LOAD_PAYLOAD as u32;
 
 /// A command as sent, whatever its id.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -72,10 +80,13 @@ pub fn parse(f: &RawFrame) -> Option<Command> {
 }
 
 /// What a command asks the crane to do, once acknowledged.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Action {
     None,
-    Stabiliser(bool),
+    /// Refused (DENIED), and why, for a STATUSTEXT (at most 50 characters).
+    Refuse(String),
+    /// A hoisting action for the plant loop, which decides against the drive's state.
+    Winch(Request),
     Send(u32),
     SetInterval(Stream, f32),
     ReportInterval(Stream),
@@ -95,21 +106,10 @@ pub fn decide(c: &Command, crane: bool) -> (MavResult, Action) {
         )
     };
     match c.id {
-        MAV_CMD_DO_WINCH if crane => {
-            let [instance, action, _length, rate] = c.params;
-            // Instance 1 (MAVProxy and MAVSDK count from 1) or 0: the crane has one load line.
-            if instance != 0.0 && instance != 1.0 {
-                return (MAV_RESULT_DENIED, Action::None);
-            }
-            if action == WINCH_RELAXED {
-                (MAV_RESULT_ACCEPTED, Action::Stabiliser(false))
-            } else if action == WINCH_HOLD || (action == WINCH_RATE_CONTROL && rate == 0.0) {
-                (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
-            } else {
-                // Hoisting (other rates, lengths, deliveries): the model cannot hoist yet.
-                (MAV_RESULT_UNSUPPORTED, Action::None)
-            }
-        }
+        MAV_CMD_DO_WINCH if crane => match winch(c.params) {
+            Ok(r) => (MAV_RESULT_ACCEPTED, Action::Winch(r)),
+            Err(why) => (MAV_RESULT_DENIED, Action::Refuse(why)),
+        },
         MAV_CMD_REQUEST_MESSAGE => match message(c.params[0]) {
             Some(id) if identity(id) => (MAV_RESULT_ACCEPTED, Action::Send(id)),
             Some(id) if crane && Stream::from_id(id).is_some() => {
@@ -145,6 +145,51 @@ pub fn decide(c: &Command, crane: bool) -> (MavResult, Action) {
     }
 }
 
+/// The hoisting action of DO_WINCH's param1…4 (instance, action, length, rate; MAVLink's signs:
+/// positive releases line), or why it is refused. Only the parameters an action uses are looked
+/// at (HOLD, RETRACT, DELIVER and LOCK use none but the instance).
+fn winch(p: [f32; 4]) -> Result<Request, String> {
+    let [instance, action, length, rate] = p.map(f64::from);
+    // Instance 1 (MAVProxy and MAVSDK count from 1) or 0: the crane has one hoist.
+    if instance != 0.0 && instance != 1.0 {
+        return Err(format!(
+            "Winch instance {} denied: one winch, 0 or 1",
+            num(instance)
+        ));
+    }
+    let finite = |name: &str, x: f64| {
+        if x.is_finite() {
+            Ok(x)
+        } else {
+            Err(format!("Winch {name} {x} denied: not a number"))
+        }
+    };
+    let code = (action.is_finite() && action >= 0.0 && action.fract() == 0.0 && action < 1e9)
+        .then_some(action as u32);
+    let line = |name: &str| format!("Winch {name} denied: line fixed to its load");
+    match code {
+        Some(WINCH_RELATIVE_LENGTH_CONTROL) => Ok(Request::RelativeLength {
+            delta: finite("length", length)?,
+            rate: finite("rate", rate)?,
+        }),
+        Some(WINCH_RATE_CONTROL) => Ok(Request::Rate(finite("rate", rate)?)),
+        Some(WINCH_HOLD) => Ok(Request::Hold),
+        Some(WINCH_RETRACT) => Ok(Request::Retract),
+        Some(WINCH_DELIVER) => Ok(Request::Deliver),
+        Some(WINCH_LOCK) => Ok(Request::Lock),
+        // A freewheeling drum lets the load fall: the crane never relaxes.
+        Some(WINCH_RELAXED) => Err("Winch RELAXED denied: freewheeling drops the load".into()),
+        // The line is fixed to the drum and the load: nothing to load or abandon.
+        Some(WINCH_LOAD_LINE) => Err(line("LOAD_LINE")),
+        Some(WINCH_ABANDON_LINE) => Err(line("ABANDON_LINE")),
+        Some(WINCH_LOAD_PAYLOAD) => Err(line("LOAD_PAYLOAD")),
+        _ => Err(format!(
+            "Winch action {} denied: no WINCH_ACTIONS",
+            num(action)
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -168,24 +213,46 @@ mod tests {
     }
 
     #[test]
-    fn do_winch_maps_hold_relax_and_zero_rate_and_refuses_hoisting() {
+    fn do_winch_asks_the_loop_for_hoisting_and_refuses_what_the_crane_cannot_do() {
         let d = |p| decide(&parse(&long(MavCmd::MAV_CMD_DO_WINCH, p)).unwrap(), true);
         use MavResult::*;
+        let winch = |r| (MAV_RESULT_ACCEPTED, Action::Winch(r));
         assert_eq!(
-            d([1.0, 5.0, 0.0, 0.0]),
-            (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
+            d([1.0, 1.0, 2.0, 0.25]),
+            winch(Request::RelativeLength {
+                delta: 2.0,
+                rate: 0.25
+            })
         );
-        assert_eq!(
-            d([1.0, 0.0, 0.0, 0.0]),
-            (MAV_RESULT_ACCEPTED, Action::Stabiliser(false))
-        );
-        assert_eq!(
-            d([1.0, 2.0, 0.0, 0.0]),
-            (MAV_RESULT_ACCEPTED, Action::Stabiliser(true))
-        );
-        assert_eq!(d([1.0, 2.0, 0.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
-        assert_eq!(d([1.0, 1.0, 3.0, 0.5]).0, MAV_RESULT_UNSUPPORTED);
-        assert_eq!(d([2.0, 5.0, 0.0, 0.0]).0, MAV_RESULT_DENIED);
+        assert_eq!(d([0.0, 2.0, 0.0, -0.5]), winch(Request::Rate(-0.5)));
+        // Actions that use no length or rate ignore what is there, NaN included.
+        assert_eq!(d([1.0, 5.0, f32::NAN, 7.0]), winch(Request::Hold));
+        assert_eq!(d([1.0, 6.0, 0.0, 0.0]), winch(Request::Retract));
+        assert_eq!(d([1.0, 4.0, 0.0, 0.0]), winch(Request::Deliver));
+        assert_eq!(d([1.0, 3.0, 0.0, 0.0]), winch(Request::Lock));
+        let denied = |p, text: &str| {
+            let (result, action) = d(p);
+            assert_eq!(result, MAV_RESULT_DENIED, "{p:?}");
+            match action {
+                Action::Refuse(why) => {
+                    assert!(why.contains(text), "{why}");
+                    assert!(why.len() <= 50, "{why}");
+                }
+                a => panic!("{a:?}"),
+            }
+        };
+        denied([1.0, 0.0, 0.0, 0.0], "RELAXED denied: freewheeling");
+        denied([1.0, 7.0, 0.0, 0.0], "LOAD_LINE denied");
+        denied([1.0, 8.0, 0.0, 0.0], "ABANDON_LINE denied");
+        denied([1.0, 9.0, 0.0, 0.0], "LOAD_PAYLOAD denied");
+        denied([1.0, 1.0, f32::NAN, 0.0], "length NaN");
+        denied([1.0, 2.0, 0.0, f32::INFINITY], "rate inf");
+        denied([1.0, 2.5, 0.0, 0.0], "action 2.5");
+        denied([1.0, 10.0, 0.0, 0.0], "action 10");
+        denied([1.0, f32::NAN, 0.0, 0.0], "action");
+        denied([1.0, -1.0, 0.0, 0.0], "action -1");
+        denied([2.0, 5.0, 0.0, 0.0], "instance 2");
+        denied([f32::NAN, 5.0, 0.0, 0.0], "instance");
     }
 
     #[test]

@@ -10,6 +10,7 @@ pub mod params;
 pub mod service;
 pub mod shared;
 pub mod telemetry;
+pub mod winch;
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
@@ -26,10 +27,10 @@ use crate::wire::signing;
 use crate::wire::stats::EndpointStats;
 use endpoint::Endpoint;
 use params::{Param, Target};
-use shared::{Change, Shared, Snapshot, State};
+use shared::{Change, Done, Refusal, Shared, Snapshot, State};
 
 /// The FMU's switch of the crane's force law: the stabiliser (off: no crane force, since
-/// `in.FC` stays 0).
+/// `in.FC` stays 0), the ground-station parameter `CTRL_CRANE_ON`.
 pub const STABILISER: &str = "ctrl.craneInternal";
 
 /// Why the ground-station side did not start; each kind has its own exit code in
@@ -78,8 +79,17 @@ impl Gcs {
         let fmu =
             |e: String| StartError::Fmu(format!("the FMU's variables for ground stations: {e}"));
         let table = params::table(config, started.description()).map_err(fmu)?;
-        let (mut values, stabiliser) = initial_values(config, started, &table).map_err(fmu)?;
+        let mut values = initial_values(config, started, &table).map_err(fmu)?;
         Crane::telemetry_refs(started).map_err(|e| fmu(e.to_string()))?;
+        Crane::hoist_limits(started).map_err(|e| fmu(e.to_string()))?;
+        for var in [winch::INTERNAL, winch::TARGET, winch::SPEED, winch::RATE] {
+            started
+                .get_by_name(var)
+                .map_err(|e| fmu(format!("the hoist: {e}")))?;
+        }
+        let stabiliser = table
+            .iter()
+            .position(|p| p.target == Target::Fmu(STABILISER));
         let mut changed = std::collections::BTreeSet::new();
         if !config.gcs.param_file.is_empty() {
             let path = std::path::Path::new(&config.gcs.param_file);
@@ -171,11 +181,7 @@ impl Gcs {
 }
 
 /// The values in force under `config`, read back from an instance started under it.
-fn initial_values(
-    config: &Config,
-    plant: &mut Plant,
-    table: &[Param],
-) -> Result<(Vec<f64>, bool), String> {
+fn initial_values(config: &Config, plant: &mut Plant, table: &[Param]) -> Result<Vec<f64>, String> {
     let err = |e: HostError| e.to_string();
     let mut values = Vec::with_capacity(table.len());
     for p in table {
@@ -184,8 +190,7 @@ fn initial_values(
             Target::Bridge(f) => f.get(config),
         });
     }
-    let stabiliser = plant.get_by_name(STABILISER).map_err(err)? != 0.0;
-    Ok((values, stabiliser))
+    Ok(values)
 }
 
 /// The plant loop's side of the ground-station link (does nothing when there is none).
@@ -194,11 +199,12 @@ pub struct Crane {
     link: Option<(Arc<Shared>, Arc<Vec<Param>>)>,
 }
 
-/// Value references a run's snapshots read.
+/// Value references a run's snapshots read, and the run's hoist limits.
 pub struct Tap {
     reals: Vec<u32>,
     status: Option<u32>,
     buf: Vec<f64>,
+    hoist: crane_model::hoist::Limits,
 }
 
 impl Crane {
@@ -207,7 +213,7 @@ impl Crane {
     pub fn prepare(&self, config: &mut Config) {
         if let Some((shared, table)) = &self.link {
             shared.set_running(true);
-            shared.overlay(table, STABILISER, config);
+            shared.overlay(table, config);
         }
     }
 
@@ -215,17 +221,18 @@ impl Crane {
     /// plant between runs).
     pub fn overlay(&self, config: &mut Config) {
         if let Some((shared, table)) = &self.link {
-            shared.overlay(table, STABILISER, config);
+            shared.overlay(table, config);
         }
     }
 
-    /// After the instance started: what the snapshots read.
-    pub fn attach(&self, plant: &Plant) -> Result<Tap, HostError> {
+    /// After the instance started: what the snapshots read, and the hoist's limits.
+    pub fn attach(&self, plant: &mut Plant) -> Result<Tap, HostError> {
         if self.link.is_none() {
             return Ok(Tap {
                 reals: vec![],
                 status: None,
                 buf: vec![],
+                hoist: winch::limits([0.0; 5]),
             });
         }
         let (reals, status) = Crane::telemetry_refs(plant)?;
@@ -233,6 +240,53 @@ impl Crane {
             buf: vec![0.0; reals.len()],
             reals,
             status: Some(status),
+            hoist: Crane::hoist_limits(plant)?,
+        })
+    }
+
+    /// The hoist's limits (fixed parameters: once per run).
+    fn hoist_limits(plant: &mut Plant) -> Result<crane_model::hoist::Limits, HostError> {
+        let mut v = [0.0; 5];
+        for (x, var) in v.iter_mut().zip(winch::LIMITS) {
+            *x = plant.get_by_name(var)?;
+        }
+        Ok(winch::limits(v))
+    }
+
+    /// A hoisting action, decided against the drive's state now and set on the FMU.
+    fn hoist(
+        plant: &mut Plant,
+        tap: &Tap,
+        config: &Config,
+        request: winch::Request,
+    ) -> Result<Done, Refusal> {
+        let failed = |e: HostError| Refusal::Failed(e.to_string());
+        let mut v = [0.0; 3];
+        for (x, var) in v.iter_mut().zip(winch::STATE) {
+            *x = plant.get_by_name(var).map_err(failed)?;
+        }
+        let now = winch::Now {
+            l: v[0],
+            l_dot: v[1],
+            l_ddot: v[2],
+        };
+        let plan = winch::plan(request, &now, &tap.hoist, config.gcs.deliver_length)
+            .map_err(Refusal::Denied)?;
+        let settings: &[(&str, f64)] = match plan.setting {
+            winch::Setting::Target { target, speed } => &[
+                (winch::SPEED, speed),
+                (winch::TARGET, target),
+                (winch::INTERNAL, 1.0),
+            ],
+            winch::Setting::Rate(rate) => &[(winch::RATE, rate), (winch::INTERNAL, 0.0)],
+        };
+        for &(var, x) in settings {
+            plant.set_by_name(var, x).map_err(failed)?;
+        }
+        Ok(Done::Winch {
+            mode: plan.mode,
+            at: plant.time(),
+            notes: plan.notes,
         })
     }
 
@@ -248,21 +302,22 @@ impl Crane {
 
     /// Between two steps: applies the changes asked for (to the FMU and the loop's config);
     /// whether any came.
-    pub fn between_steps(&self, plant: &mut Plant, config: &mut Config) -> bool {
+    pub fn between_steps(&self, plant: &mut Plant, tap: &Tap, config: &mut Config) -> bool {
         let Some((shared, table)) = &self.link else {
             return false;
         };
         shared.apply_pending(|c| match c {
             Change::Param(i, v) => match table[i].target {
-                Target::Fmu(var) => plant.set_by_name(var, v).map_err(|e| e.to_string()),
+                Target::Fmu(var) => plant
+                    .set_by_name(var, v)
+                    .map(|()| Done::Param)
+                    .map_err(|e| Refusal::Failed(e.to_string())),
                 Target::Bridge(f) => {
                     f.set(config, v);
-                    Ok(())
+                    Ok(Done::Param)
                 }
             },
-            Change::Stabiliser(on) => plant
-                .set_by_name(STABILISER, f64::from(u8::from(on)))
-                .map_err(|e| e.to_string()),
+            Change::Winch(r) => Crane::hoist(plant, tap, config, r),
         })
     }
 
@@ -285,6 +340,7 @@ impl Crane {
             airship,
             values: tap.buf.clone(),
             cdpm_status,
+            hoist: tap.hoist,
         });
         Ok(())
     }

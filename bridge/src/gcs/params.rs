@@ -118,7 +118,7 @@ const fn row(name: &'static str, variable: &'static str, tuning: Option<(f64, f6
 
 /// The crane's gains are non-negative (a negative gain feeds the swing); the airship's own gains
 /// (`ctrl.kpA`, ...) are left out: in the bridge the autopilot flies the airship.
-const FMU_ROWS: [FmuRow; 11] = [
+const FMU_ROWS: [FmuRow; 12] = [
     row("CTRL_KP_THETA", "ctrl.kpTheta", Some((0.0, 2000.0))),
     row("CTRL_KV_THETA", "ctrl.kvTheta", Some((0.0, 1500.0))),
     row("CTRL_KP_DELTA", "ctrl.kpDelta", Some((0.0, 2000.0))),
@@ -130,6 +130,8 @@ const FMU_ROWS: [FmuRow; 11] = [
     row("GUST_FREQ", "gust.f", Some((0.005, 1.0))),
     row("GUST_T0", "gust.t0", Some((0.0, 10000.0))),
     row("CDPM_METHOD", "cdpm.method", None),
+    // The stabiliser (the crane's force law) on or off: 1 or 0.
+    row("CTRL_CRANE_ON", super::STABILISER, None),
 ];
 
 /// The bridge's rows after the per-channel thrust map.
@@ -238,11 +240,9 @@ fn fmu_param(
                 codes,
             )
         }
-        VariableKind::Boolean(_) | VariableKind::String(_) => {
-            return Err(format!(
-                "{name}: {var} is not a number (a switch is a command, not a parameter)"
-            ))
-        }
+        // A switch: 0 (false) or 1 (true).
+        VariableKind::Boolean(_) => (None, Some(0.0), Some(1.0), true, vec![0, 1]),
+        VariableKind::String(_) => return Err(format!("{name}: {var} is not a number")),
     };
     let (lo, hi) = match tuning {
         Some((lo, hi)) => (min.map_or(lo, |m| m.max(lo)), max.map_or(hi, |m| m.min(hi))),
@@ -445,6 +445,14 @@ mod tests {
         for &c in &codes {
             assert!(method.refuse(f64::from(c)).is_none(), "{c}");
         }
+        // The stabiliser's switch, a Boolean: 0 or 1.
+        let on = t.iter().find(|p| p.name == "CTRL_CRANE_ON").unwrap();
+        assert_eq!(on.target, Target::Fmu("ctrl.craneInternal"));
+        assert_eq!((on.min, on.max, on.whole), (0.0, 1.0, true));
+        for bad in [0.5, 2.0, -1.0, f64::NAN] {
+            assert!(on.refuse(bad).is_some(), "{bad}");
+        }
+        assert!(on.refuse(0.0).is_none() && on.refuse(1.0).is_none());
     }
 
     #[test]
@@ -497,7 +505,7 @@ mod tests {
         );
         assert!(m.refuse(3.0).unwrap().contains("not one of"));
         assert!(m.refuse(4.0).is_none());
-        // A declared range that misses the tuning range, a Boolean and a missing variable are
+        // A declared range that misses the tuning range, a String and a missing variable are
         // refused by name.
         set(&mut md, "ctrl.kpTheta", &|k| {
             if let VariableKind::Real(r) = k {
@@ -508,7 +516,7 @@ mod tests {
         assert!(e.contains("CTRL_KP_THETA") && e.contains("3000"), "{e}");
         let mut md = crane();
         set(&mut md, "gust.f", &|k| {
-            *k = VariableKind::Boolean(Default::default());
+            *k = VariableKind::String(Default::default());
         });
         let e = table(&Config::default(), &md).unwrap_err();
         assert!(e.contains("gust.f is not a number"), "{e}");

@@ -15,18 +15,24 @@ use crate::config::{GcsRates, Site};
 use crate::sensors::STANDARD_GRAVITY;
 
 use super::shared::Snapshot;
+use super::winch::{self, WinchState};
 
 /// The FMU variables read for telemetry, in [`Snapshot::values`] order: first the ones that
 /// have a name of their own, then the winches.
-pub const SIGNALS: [&str; 7] = [
-    "cable.length",
+pub const SIGNALS: [&str; 9] = [
+    "cable.l",
     "cable.tension",
     "cable.theta",
     "cable.delta",
     "cuboid.x",
     "force.FC",
     "cable.tip",
+    "cable.lDot",
+    "cable.lDdot",
 ];
+
+/// Where the hoist's l, l̇, l̈ are in SIGNALS.
+pub const DRIVE: [usize; 3] = [0, 7, 8];
 
 /// The FMU's Enumeration output (`TensionStatus`) with the tension distribution's status.
 pub const CDPM_STATUS: &str = "cdpm.status";
@@ -200,21 +206,20 @@ fn time_us(t: f64) -> u64 {
     (t * 1e6).round().max(0.0) as u64
 }
 
-/// WINCH_STATUS of the hoisting cable: its length, no hoisting speed (the model does not
-/// hoist), the top tension in kg, unknown voltage/current/temperature; HEALTHY while the
-/// tension distribution is feasible, CLUTCH_ENGAGED while the stabiliser holds the load.
-pub fn winch_status(s: &Snapshot, stabiliser: bool) -> MavMessage {
-    let mut status = MavWinchStatusFlag::empty();
+/// WINCH_STATUS of the hoist: the hanging length `cable.l`, its rate `cable.lDot` (positive:
+/// paying out, MAVLink's "released"), the top tension in kg, unknown voltage/current/temperature;
+/// HEALTHY while the tension distribution is feasible, and the drive's flags
+/// ([`winch::flags`]).
+pub fn winch_status(s: &Snapshot, w: &WinchState) -> MavMessage {
+    let drive = s.drive();
+    let mut status = winch::flags(w, &drive, &s.hoist);
     if s.tensions_feasible() {
         status |= MavWinchStatusFlag::MAV_WINCH_STATUS_HEALTHY;
     }
-    if stabiliser {
-        status |= MavWinchStatusFlag::MAV_WINCH_STATUS_CLUTCH_ENGAGED;
-    }
     MavMessage::WINCH_STATUS(WINCH_STATUS_DATA {
         time_usec: time_us(s.time),
-        line_length: s.values[0] as f32,
-        speed: 0.0,
+        line_length: drive.l as f32,
+        speed: drive.l_dot as f32,
         // In kilograms(-force): of standard gravity, whatever the model's g.
         tension: (s.values[1] / STANDARD_GRAVITY) as f32,
         voltage: f32::NAN,
@@ -317,14 +322,25 @@ mod tests {
             airship: crate::sensors::AxisState::at_rest(9.81),
             values: vec![0.0; variables().len()],
             cdpm_status: 0,
+            hoist: crane_model::hoist::Limits {
+                l_min: 2.0,
+                l_max: 25.0,
+                v_max: 0.5,
+                a_max: 0.25,
+            },
         };
         s.values[1] = 9.80665 * 45.0;
-        match winch_status(&s, true) {
+        (s.values[0], s.values[7], s.values[8]) = (16.0, -0.25, 0.0);
+        match winch_status(&s, &WinchState::default()) {
             MavMessage::WINCH_STATUS(w) => {
                 assert!((w.tension - 45.0).abs() < 1e-4);
-                assert!(w
-                    .status
-                    .contains(MavWinchStatusFlag::MAV_WINCH_STATUS_CLUTCH_ENGAGED));
+                assert_eq!((w.line_length, w.speed), (16.0, -0.25));
+                assert_eq!(
+                    w.status,
+                    MavWinchStatusFlag::MAV_WINCH_STATUS_CLUTCH_ENGAGED
+                        | MavWinchStatusFlag::MAV_WINCH_STATUS_MOVING
+                        | MavWinchStatusFlag::MAV_WINCH_STATUS_HEALTHY
+                );
             }
             m => panic!("{m:?}"),
         }

@@ -255,14 +255,14 @@ impl<L: Links> Loop<L> {
         // The values in force from the ground station are this run's start values.
         self.crane.prepare(&mut cfg);
         self.hold.set_law(&cfg.weather);
-        let plant = Plant::start(
+        let mut plant = Plant::start(
             fmu,
             &cfg,
             self.terms.period,
             &format!("run{number}"),
             record,
         )?;
-        let tap = self.crane.attach(&plant)?;
+        let tap = self.crane.attach(&mut plant)?;
         self.run_offset_us = self.terms.time_us(k);
         log::info!(
             "run {number} started at time_usec {} ({why})",
@@ -285,7 +285,10 @@ impl<L: Links> Loop<L> {
         link: &mut L::Link,
         warned_disarmed: &mut bool,
     ) -> Result<(), HostError> {
-        if self.crane.between_steps(&mut r.plant, &mut r.config) {
+        if self
+            .crane
+            .between_steps(&mut r.plant, &r.tap, &mut r.config)
+        {
             self.hold.set_law(&r.config.weather);
         }
         let io = &mut Io {

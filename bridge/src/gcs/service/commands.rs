@@ -11,7 +11,7 @@ use mavlink::dialects::ardupilotmega::{
 };
 
 use crate::gcs::commands::{self, Action, AUTOPILOT_VERSION_ID, HEARTBEAT_ID, PROTOCOL_VERSION_ID};
-use crate::gcs::shared::Change;
+use crate::gcs::shared::{Change, Done, Refusal};
 use crate::gcs::telemetry::Stream;
 
 use super::{Addressee, Service, AIRSHIP};
@@ -43,16 +43,36 @@ impl Service {
             Addressee::Airship => AIRSHIP,
         };
         let mut follow: Vec<MavMessage> = Vec::new();
-        match action {
+        match action.clone() {
             Action::None => {}
-            Action::Stabiliser(on) => {
-                if let Err(e) = self.shared.change(Change::Stabiliser(on)) {
-                    result = MavResult::MAV_RESULT_FAILED;
-                    self.statustext(
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        &format!("Stabiliser not switched: {e}"),
-                        Some((k, from)),
-                    );
+            Action::Refuse(why) => {
+                log::info!("DO_WINCH from {from}: {why}");
+                self.statustext(MavSeverity::MAV_SEVERITY_WARNING, &why, Some((k, from)));
+            }
+            Action::Winch(request) => {
+                // The STATUSTEXTs before the ACK: a client that waits for the ACK has them.
+                match self.shared.change(Change::Winch(request)) {
+                    Ok(Done::Winch { notes, .. }) => {
+                        log::info!("winch {request:?} from {from}");
+                        for n in notes {
+                            log::info!("{n}");
+                            self.statustext(MavSeverity::MAV_SEVERITY_NOTICE, &n, Some((k, from)));
+                        }
+                    }
+                    Ok(Done::Param) => {}
+                    Err(refusal) => {
+                        result = match refusal {
+                            Refusal::Denied(_) => MavResult::MAV_RESULT_DENIED,
+                            Refusal::NotRunning => MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+                            Refusal::Failed(_) => MavResult::MAV_RESULT_FAILED,
+                        };
+                        let text = match &refusal {
+                            Refusal::Failed(e) => format!("Winch not applied: {e}"),
+                            r => r.to_string(),
+                        };
+                        log::warn!("winch {request:?} from {from}: {text}");
+                        self.statustext(MavSeverity::MAV_SEVERITY_WARNING, &text, Some((k, from)));
+                    }
                 }
             }
             Action::Send(id) => {
@@ -81,8 +101,8 @@ impl Service {
             let bytes = self.sender.frame(component, &m, self.signer.as_mut());
             self.endpoints[k].send_to(from, &bytes);
         }
-        if matches!(action, Action::Stabiliser(_)) {
-            // The heartbeat shows the new state at once.
+        if matches!(action, Action::Winch(_)) {
+            // The heartbeat shows the new mode at once.
             self.heartbeat();
         }
     }
@@ -111,12 +131,12 @@ impl Service {
                 library_version_hash: [0; 8],
             })],
             _ => {
-                let (snap, stabiliser) = {
+                let (snap, winch) = {
                     let s = self.shared.lock();
-                    (s.snapshot.clone(), s.stabiliser)
+                    (s.snapshot.clone(), s.winch)
                 };
                 match (Stream::from_id(id), snap) {
-                    (Some(s), Some(snap)) => self.stream_messages(s, &snap, stabiliser),
+                    (Some(s), Some(snap)) => self.stream_messages(s, &snap, &winch),
                     _ => Vec::new(),
                 }
             }

@@ -71,7 +71,11 @@ impl Service {
             .or_else(|| params::refuse_together(&self.table, &proposed));
         let refusal = match refusal {
             Some(why) => Some(why),
-            None => self.shared.change(Change::Param(i, v)).err(),
+            None => self
+                .shared
+                .change(Change::Param(i, v))
+                .err()
+                .map(|r| r.to_string()),
         };
         if let Some(why) = refusal {
             log::warn!("refused PARAM_SET: {why}");

@@ -6,18 +6,15 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{
-    MavAutopilot, MavMessage, MavModeFlag, MavSeverity, MavState, MavType, WinchActions,
-    HEARTBEAT_DATA, MINOR_MAVLINK_VERSION, STATUSTEXT_DATA,
+    MavAutopilot, MavMessage, MavModeFlag, MavSeverity, MavState, MavType, HEARTBEAT_DATA,
+    MINOR_MAVLINK_VERSION, STATUSTEXT_DATA,
 };
 
 use crate::gcs::shared::{Snapshot, State};
 use crate::gcs::telemetry::{self, Stream};
+use crate::gcs::winch::WinchState;
 
 use super::{Service, AIRSHIP};
-
-/// Custom mode of the heartbeat: the WINCH_ACTIONS value the crane is in.
-const MODE_RELAXED: u32 = WinchActions::WINCH_RELAXED as u32;
-const MODE_HOLD: u32 = WinchActions::WINCH_HOLD as u32;
 
 /// The component's state in a HEARTBEAT.
 pub fn system_status(s: &State) -> MavState {
@@ -26,7 +23,7 @@ pub fn system_status(s: &State) -> MavState {
         MavState::MAV_STATE_EMERGENCY
     } else if s.failsafe.link_lost || s.failsafe.stale_thrust || infeasible {
         MavState::MAV_STATE_CRITICAL
-    } else if s.stabiliser {
+    } else if s.stabiliser() {
         MavState::MAV_STATE_ACTIVE
     } else {
         MavState::MAV_STATE_STANDBY
@@ -88,13 +85,11 @@ impl Service {
         let s = self.shared.lock();
         // Never SAFETY_ARMED: beside a real autopilot a ground station reads that bit of any
         // component of the system as "the vehicle is armed". The stabiliser's state is in
-        // custom_mode and system_status.
+        // system_status, the hoist's mode (a WINCH_ACTIONS value) in custom_mode.
         let (mavtype, custom_mode) = if component == AIRSHIP {
             (MavType::MAV_TYPE_AIRSHIP, 0)
-        } else if s.stabiliser {
-            (MavType::MAV_TYPE_WINCH, MODE_HOLD)
         } else {
-            (MavType::MAV_TYPE_WINCH, MODE_RELAXED)
+            (MavType::MAV_TYPE_WINCH, s.winch_mode())
         };
         let base_mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
         MavMessage::HEARTBEAT(HEARTBEAT_DATA {
@@ -147,10 +142,10 @@ impl Service {
         &self,
         s: Stream,
         snap: &Snapshot,
-        stabiliser: bool,
+        winch: &WinchState,
     ) -> Vec<MavMessage> {
         match s {
-            Stream::WinchStatus => vec![telemetry::winch_status(snap, stabiliser)],
+            Stream::WinchStatus => vec![telemetry::winch_status(snap, winch)],
             Stream::NamedValues => telemetry::named_values(snap),
             Stream::DebugArrays => telemetry::debug_arrays(snap),
             other => vec![telemetry::position(other, &self.config.site, snap)],
@@ -162,13 +157,13 @@ impl Service {
         let now = Instant::now();
         let due = self.schedule.due(now);
         self.refresh_status();
-        let (notices, snap, stabiliser) = {
+        let (notices, snap, winch) = {
             let mut s = self.shared.lock();
             (
                 std::mem::take(&mut s.notices),
                 // Only when something is due: a copy of the crane's state.
                 (!due.is_empty()).then(|| s.snapshot.clone()).flatten(),
-                s.stabiliser,
+                s.winch,
             )
         };
         for (severity, text) in notices {
@@ -201,7 +196,7 @@ impl Service {
                 }
                 _ => self.config.gcs.component_id,
             };
-            for m in self.stream_messages(s, &snap, stabiliser) {
+            for m in self.stream_messages(s, &snap, &winch) {
                 self.broadcast(from, &m);
             }
         }
