@@ -22,15 +22,6 @@ pub struct Reeling {
 }
 
 impl Reeling {
-    /// At rest at length l.
-    pub fn at_rest(l: f64) -> Reeling {
-        Reeling {
-            l,
-            l_dot: 0.0,
-            l_ddot: 0.0,
-        }
-    }
-
     /// Whether any hoisting term is nonzero. At rest they all vanish exactly, and the code
     /// skips them, so that a simulation that never hoists computes what it always did.
     pub fn moving(&self) -> bool {

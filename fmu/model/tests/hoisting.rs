@@ -268,7 +268,11 @@ fn every_variant_adds_the_same_h() {
         })
         .unwrap();
         let moving = model.residual(&c, &reel, &x, &v, &acc, &tau);
-        let at_rest = model.residual(&c, &Reeling::at_rest(reel.l), &x, &v, &acc, &tau);
+        let rest = Reeling {
+            l: reel.l,
+            ..Reeling::default()
+        };
+        let at_rest = model.residual(&c, &rest, &x, &v, &acc, &tau);
         for k in 0..4 {
             assert!(
                 (moving[k] - at_rest[k] - h[k]).abs() <= 1e-12 * h[k].abs(),
@@ -337,4 +341,45 @@ fn the_crane_carries_the_same_weight_while_lowering() {
         assert_eq!(o.crane.status, want.status);
     }
     assert!(moving > 300, "the run hoists ({moving} rows moving)");
+}
+
+/// At the instant a ramp starts, l̇ = 0 but l̈ = ±a: the accelerations already carry H's n l̈
+/// (docs/hoisting.md §4). Checked on a swinging, deformed state with the residual of the
+/// fixed-length equations plus H written out: zero at the reported accelerations, and H is not.
+#[test]
+fn accelerations_at_the_start_of_a_ramp_carry_h() {
+    let mut p = Params {
+        variant: Variant::Full,
+        ..Params::default()
+    };
+    p.initial = [0.1, -0.05, 0.05, 1e-4, 0.2, -0.1, 0.03, 1e-4];
+    for target in [25.0, 8.0] {
+        let mut sim = Simulation::new(p).unwrap();
+        sim.advance(1.0).unwrap();
+        let mut q = p;
+        q.hoist.target = Some(target);
+        sim.set_params(q).unwrap();
+        let o = sim.outputs().unwrap();
+        assert_eq!((o.reel.l_dot, o.reel.l_ddot.abs()), (0.0, p.hoist.a_max));
+        let x = Vec4::new(o.y[0], o.y[1], o.y[2], o.y[3]);
+        let v = Vec4::new(o.y[4], o.y[5], o.y[6], o.y[7]);
+        let acc = Vec4::from(o.acc);
+        let tau = Vec4::new(o.forces.fa + o.forces.gust, o.forces.fc, 0.0, 0.0);
+        let c = Coefficients::at_length(&q, o.reel.l);
+        let rest = Reeling {
+            l: o.reel.l,
+            ..Reeling::default()
+        };
+        let fixed = sim.model().residual(&c, &rest, &x, &v, &acc, &tau);
+        let h = hoisting::h(&q, &c, &o.reel, &x, &v);
+        for k in 0..4 {
+            assert!(h[k].abs() > 1e-6, "row {k}: H = {} is not exercised", h[k]);
+            assert!(
+                (fixed[k] + h[k]).abs() <= 1e-9 * h[k].abs(),
+                "row {k}: residual {} with H {}",
+                fixed[k] + h[k],
+                h[k]
+            );
+        }
+    }
 }
