@@ -70,7 +70,7 @@ def test_damaged_states_are_refused_for_their_reason_and_the_instance_lives_on(f
         "empty-ish": (blob[:10], "too short (10 bytes)"),
         "one byte flipped": (bytes(flipped), "checksum mismatch"),
         "other GUID": (other_guid, "serialized state is for GUID ["),
-        "other version": (blob[:8] + b"\x02\x00\x00\x00" + blob[12:], "format version 2, this FMU reads version 1"),
+        "other version": (blob[:8] + b"\x03\x00\x00\x00" + blob[12:], "format version 3, this FMU reads versions 1 to 2"),
         "random": (rng.integers(0, 256, len(blob), dtype=np.uint8).tobytes(), "bad magic"),
     }
     for what, (data, reason) in damaged.items():

@@ -55,7 +55,8 @@ def test_archive_layout_and_description(fmu_path):
     ctrl.kvC ctrl.xAd ctrl.xCd ctrl.airshipInternal ctrl.craneInternal gust.A gust.f gust.t0 in.FA in.FC
     in.Fgust airship.x airship.v airship.a cuboid.x cuboid.v cuboid.a cable.theta cable.omega cable.delta
     cable.deltaDot cable.tip load.x load.z force.FA force.FC force.gust energy.T energy.V momentum.pA
-    momentum.pC""".split()
+    momentum.pC cable.stored hoist.lMin hoist.vMax hoist.aMax hoist.internal hoist.target hoist.speed
+    in.hoistRate cable.l cable.lDot cable.lDdot cuboid.mass hoist.force hoist.power""".split()
     missing = [n for n in contract if n not in variables]
     assert not missing, missing
     for name in ["cable.length", "model", "init.theta", "ctrl.sign", "solver.maxStep"]:
@@ -87,7 +88,8 @@ def test_archive_layout_and_description(fmu_path):
         assert variables[name].causality == "parameter", name
     # Direct feedthrough: the accelerations and forces depend on the inputs.
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
-    assert outputs["airship.a"] == {"in.FA", "in.FC", "in.Fgust"}
+    # A new hoisting rate makes l̈ jump at once, and H carries n l̈ (docs/hoisting.md §4).
+    assert outputs["airship.a"] == {"in.FA", "in.FC", "in.Fgust", "in.hoistRate"}
     assert outputs["force.FA"] == {"in.FA"} and outputs["force.gust"] == {"in.Fgust"}
     assert outputs["airship.x"] == set()
     # InitialUnknowns: the same feedthrough and every exact parameter (a superset, docs/fmu.md),
@@ -95,7 +97,7 @@ def test_archive_layout_and_description(fmu_path):
     initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
     exact = {v.name for v in md.modelVariables if v.causality == "parameter" and v.initial == "exact"}
     assert initial["force.gust"] == exact | {"in.Fgust"} and initial["airship.x"] == exact
-    assert initial["airship.a"] == exact | {"in.FA", "in.FC", "in.Fgust"}
+    assert initial["airship.a"] == exact | {"in.FA", "in.FC", "in.Fgust", "in.hoistRate"}
     assert initial["load.I"] == {"load.m", "load.r"}
     assert set(initial) == set(outputs) | {"load.I"}
 
