@@ -24,22 +24,9 @@ fn crane_scenario(args: &[&str]) -> std::process::Output {
 }
 
 fn last_row(csv: &Path) -> (Vec<String>, Vec<f64>, usize) {
-    let text = std::fs::read_to_string(csv).unwrap();
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows: Vec<&str> = lines.collect();
-    let last = rows
-        .last()
-        .unwrap()
-        .split(',')
-        .map(|v| v.parse().unwrap())
-        .collect();
-    (header, last, rows.len())
+    let (header, rows) = table(csv);
+    let n = rows.len();
+    (header, rows.last().unwrap().clone(), n)
 }
 
 /// The library's own outputs at the end of the same run.
