@@ -9,11 +9,13 @@
 //! - [`actuation`]: the PD stabiliser, external forces and the Ricker gust (§5.4);
 //! - [`simulation`]: state, clock and the adaptive Dormand–Prince 5(4) stepper (docs/solver.md);
 //! - [`outputs`]: what is reported at each instant;
-//! - [`linear`]: the linearisation at the origin (§6).
+//! - [`linear`]: the linearisation at the origin (§6);
+//! - [`control`]: design-time control tools: Riccati equations, LQR, ZOH (docs/control-riccati.md).
 
 pub mod actuation;
 pub mod cdpm;
 pub mod coefficients;
+pub mod control;
 pub mod dynamics;
 pub mod enumeration;
 pub mod error;
