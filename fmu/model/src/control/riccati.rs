@@ -30,8 +30,11 @@
 //!
 //! [`zoh`] uses a scaling-and-squaring Padé-13 exponential (N. J. Higham, "The scaling and squaring
 //! method for the matrix exponential revisited", SIAM J. Matrix Anal. Appl. 26 (2005) 1179–1193)
-//! of the balanced block matrix `[[A, B], [0, 0]]·dt`, written here rather than nalgebra's
-//! `Matrix::exp` because that one loops for ever (2⁶⁴ squarings) once ‖M‖² overflows.
+//! of the balanced block matrix `[[A, B], [0, 0]]·dt`. nalgebra's `Matrix::exp` (scipy's older
+//! Al-Mohy–Higham-style `expm`) agrees with it to rounding on the crane's and on random matrices
+//! (tests); this one is kept because it balances before choosing the scaling (fewer squarings for
+//! the crane's badly scaled A) and reports overflow as an error where nalgebra returns NaN (and
+//! `unwrap`s its Padé solve).
 
 use std::fmt;
 
@@ -1167,6 +1170,233 @@ mod tests {
             "worst residuals care {:e} dare {:e}, iterations {} {}",
             worst.0, worst.1, worst.2, worst.3
         );
+    }
+
+    #[test]
+    fn zoh_matches_closed_forms() {
+        // Double integrator: Ad = [[1, dt], [0, 1]], Bd = [dt²/2, dt].
+        let a = m(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let b = m(2, 1, &[0.0, 1.0]);
+        for dt in [1e-3, 0.01, 0.5, 3.0, 100.0] {
+            let (ad, bd) = zoh(&a, &b, dt);
+            assert!(rel(&ad, &m(2, 2, &[1.0, dt, 0.0, 1.0])) <= 1e-15, "{ad}");
+            assert!(rel(&bd, &m(2, 1, &[dt * dt / 2.0, dt])) <= 1e-15, "{bd}");
+        }
+        // Scalar: Ad = e^{a dt}, Bd = (e^{a dt} − 1)/a · b.
+        for (av, bv, dt) in [
+            (-3.0, 2.0, 0.1),
+            (0.7, -1.0, 2.0),
+            (-50.0, 1.0, 1.0),
+            (1e-9, 1.0, 1.0),
+        ] {
+            let (ad, bd) = zoh(&m(1, 1, &[av]), &m(1, 1, &[bv]), dt);
+            let e = (av * dt).exp();
+            let exact_b = (av * dt).exp_m1() / av * bv;
+            assert!(
+                (ad[0] - e).abs() <= 1e-14 * e,
+                "{av} {dt}: {} vs {e}",
+                ad[0]
+            );
+            assert!(
+                (bd[0] - exact_b).abs() <= 1e-13 * exact_b.abs(),
+                "{av} {dt}: {} vs {exact_b}",
+                bd[0]
+            );
+        }
+        // An undamped oscillator: a rotation.
+        let w = 7.0;
+        let (ad, bd) = zoh(&m(2, 2, &[0.0, w, -w, 0.0]), &m(2, 1, &[0.0, 1.0]), 0.3);
+        let (sn, cs) = (w * 0.3).sin_cos();
+        assert!(rel(&ad, &m(2, 2, &[cs, sn, -sn, cs])) <= 1e-14);
+        assert!(rel(&bd, &m(2, 1, &[(1.0 - cs) / w, sn / w])) <= 1e-14);
+        // dt = 0.
+        let (ad, bd) = zoh(&a, &b, 0.0);
+        assert_eq!((ad, bd), (DMatrix::identity(2, 2), DMatrix::zeros(2, 1)));
+    }
+
+    #[test]
+    fn expm_agrees_with_nalgebra() {
+        let mut rng = Rng(7);
+        for case in 0..100 {
+            let n = 1 + case % 9;
+            let x = rng.matrix(n, n) * (0.01 + 10.0 * rng.next().abs());
+            let mine = expm(&x).unwrap();
+            assert!(rel(&mine, &x.exp()) <= 1e-12, "case {case}");
+        }
+        let (a, b) = crane(15.0, true);
+        for dt in [0.001, 0.01, 0.1] {
+            let mut big = DMatrix::zeros(9, 9);
+            big.view_mut((0, 0), (8, 8)).copy_from(&(&a * dt));
+            big.view_mut((0, 8), (8, 1)).copy_from(&(&b * dt));
+            let mine = expm(&big).unwrap();
+            let theirs = big.exp();
+            // Entry by entry, the δ rows being 1e5 smaller than the others.
+            let worst = mine
+                .iter()
+                .zip(theirs.iter())
+                .map(|(x, y)| (x - y).abs() / y.abs().max(1e-300))
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            println!("crane dt = {dt}: largest entrywise relative difference {worst:e}");
+            assert!(rel(&mine, &theirs) <= 1e-13);
+        }
+    }
+
+    #[test]
+    fn refuses_bad_input() {
+        let i2 = DMatrix::<f64>::identity(2, 2);
+        let a = m(2, 2, &[0.0, 1.0, 0.0, 0.0]);
+        let b = m(2, 1, &[0.0, 1.0]);
+        let r = m(1, 1, &[1.0]);
+        let bad_shape =
+            |e: Result<DMatrix<f64>, RiccatiError>| matches!(e, Err(RiccatiError::BadShape(_)));
+        assert!(bad_shape(care(&m(2, 3, &[0.0; 6]), &b, &i2, &r)));
+        assert!(bad_shape(care(&a, &m(3, 1, &[0.0; 3]), &i2, &r)));
+        assert!(bad_shape(care(&a, &b, &DMatrix::identity(3, 3), &r)));
+        assert!(bad_shape(dare(&a, &b, &i2, &i2)));
+        assert!(bad_shape(care(
+            &DMatrix::zeros(0, 0),
+            &DMatrix::zeros(0, 1),
+            &DMatrix::zeros(0, 0),
+            &r
+        )));
+        assert!(bad_shape(care(
+            &a,
+            &DMatrix::zeros(2, 0),
+            &i2,
+            &DMatrix::zeros(0, 0)
+        )));
+        let mut nan = a.clone();
+        nan[(0, 1)] = f64::NAN;
+        assert_eq!(care(&nan, &b, &i2, &r), Err(RiccatiError::NotFinite("A")));
+        assert_eq!(
+            dare(&a, &b, &i2, &m(1, 1, &[f64::INFINITY])),
+            Err(RiccatiError::NotFinite("R"))
+        );
+        assert_eq!(
+            care(&a, &b, &m(2, 2, &[1.0, 0.5, 0.0, 1.0]), &r),
+            Err(RiccatiError::NotSymmetric("Q"))
+        );
+        assert_eq!(
+            care(&a, &b, &i2, &m(1, 1, &[0.0])),
+            Err(RiccatiError::NotDefinite("R"))
+        );
+        assert_eq!(
+            dare(&a, &b, &i2, &m(1, 1, &[-1.0])),
+            Err(RiccatiError::NotDefinite("R"))
+        );
+        assert_eq!(
+            care(&a, &b, &m(2, 2, &[1.0, 0.0, 0.0, -1.0]), &r),
+            Err(RiccatiError::NotDefinite("Q"))
+        );
+        assert!(matches!(
+            care_residual(&a, &b, &i2, &r, &DMatrix::zeros(3, 3)),
+            Err(RiccatiError::BadShape(_))
+        ));
+        assert!(matches!(
+            try_zoh(&a, &b, f64::NAN),
+            Err(RiccatiError::NotFinite("dt"))
+        ));
+        assert!(matches!(
+            try_zoh(&a, &m(3, 1, &[0.0; 3]), 0.1),
+            Err(RiccatiError::BadShape(_))
+        ));
+        let (ad, bd) = zoh(&a, &b, f64::INFINITY);
+        assert!(ad.shape() == (2, 2) && bd.shape() == (2, 1) && ad[0].is_nan() && bd[0].is_nan());
+        assert!(dlqr(&ad, &bd, &i2, &r).is_err());
+        assert!(matches!(
+            try_zoh(&m(1, 1, &[1e300]), &m(1, 1, &[1.0]), 1e10),
+            Err(RiccatiError::NotFinite(_))
+        ));
+        let e = RiccatiError::NoConvergence { iterations: 3 };
+        assert!(e.to_string().contains('3'));
+        let _: &dyn std::error::Error = &e;
+    }
+
+    #[test]
+    fn refuses_problems_without_a_stabilising_solution() {
+        let one = m(1, 1, &[1.0]);
+        let zero = m(1, 1, &[0.0]);
+        // Unstable and uncontrollable; marginal and uncontrollable.
+        assert_eq!(
+            care(&one, &zero, &one, &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        assert_eq!(
+            care(&zero, &zero, &one, &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        assert_eq!(
+            dare(&m(1, 1, &[2.0]), &zero, &one, &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        assert_eq!(
+            dare(&one, &zero, &one, &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        // Controllable, but an undamped oscillator that Q does not see: closed-loop poles on the
+        // imaginary axis / unit circle.
+        let osc = m(2, 2, &[0.0, 1.0, -1.0, 0.0]);
+        let b = m(2, 1, &[0.0, 1.0]);
+        assert_eq!(
+            care(&osc, &b, &DMatrix::zeros(2, 2), &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        let (ad, bd) = zoh(&osc, &b, 0.1);
+        assert_eq!(
+            dare(&ad, &bd, &DMatrix::zeros(2, 2), &one),
+            Err(RiccatiError::NotStabilisable)
+        );
+        // Stable and uncontrollable is fine: P = q/(2|a|).
+        let p = care(&m(1, 1, &[-2.0]), &zero, &one, &one).unwrap();
+        assert!((p[0] - 0.25).abs() <= 1e-15);
+    }
+
+    #[test]
+    fn never_panics() {
+        let mut rng = Rng(12345);
+        let specials = [
+            0.0,
+            1.0,
+            -1.0,
+            1e-300,
+            1e300,
+            -1e300,
+            f64::NAN,
+            f64::INFINITY,
+            1e-8,
+            1e8,
+        ];
+        for case in 0..400 {
+            let n = 1 + case % 4;
+            let mm = 1 + case % 2;
+            let mut pick = |r: usize, c: usize| {
+                DMatrix::from_fn(r, c, |_, _| {
+                    let u = rng.next();
+                    if u.abs() < 0.3 {
+                        specials[((u.abs() * 1e6) as usize) % specials.len()]
+                    } else {
+                        u * 10.0
+                    }
+                })
+            };
+            let a = pick(n, n);
+            let b = pick(n, mm);
+            let q0 = pick(n, n);
+            let q = &q0 * q0.transpose();
+            let r0 = pick(mm, mm);
+            let r = &r0 * r0.transpose();
+            let dt = [0.01, 1e300, -1.0, 0.0][case % 4];
+            for p in [care(&a, &b, &q, &r), dare(&a, &b, &q, &r)]
+                .iter()
+                .flatten()
+            {
+                assert!(p.iter().all(|v| v.is_finite()));
+            }
+            let _ = lqr(&a, &b, &q, &r);
+            let _ = dlqr(&a, &b, &q, &r);
+            let _ = zoh(&a, &b, dt);
+        }
     }
 
     fn crane(l: f64, closed: bool) -> (DMatrix<f64>, DMatrix<f64>) {
