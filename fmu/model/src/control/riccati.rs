@@ -469,8 +469,23 @@ fn solve_care(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
 ) -> Result<Solution, RiccatiError> {
+    solve_care_balanced(a, b, q, r, true)
+}
+
+/// `balanced = false` only to show (tests) what the balancing buys.
+fn solve_care_balanced(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    balanced: bool,
+) -> Result<Solution, RiccatiError> {
     let original = Problem::new(a, b, q, r)?;
-    let d = symplectic_balance(&original.a, &original.g, &original.q);
+    let d = if balanced {
+        symplectic_balance(&original.a, &original.g, &original.q)
+    } else {
+        vec![1.0; original.n]
+    };
     let pr = original.scaled(&d);
     psd(&pr.q, "Q")?;
     let n = pr.n;
@@ -580,8 +595,23 @@ fn solve_dare(
     q: &DMatrix<f64>,
     r: &DMatrix<f64>,
 ) -> Result<Solution, RiccatiError> {
+    solve_dare_balanced(a, b, q, r, true)
+}
+
+/// `balanced = false` only to show (tests) what the balancing buys.
+fn solve_dare_balanced(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    balanced: bool,
+) -> Result<Solution, RiccatiError> {
     let original = Problem::new(a, b, q, r)?;
-    let d = symplectic_balance(&original.a, &original.g, &original.q);
+    let d = if balanced {
+        symplectic_balance(&original.a, &original.g, &original.q)
+    } else {
+        vec![1.0; original.n]
+    };
     let pr = original.scaled(&d);
     psd(&pr.q, "Q")?;
     // SDA for the DARE (Chu, Fan, Lin, Wang 2004): A₀ = A, G₀ = BR⁻¹Bᵀ, H₀ = Q.
@@ -1399,6 +1429,64 @@ mod tests {
         }
     }
 
+    /// The same crane in other units (δ in 1e-6, x_C in km, …): x = S x' gives P' = SPS exactly
+    /// in exact arithmetic; balanced doubling reproduces it per coordinate, the raw one need not.
+    #[test]
+    fn solution_follows_a_change_of_units() {
+        let (q, r) = crane_weights();
+        let (a, b) = crane(15.0, true);
+        let base = solve_care(&a, &b, &q, &r).unwrap();
+        let based = {
+            let (ad, bd) = zoh(&a, &b, 0.01);
+            (solve_dare(&ad, &bd, &q, &r).unwrap(), ad, bd)
+        };
+        for sv in [
+            [1.0, 1e3, 1.0, 1e-6, 1.0, 1e3, 1.0, 1e-6],
+            [1e-8, 1.0, 1e8, 1e-8, 1e4, 1.0, 1e-4, 1e6],
+        ] {
+            let (sa, sb, sq) = (
+                DMatrix::from_fn(8, 8, |i, j| a[(i, j)] * sv[j] / sv[i]),
+                DMatrix::from_fn(8, 1, |i, j| b[(i, j)] / sv[i]),
+                DMatrix::from_fn(8, 8, |i, j| q[(i, j)] * sv[i] * sv[j]),
+            );
+            let expect = DMatrix::from_fn(8, 8, |i, j| base.p[(i, j)] * sv[i] * sv[j]);
+            let per_coordinate = |p: &DMatrix<f64>| {
+                (0..64)
+                    .map(|k| (k / 8, k % 8))
+                    .map(|(i, j)| {
+                        (p[(i, j)] - expect[(i, j)]).abs()
+                            / (expect[(i, i)] * expect[(j, j)]).sqrt().max(1e-300)
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let s = solve_care(&sa, &sb, &sq, &r).unwrap();
+            let err = per_coordinate(&s.p);
+            let raw = solve_care_balanced(&sa, &sb, &sq, &r, false)
+                .map(|raw| format!("{:.1e} ({} steps)", per_coordinate(&raw.p), raw.iterations))
+                .unwrap_or_else(|e| e.to_string());
+            println!(
+                "units {sv:?}: balanced {err:.1e} ({} steps), unbalanced {raw}",
+                s.iterations
+            );
+            assert!(err <= 1e-11, "{err:e}");
+
+            let (dbase, ad, bd) = &based;
+            let sad = DMatrix::from_fn(8, 8, |i, j| ad[(i, j)] * sv[j] / sv[i]);
+            let sbd = DMatrix::from_fn(8, 1, |i, j| bd[(i, j)] / sv[i]);
+            let expect_d = DMatrix::from_fn(8, 8, |i, j| dbase.p[(i, j)] * sv[i] * sv[j]);
+            let sd = solve_dare(&sad, &sbd, &sq, &r).unwrap();
+            let err_d = (0..64)
+                .map(|k| (k / 8, k % 8))
+                .map(|(i, j)| {
+                    (sd.p[(i, j)] - expect_d[(i, j)]).abs()
+                        / (expect_d[(i, i)] * expect_d[(j, j)]).sqrt().max(1e-300)
+                })
+                .fold(0.0, f64::max);
+            println!("  DARE balanced {err_d:.1e} ({} steps)", sd.iterations);
+            assert!(err_d <= 1e-11, "{err_d:e}");
+        }
+    }
+
     fn crane(l: f64, closed: bool) -> (DMatrix<f64>, DMatrix<f64>) {
         let model = Model::new(Params::default()).unwrap();
         let pl = plant(&model, &model.coefficients_at(l), closed).unwrap();
@@ -1415,39 +1503,66 @@ mod tests {
         (q, m(1, 1, &[1e-4]))
     }
 
+    /// The crane at 2–25 m: few doubling steps, rounding-level residual in the scaled
+    /// coordinates (where every state counts), and what the balancing buys in its own units (not
+    /// much: a few steps; the unbalanced solution agrees to ~1e-13).
     #[test]
-    fn crane_diagnostics() {
+    fn crane_doubling_steps_and_scaling() {
         let (q, r) = crane_weights();
         for l in [2.0, 5.0, 8.0, 15.0, 25.0] {
             let (a, b) = crane(l, true);
             let s = solve_care(&a, &b, &q, &r).unwrap_or_else(|e| panic!("l = {l}: {e}"));
-            let res = care_residual(&a, &b, &q, &r, &s.p).unwrap();
-            let cl = eigenvalues(&(&a - &b * &s.k)).unwrap();
-            println!(
-                "l = {l}: iterations {}, γ = {:.3e}, scaled residual {:.2e}, residual {:.2e}, D = {:?}",
-                s.iterations, s.gamma, s.residual, res, s.scaling
-            );
-            println!(
-                "  open {:?}",
-                eigenvalues(&a)
-                    .unwrap()
-                    .iter()
-                    .map(|z| (z.re, z.im))
-                    .collect::<Vec<_>>()
-            );
-            println!(
-                "  closed {:?}",
-                cl.iter().map(|z| (z.re, z.im)).collect::<Vec<_>>()
-            );
-            println!("  K = {}", s.k);
             let (ad, bd) = zoh(&a, &b, 0.01);
             let sd = solve_dare(&ad, &bd, &q, &r).unwrap_or_else(|e| panic!("l = {l}: {e}"));
+            assert!(s.iterations <= 25 && sd.iterations <= 25);
+            assert!(s.residual <= 1e-12 && sd.residual <= 1e-12);
+            // Raw doubling (no balancing) on the same problem, before any Newton step.
+            let pr = Problem::new(&a, &b, &q, &r).unwrap();
+            let raw = solve_care_balanced(&a, &b, &q, &r, false);
+            let diag: Vec<f64> = (0..8).map(|i| s.p[(i, i)]).collect();
+            let range = diag
+                .iter()
+                .copied()
+                .filter(|&x| x > 0.0)
+                .fold(0.0, f64::max)
+                / diag
+                    .iter()
+                    .copied()
+                    .filter(|&x| x > 0.0)
+                    .fold(f64::INFINITY, f64::min);
+            let cond_p = {
+                let e = SymmetricEigen::new(s.p.clone()).eigenvalues;
+                e.max() / e.min()
+            };
             println!(
-                "  dare: iterations {}, residual {:.2e}",
-                sd.iterations, sd.residual
+                "l = {l:>4}: CARE {} steps (γ = {:.3}), DARE {} steps; scaled residuals {:.1e} / {:.1e}; \
+                 D = 2^{:?}; P_ii span {range:.1e}, κ(P) = {cond_p:.1e}, ‖A‖ = {:.1e} → {:.1e}; unbalanced: {}",
+                s.iterations,
+                s.gamma,
+                sd.iterations,
+                s.residual,
+                sd.residual,
+                s.scaling.iter().map(|d| d.log2() as i32).collect::<Vec<_>>(),
+                pr.a.norm(),
+                pr.scaled(&s.scaling).a.norm(),
+                match raw {
+                    Ok(raw) => {
+                        let scaled = (0..8)
+                            .flat_map(|i| (0..8).map(move |j| (i, j)))
+                            .map(|(i, j)| {
+                                (raw.p[(i, j)] - s.p[(i, j)]).abs()
+                                    / (s.p[(i, i)] * s.p[(j, j)]).sqrt().max(1e-300)
+                            })
+                            .fold(0.0, f64::max);
+                        format!(
+                            "{} steps, P differs by {:.1e} (per coordinate {scaled:.1e})",
+                            raw.iterations,
+                            rel(&raw.p, &s.p)
+                        )
+                    }
+                    Err(e) => format!("{e}"),
+                }
             );
         }
-        let (a, b) = crane(15.0, false);
-        println!("{:?}", solve_care(&a, &b, &q, &r).map(|s| s.iterations));
     }
 }
