@@ -7,26 +7,37 @@
 //!   `G = BR⁻¹Bᵀ`: the doubling iteration of E. K.-W. Chu, H.-Y. Fan, W.-W. Lin and C.-S. Wang,
 //!   "Structure-preserving algorithms for periodic discrete-time algebraic Riccati equations",
 //!   Int. J. Control 77 (2004) 767–788, and T.-M. Huang, R.-C. Li, W.-W. Lin, *Structure-Preserving
-//!   Doubling Algorithms for Nonlinear Matrix Equations*, SIAM 2018, ch. 3 (`A_k → 0`,
-//!   `H_k → P` quadratically when the symplectic pencil has no eigenvalue on the unit circle).
+//!   Doubling Algorithms for Nonlinear Matrix Equations*, SIAM 2018 (`A_k → 0`, `H_k → P`
+//!   quadratically when the symplectic pencil has no eigenvalue on the unit circle).
 //! - CARE `AᵀP + PA − PGP + Q = 0`: the Cayley transform `(H + γI)(H − γI)⁻¹` of the Hamiltonian
 //!   `H = [[A, −G], [−Q, −Aᵀ]]` put in standard symplectic form, then the same doubling
 //!   (E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, "A structure-preserving doubling algorithm for
 //!   continuous-time algebraic Riccati equations", Linear Algebra Appl. 396 (2005) 55–80).
+//!   γ is the RMS size of the balanced Hamiltonian's entries (its eigenvalues are ± the closed
+//!   loop's), with four other shifts tried if A − γI or W is singular or a check fails.
+//! - Then up to three Newton steps (Kleinman 1968 for the CARE, Hewer 1971 for the DARE; the
+//!   Lyapunov/Stein equations solved in Kronecker form, n ≤ 30) while they lower the residual:
+//!   doubling alone left a residual of 3e-8 on an ill-conditioned problem (‖P‖ ~ 2e8; scipy's
+//!   3e-8), 1e-9 after them.
 //!
 //! **Scaling.** The state is first scaled by a diagonal `D` of powers of two (x = D x̃) chosen by a
 //! symplectic Parlett–Reinsch balancing of the Hamiltonian (in the spirit of P. Benner, "Symplectic
 //! balancing of Hamiltonian matrices", SIAM J. Sci. Comput. 22 (2001) 1885–1904): Ã = D⁻¹AD,
 //! B̃ = D⁻¹B, Q̃ = DQD, and P = D⁻¹P̃D⁻¹ exactly (powers of two round nothing). The crane's state
-//! mixes δ ≈ 1e-5 with angles and metres ≈ 1; without the scaling its residual is judged by the
-//! largest entries only.
+//! mixes the cable curvature δ (≈ 1e-5) with angles and metres; its A has entries up to ~3e4 at
+//! 2 m, ~1e3 after balancing. In the model's own units the doubling copes without it (a few more
+//! steps); expressed in other units (δ in 1e-6, x_A in 1e-8 …) the raw doubling needs 35 steps or
+//! fails and the balanced one gives the same P per coordinate (tests). Residuals are judged in the
+//! balanced coordinates, where every state counts, not only the largest entries.
 //!
 //! **Checks.** Inputs: shapes, finiteness, Q and R symmetric (to 1e-10 relative, then
 //! symmetrised), R positive definite, Q positive semidefinite. Outputs: finite, symmetrised, P ≥ 0,
 //! the relative residual (in the scaled coordinates, where every entry counts) at most
 //! [`RESIDUAL_TOLERANCE`], the closed loop A − BK Hurwitz (CARE) or Schur (DARE), and the doubling's
 //! `A_k` vanished (otherwise the pencil has eigenvalues on the stability boundary: (A, B) not
-//! stabilisable or (Q, A) with unobservable modes there).
+//! stabilisable or (Q, A) with unobservable modes there). When the doubling breaks down in such a
+//! case and its result fails the checks, a Popov–Belevitch–Hautus rank test names the error
+//! [`RiccatiError::NotStabilisable`] (the crane without the airship's own law).
 //!
 //! [`zoh`] uses a scaling-and-squaring Padé-13 exponential (N. J. Higham, "The scaling and squaring
 //! method for the matrix exponential revisited", SIAM J. Matrix Anal. Appl. 26 (2005) 1179–1193)
@@ -664,8 +675,8 @@ fn finish_dare(
     })
 }
 
-/// The structure-preserving doubling algorithm (Chu, Fan, Lin, Wang 2004; Huang, Li, Lin 2018,
-/// Algorithm 3.1) for X = H₀ + A₀ᵀX(I + G₀X)⁻¹A₀ with G₀, H₀ ≥ 0:
+/// The structure-preserving doubling algorithm (Chu, Fan, Lin, Wang 2004; Huang, Li, Lin 2018)
+/// for X = H₀ + A₀ᵀX(I + G₀X)⁻¹A₀ with G₀, H₀ ≥ 0:
 ///
 /// W_k = I + G_kH_k,
 /// A_{k+1} = A_k W_k⁻¹ A_k,
