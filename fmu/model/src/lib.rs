@@ -14,6 +14,7 @@
 pub mod actuation;
 pub mod cdpm;
 pub mod coefficients;
+pub mod control;
 pub mod dynamics;
 pub mod enumeration;
 pub mod error;
