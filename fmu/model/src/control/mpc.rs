@@ -486,3 +486,511 @@ fn build_solver(data: &Condensed, settings: &MpcSettings) -> Result<DefaultSolve
     DefaultSolver::new(&p, &q, &a, &b, &cones, solver_settings)
         .map_err(|e| MpcError::Setup(e.to_string()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{linear::plant, Model, Params};
+
+    const U_MAX: f64 = 300.0;
+    const X_MAX: f64 = 1.5;
+    const PERIOD: f64 = 0.01;
+
+    /// ZOH of (a, b) over `t`: the exponential of the augmented matrix [[a, b], [0, 0]] t.
+    fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut m = DMatrix::zeros(STATES + 1, STATES + 1);
+        m.view_mut((0, 0), (STATES, STATES)).copy_from(&(a * t));
+        m.view_mut((0, STATES), (STATES, 1)).copy_from(&(b * t));
+        let e = m.exp();
+        (
+            e.view((0, 0), (STATES, STATES)).into_owned(),
+            e.view((0, STATES), (STATES, 1)).into_owned(),
+        )
+    }
+
+    /// The DARE's solution and the LQR gain by plain value iteration (Riccati recursion).
+    fn dare(
+        ad: &DMatrix<f64>,
+        bd: &DMatrix<f64>,
+        q: &DMatrix<f64>,
+        r: f64,
+    ) -> (DMatrix<f64>, DMatrix<f64>) {
+        let mut p = q.clone();
+        for _ in 0..200_000 {
+            let btp = bd.transpose() * &p;
+            let s = r + (&btp * bd)[(0, 0)];
+            let k = (&btp * ad) / s;
+            let next = q + ad.transpose() * &p * ad - (ad.transpose() * &p * bd) * &k;
+            let next = (&next + next.transpose()) * 0.5;
+            let change = (&next - &p).norm() / next.norm();
+            p = next;
+            if change < 1e-14 {
+                let btp = bd.transpose() * &p;
+                let k = (&btp * ad) / (r + (&btp * bd)[(0, 0)]);
+                return (p, k);
+            }
+        }
+        panic!("DARE value iteration did not converge");
+    }
+
+    /// The weights of the tests: the swing and its rate dominate, the stroke is kept by the
+    /// constraint more than by its weight.
+    fn weights() -> (DMatrix<f64>, f64) {
+        let q = DMatrix::from_diagonal(&DVector::from_row_slice(&[
+            0.01, 0.5, 1000.0, 0.0, 0.0, 0.1, 100.0, 0.0,
+        ]));
+        (q, 1.0 / (U_MAX * U_MAX))
+    }
+
+    /// Continuous design model at hanging length `l`.
+    fn continuous(l: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+        let model = Model::new(Params::default()).unwrap();
+        let pl = plant(&model, &model.coefficients_at(l), true).unwrap();
+        (
+            DMatrix::from_column_slice(8, 8, pl.a.as_slice()),
+            DMatrix::from_column_slice(8, 1, pl.b.as_slice()),
+        )
+    }
+
+    struct Design {
+        ad: DMatrix<f64>,
+        bd: DMatrix<f64>,
+        p: DMatrix<f64>,
+        k: DMatrix<f64>,
+        plant_a: DMatrix<f64>,
+        plant_b: DMatrix<f64>,
+    }
+
+    fn design(l: f64, tp: f64) -> Design {
+        let (a, b) = continuous(l);
+        let (ad, bd) = zoh(&a, &b, tp);
+        let (q, r) = weights();
+        let (p, k) = dare(&ad, &bd, &q, r);
+        let (plant_a, plant_b) = zoh(&a, &b, PERIOD);
+        Design {
+            ad,
+            bd,
+            p,
+            k,
+            plant_a,
+            plant_b,
+        }
+    }
+
+    fn mpc(d: &Design, settings: MpcSettings) -> Mpc {
+        let (q, r) = weights();
+        Mpc::new(&d.ad, &d.bd, &q, r, &d.p, U_MAX, X_MAX, settings).unwrap()
+    }
+
+    struct Run {
+        max_u: f64,
+        max_stroke: f64,
+        /// max |θ| over the first and the last 10 s.
+        theta_start: f64,
+        theta_end: f64,
+        iterations: Vec<u32>,
+        solved: usize,
+        times: Vec<f64>,
+    }
+
+    /// The discrete closed loop at the control period for `seconds`, re-solving every period.
+    fn closed_loop(d: &Design, mpc: &mut Mpc, x0: [f64; 8], seconds: f64) -> Run {
+        let steps = (seconds / PERIOD).round() as usize;
+        let mut x = DVector::from_row_slice(&x0);
+        let mut run = Run {
+            max_u: 0.0,
+            max_stroke: 0.0,
+            theta_start: 0.0,
+            theta_end: 0.0,
+            iterations: Vec::with_capacity(steps),
+            solved: 0,
+            times: Vec::with_capacity(steps),
+        };
+        let last = steps.saturating_sub((10.0 / PERIOD) as usize);
+        for i in 0..steps {
+            let state: [f64; 8] = std::array::from_fn(|j| x[j]);
+            let start = std::time::Instant::now();
+            let step = mpc.solve(&state).expect("MPC solve");
+            run.times.push(start.elapsed().as_secs_f64());
+            run.iterations.push(step.iterations);
+            if step.iterations > 0 {
+                run.solved += 1;
+            }
+            run.max_u = run.max_u.max(step.u.abs());
+            x = &d.plant_a * &x + &d.plant_b * step.u;
+            run.max_stroke = run.max_stroke.max(x[1].abs());
+            if i < (10.0 / PERIOD) as usize {
+                run.theta_start = run.theta_start.max(x[2].abs());
+            }
+            if i >= last {
+                run.theta_end = run.theta_end.max(x[2].abs());
+            }
+        }
+        run
+    }
+
+    fn swing() -> [f64; 8] {
+        [0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
+    }
+
+    fn outward() -> [f64; 8] {
+        [0.0, 1.4, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0]
+    }
+
+    #[test]
+    fn closed_loop_keeps_the_bounds_and_damps_the_swing() {
+        for l in [15.0, 5.0, 25.0] {
+            let d = design(l, 0.2);
+            let cases = [
+                ("swing", swing(), true),
+                ("outward", outward(), true),
+                // Every move through the QP solver, not the unconstrained shortcut.
+                ("swing, solver only", swing(), false),
+                ("outward, solver only", outward(), false),
+                // Big enough for the input bound and the stroke to be active.
+                ("big swing", [0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0], true),
+            ];
+            for (name, x0, shortcut) in cases {
+                if !shortcut && l != 15.0 {
+                    continue; // the solver-only runs are slow in the dev profile: one length
+                }
+                let settings = MpcSettings {
+                    shortcut,
+                    ..MpcSettings::default()
+                };
+                let mut m = mpc(&d, settings);
+                let run = closed_loop(&d, &mut m, x0, 60.0);
+                let max_it = run.iterations.iter().max().copied().unwrap_or(0);
+                eprintln!(
+                    "l = {l} m, {name}: max|u| = {:.1} N, max|x_C| = {:.4} m, max|θ| first 10 s = {:.4}, last 10 s = {:.2e}, QP solves {} of {}, max iterations {max_it}",
+                    run.max_u, run.max_stroke, run.theta_start, run.theta_end, run.solved, run.iterations.len()
+                );
+                assert!(run.max_u <= U_MAX, "{l} {name}");
+                assert!(
+                    run.max_stroke <= X_MAX + 0.02,
+                    "{l} {name}: {}",
+                    run.max_stroke
+                );
+                assert!(
+                    run.theta_end < 0.1 * x0[2].max(0.05),
+                    "{l} {name}: {}",
+                    run.theta_end
+                );
+            }
+        }
+    }
+
+    /// With no constraint active the first move is the finite-horizon LQR's, by batch least
+    /// squares on the stacked prediction; with the DARE's P as terminal weight that is also the
+    /// infinite-horizon LQR's −K x0.
+    #[test]
+    fn unconstrained_move_is_the_lqr_move() {
+        let (q, r) = weights();
+        for l in [15.0, 5.0, 25.0] {
+            let d = design(l, 0.2);
+            let n = MpcSettings::default().horizon;
+            // Stacked x_1 … x_N = Φ x0 + Γ u.
+            let mut phi = DMatrix::zeros(8 * n, 8);
+            let mut gamma = DMatrix::zeros(8 * n, n);
+            let mut w = DMatrix::zeros(8 * n, 8 * n);
+            let mut pow = DMatrix::<f64>::identity(8, 8);
+            for k in 0..n {
+                pow = &d.ad * &pow;
+                phi.view_mut((8 * k, 0), (8, 8)).copy_from(&pow);
+                for j in 0..=k {
+                    let mut c = d.bd.clone();
+                    for _ in 0..(k - j) {
+                        c = &d.ad * &c;
+                    }
+                    gamma.view_mut((8 * k, j), (8, 1)).copy_from(&c);
+                }
+                let wk = if k + 1 == n { &d.p } else { &q };
+                w.view_mut((8 * k, 8 * k), (8, 8)).copy_from(wk);
+            }
+            let hess = gamma.transpose() * &w * &gamma + DMatrix::identity(n, n) * r;
+            let x0 = [0.01, 0.05, 0.004, 2e-7, -0.01, 0.02, -0.003, 1e-7];
+            let x = DVector::from_row_slice(&x0);
+            let u_ls = -hess
+                .cholesky()
+                .unwrap()
+                .solve(&(gamma.transpose() * &w * &phi * &x));
+            let u_lqr = -(&d.k * &x)[0];
+            for shortcut in [true, false] {
+                let settings = MpcSettings {
+                    shortcut,
+                    ..MpcSettings::default()
+                };
+                let step = mpc(&d, settings).solve(&x0).unwrap();
+                eprintln!(
+                    "l = {l} m, shortcut {shortcut}: u = {:.9} N, batch LS {:.9} N, LQR {:.9} N, {} iterations",
+                    step.u, u_ls[0], u_lqr, step.iterations
+                );
+                assert!(u_ls.iter().all(|u| u.abs() < U_MAX));
+                assert!(step.predicted_stroke < X_MAX && step.slack == 0.0);
+                let tol = if shortcut { 1e-9 } else { 1e-5 } * U_MAX;
+                assert!((step.u - u_ls[0]).abs() < tol, "{} {}", step.u, u_ls[0]);
+                assert!((step.u - u_lqr).abs() < 1e-6 * U_MAX + tol);
+                assert_eq!(step.iterations == 0, shortcut);
+            }
+        }
+    }
+
+    /// Clarabel has no warm start: a solve's result does not depend on the solves before it, and
+    /// a nearby state costs about as many iterations as the first.
+    #[test]
+    fn solves_are_independent_of_history() {
+        let d = design(15.0, 0.2);
+        let settings = MpcSettings {
+            shortcut: false,
+            ..MpcSettings::default()
+        };
+        let x1 = outward();
+        let mut x2 = outward();
+        x2[5] += 0.01;
+        x2[2] += 0.001;
+        let mut m = mpc(&d, settings.clone());
+        let first = m.solve(&x1).unwrap();
+        let nearby = m.solve(&x2).unwrap();
+        let far = m.solve(&[0.0, -1.0, 0.2, 0.0, 0.0, 0.3, 0.0, 0.0]).unwrap();
+        let again = m.solve(&x1).unwrap();
+        let fresh = mpc(&d, settings).solve(&x1).unwrap();
+        eprintln!(
+            "iterations: first {}, nearby {}, far {}, first again {}",
+            first.iterations, nearby.iterations, far.iterations, again.iterations
+        );
+        assert_eq!(first, again);
+        assert_eq!(first, fresh);
+        assert!(first.u.to_bits() == fresh.u.to_bits());
+    }
+
+    /// update_model gives the MPC one built new on that model, bit for bit, and keeps the old
+    /// model when it fails.
+    #[test]
+    fn update_model_equals_new() {
+        let d15 = design(15.0, 0.2);
+        let d25 = design(25.0, 0.2);
+        let settings = MpcSettings {
+            shortcut: false,
+            ..MpcSettings::default()
+        };
+        let mut m = mpc(&d15, settings.clone());
+        let before = m.solve(&outward()).unwrap();
+        m.update_model(&d25.ad, &d25.bd, &d25.p).unwrap();
+        let updated = m.solve(&outward()).unwrap();
+        let fresh = mpc(&d25, settings).solve(&outward()).unwrap();
+        assert_eq!(updated, fresh);
+        assert_ne!(updated, before);
+        let mut bad = d25.ad.clone();
+        bad[(3, 3)] = f64::NAN;
+        assert!(m.update_model(&bad, &d15.bd, &d15.p).is_err());
+        assert_eq!(m.solve(&outward()).unwrap(), fresh);
+    }
+
+    /// From beyond the stroke the QP stays feasible: the slack takes the violation and the move
+    /// still respects ±u_max, and the closed loop brings the cuboid back.
+    #[test]
+    fn beyond_the_stroke_the_slack_takes_it() {
+        let d = design(15.0, 0.2);
+        let mut m = mpc(&d, MpcSettings::default());
+        let step = m.solve(&[0.0, 2.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0]).unwrap();
+        eprintln!("from 2 m: {step:?}");
+        assert!(step.slack > 0.4 && step.u.abs() <= U_MAX);
+        assert!(
+            (step.u + U_MAX).abs() < 1e-6 * U_MAX,
+            "pushes back at full force"
+        );
+        // Too fast to stop within the stroke: 1.5 m/s at 1.4 m.
+        let run = closed_loop(&d, &mut m, outward_fast(), 60.0);
+        eprintln!(
+            "1.5 m/s at 1.4 m: max|x_C| = {:.4} m, max|u| = {:.1} N",
+            run.max_stroke, run.max_u
+        );
+        assert!(run.max_u <= U_MAX);
+        assert!(run.max_stroke < 1.7);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let d = design(15.0, 0.2);
+        let (q, r) = weights();
+        let s = MpcSettings::default;
+        let new = |ad: &DMatrix<f64>,
+                   bd: &DMatrix<f64>,
+                   q: &DMatrix<f64>,
+                   r,
+                   p: &DMatrix<f64>,
+                   u,
+                   x,
+                   set| { Mpc::new(ad, bd, q, r, p, u, x, set).err() };
+        let nan_ad = d.ad.map(|v| if v == 1.0 { f64::NAN } else { v });
+        let small = DMatrix::<f64>::zeros(7, 7);
+        let b_wide = DMatrix::<f64>::zeros(8, 2);
+        let blow_up = DMatrix::<f64>::identity(8, 8) * 1e30;
+        let neg_p = -d.p.clone();
+        let cases = [
+            new(&nan_ad, &d.bd, &q, r, &d.p, U_MAX, X_MAX, s()),
+            new(&small, &d.bd, &q, r, &d.p, U_MAX, X_MAX, s()),
+            new(&d.ad, &b_wide, &q, r, &d.p, U_MAX, X_MAX, s()),
+            new(&d.ad, &d.bd, &small, r, &d.p, U_MAX, X_MAX, s()),
+            new(&d.ad, &d.bd, &q, r, &small, U_MAX, X_MAX, s()),
+            new(&d.ad, &d.bd, &q, 0.0, &d.p, U_MAX, X_MAX, s()),
+            new(&d.ad, &d.bd, &q, f64::NAN, &d.p, U_MAX, X_MAX, s()),
+            new(&d.ad, &d.bd, &q, r, &d.p, -1.0, X_MAX, s()),
+            new(&d.ad, &d.bd, &q, r, &d.p, U_MAX, f64::INFINITY, s()),
+            new(&blow_up, &d.bd, &q, r, &d.p, U_MAX, X_MAX, s()),
+            new(
+                &d.ad,
+                &d.bd,
+                &(-q.clone() * 1e3),
+                r,
+                &neg_p,
+                U_MAX,
+                X_MAX,
+                s(),
+            ),
+            new(
+                &d.ad,
+                &d.bd,
+                &q,
+                r,
+                &d.p,
+                U_MAX,
+                X_MAX,
+                MpcSettings { horizon: 0, ..s() },
+            ),
+            new(
+                &d.ad,
+                &d.bd,
+                &q,
+                r,
+                &d.p,
+                U_MAX,
+                X_MAX,
+                MpcSettings {
+                    max_iterations: 0,
+                    ..s()
+                },
+            ),
+            new(
+                &d.ad,
+                &d.bd,
+                &q,
+                r,
+                &d.p,
+                U_MAX,
+                X_MAX,
+                MpcSettings {
+                    stroke_weight: -1.0,
+                    ..s()
+                },
+            ),
+            new(
+                &d.ad,
+                &d.bd,
+                &q,
+                r,
+                &d.p,
+                U_MAX,
+                X_MAX,
+                MpcSettings {
+                    state_scale: [0.0; 8],
+                    ..s()
+                },
+            ),
+        ];
+        for (i, e) in cases.iter().enumerate() {
+            eprintln!("case {i}: {e:?}");
+            assert!(e.is_some(), "case {i}");
+        }
+        let mut m = mpc(&d, s());
+        assert!(m.solve(&[f64::NAN; 8]).is_err());
+        assert!(m
+            .solve(&[0.0, f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .is_err());
+        assert!(m.update_model(&small, &d.bd, &d.p).is_err());
+        // Absurd but finite states: no panic, a bounded move or an error.
+        for x in [1e6, 1e150, -1e300] {
+            if let Ok(step) = m.solve(&[x; 8]) {
+                assert!(step.u.abs() <= U_MAX);
+            }
+        }
+        // The iteration bound: a constrained state needs more than 2 interior-point iterations.
+        let mut tight = mpc(
+            &d,
+            MpcSettings {
+                max_iterations: 2,
+                ..s()
+            },
+        );
+        let e = tight.solve(&outward_fast()).unwrap_err();
+        eprintln!("{e}");
+        assert!(matches!(e, MpcError::NotSolved { iterations: 2, .. }));
+    }
+
+    fn outward_fast() -> [f64; 8] {
+        [0.0, 1.4, 0.0, 0.0, 0.0, 1.5, 0.0, 0.0]
+    }
+
+    fn percentile(sorted: &[f64], p: f64) -> f64 {
+        sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+    }
+
+    /// Solve times over 60 s closed loops at 10 ms. Timing only, no assertion on it:
+    /// `cargo test --release -p crane-model --lib mpc_timing -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn mpc_timing() {
+        for (horizon, step) in [(25, 0.2), (15, 0.3), (40, 0.125)] {
+            for l in [15.0, 5.0, 25.0] {
+                let d = design(l, step);
+                for (name, x0) in [
+                    ("swing 0.05", swing()),
+                    ("outward", outward()),
+                    ("big swing 0.2", [0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                    ("outward 1.5 m/s", outward_fast()),
+                ] {
+                    for shortcut in [true, false] {
+                        let settings = MpcSettings {
+                            horizon,
+                            step,
+                            shortcut,
+                            ..MpcSettings::default()
+                        };
+                        let mut m = mpc(&d, settings);
+                        let run = closed_loop(&d, &mut m, x0, 60.0);
+                        let mut t = run.times.clone();
+                        t.sort_by(f64::total_cmp);
+                        let mut it: Vec<f64> = run.iterations.iter().map(|&i| i as f64).collect();
+                        it.sort_by(f64::total_cmp);
+                        let us = 1e6;
+                        eprintln!(
+                            "N={horizon} Tp={step} l={l} {name} shortcut={shortcut}: QP {}/{}; time µs p50 {:.1} p99 {:.1} max {:.1}; iterations p50 {} p99 {} max {}; max|x_C| {:.3} max|u| {:.0} θ last 10 s {:.1e}",
+                            run.solved, run.times.len(),
+                            percentile(&t, 0.5) * us, percentile(&t, 0.99) * us, t[t.len() - 1] * us,
+                            percentile(&it, 0.5), percentile(&it, 0.99), it[it.len() - 1],
+                            run.max_stroke, run.max_u, run.theta_end
+                        );
+                    }
+                }
+            }
+        }
+        // update_model's cost (a new linearisation while hoisting).
+        let d = design(15.0, 0.2);
+        let d2 = design(15.1, 0.2);
+        let mut m = mpc(&d, MpcSettings::default());
+        let mut t = Vec::new();
+        for i in 0..200 {
+            let dd = if i % 2 == 0 { &d2 } else { &d };
+            let start = std::time::Instant::now();
+            m.update_model(&dd.ad, &dd.bd, &dd.p).unwrap();
+            t.push(start.elapsed().as_secs_f64());
+        }
+        t.sort_by(f64::total_cmp);
+        eprintln!(
+            "update_model µs: p50 {:.1} p99 {:.1} max {:.1}",
+            percentile(&t, 0.5) * 1e6,
+            percentile(&t, 0.99) * 1e6,
+            t[t.len() - 1] * 1e6
+        );
+    }
+}
