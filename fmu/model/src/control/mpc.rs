@@ -44,12 +44,14 @@ const STROKE: usize = 1;
 /// Tuning of the MPC.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpcSettings {
-    /// Prediction steps N.
+    /// Prediction steps N (default 15: with Tp = 0.3 s a 4.5 s horizon; the terminal weight
+    /// covers the rest. A QP's cost grows with N², see the tuning notes in mpc_timing).
     pub horizon: usize,
-    /// Prediction step Tp (s): the input is held over each step. Only documents what `ad`, `bd`
-    /// were discretised at; the MPC itself does not use it.
+    /// Prediction step Tp (s, default 0.3): the input is held over each step. Only documents what
+    /// `ad`, `bd` were discretised at; the MPC itself does not use it.
     pub step: f64,
-    /// Interior-point iteration bound (deterministic work bound): more is an error.
+    /// Interior-point iteration bound (deterministic work bound): more is an error. Default 25;
+    /// the closed loops of the tests need at most 15.
     pub max_iterations: u32,
     /// Penalty w of the stroke slack, in normalised cost units (see the module doc).
     pub stroke_weight: f64,
@@ -62,9 +64,9 @@ pub struct MpcSettings {
 impl Default for MpcSettings {
     fn default() -> MpcSettings {
         MpcSettings {
-            horizon: 25,
-            step: 0.2,
-            max_iterations: 50,
+            horizon: 15,
+            step: 0.3,
+            max_iterations: 25,
             stroke_weight: 1e3,
             state_scale: [1.0, 1.0, 1.0, 1e-5, 1.0, 1.0, 1.0, 1e-5],
             shortcut: true,
@@ -481,6 +483,13 @@ fn build_solver(data: &Condensed, settings: &MpcSettings) -> Result<DefaultSolve
         verbose: false,
         presolve_enable: false,
         input_sparse_dropzeros: false,
+        // The scaled problem is well conditioned: iterative refinement of the KKT solves cost a
+        // third of the time without changing the iterations, and 1e-6 (of the normalised cost,
+        // u in units of u_max) is accurate far beyond what the actuator resolves.
+        iterative_refinement_enable: false,
+        tol_gap_abs: 1e-6,
+        tol_gap_rel: 1e-6,
+        tol_feas: 1e-6,
         ..DefaultSettings::default()
     };
     DefaultSolver::new(&p, &q, &a, &b, &cones, solver_settings)
@@ -495,6 +504,10 @@ mod tests {
     const U_MAX: f64 = 300.0;
     const X_MAX: f64 = 1.5;
     const PERIOD: f64 = 0.01;
+
+    fn tp() -> f64 {
+        MpcSettings::default().step
+    }
 
     /// ZOH of (a, b) over `t`: the exponential of the augmented matrix [[a, b], [0, 0]] t.
     fn zoh(a: &DMatrix<f64>, b: &DMatrix<f64>, t: f64) -> (DMatrix<f64>, DMatrix<f64>) {
@@ -637,10 +650,12 @@ mod tests {
         [0.0, 1.4, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0]
     }
 
+    /// The stroke is constrained on the prediction grid (every Tp) only, and the plant moves at
+    /// 10 ms in between: the tolerance (2 % of x_max) is that overshoot.
     #[test]
     fn closed_loop_keeps_the_bounds_and_damps_the_swing() {
         for l in [15.0, 5.0, 25.0] {
-            let d = design(l, 0.2);
+            let d = design(l, tp());
             let cases = [
                 ("swing", swing(), true),
                 ("outward", outward(), true),
@@ -667,7 +682,7 @@ mod tests {
                 );
                 assert!(run.max_u <= U_MAX, "{l} {name}");
                 assert!(
-                    run.max_stroke <= X_MAX + 0.02,
+                    run.max_stroke <= X_MAX + 0.03,
                     "{l} {name}: {}",
                     run.max_stroke
                 );
@@ -687,7 +702,7 @@ mod tests {
     fn unconstrained_move_is_the_lqr_move() {
         let (q, r) = weights();
         for l in [15.0, 5.0, 25.0] {
-            let d = design(l, 0.2);
+            let d = design(l, tp());
             let n = MpcSettings::default().horizon;
             // Stacked x_1 … x_N = Φ x0 + Γ u.
             let mut phi = DMatrix::zeros(8 * n, 8);
@@ -739,7 +754,7 @@ mod tests {
     /// a nearby state costs about as many iterations as the first.
     #[test]
     fn solves_are_independent_of_history() {
-        let d = design(15.0, 0.2);
+        let d = design(15.0, tp());
         let settings = MpcSettings {
             shortcut: false,
             ..MpcSettings::default()
@@ -767,8 +782,8 @@ mod tests {
     /// model when it fails.
     #[test]
     fn update_model_equals_new() {
-        let d15 = design(15.0, 0.2);
-        let d25 = design(25.0, 0.2);
+        let d15 = design(15.0, tp());
+        let d25 = design(25.0, tp());
         let settings = MpcSettings {
             shortcut: false,
             ..MpcSettings::default()
@@ -790,7 +805,7 @@ mod tests {
     /// still respects ±u_max, and the closed loop brings the cuboid back.
     #[test]
     fn beyond_the_stroke_the_slack_takes_it() {
-        let d = design(15.0, 0.2);
+        let d = design(15.0, tp());
         let mut m = mpc(&d, MpcSettings::default());
         let step = m.solve(&[0.0, 2.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0]).unwrap();
         eprintln!("from 2 m: {step:?}");
@@ -811,7 +826,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors() {
-        let d = design(15.0, 0.2);
+        let d = design(15.0, tp());
         let (q, r) = weights();
         let s = MpcSettings::default;
         let new = |ad: &DMatrix<f64>,
@@ -940,8 +955,11 @@ mod tests {
     #[test]
     #[ignore]
     fn mpc_timing() {
-        for (horizon, step) in [(25, 0.2), (15, 0.3), (40, 0.125)] {
+        for (horizon, step) in [(15, 0.3), (20, 0.25), (25, 0.2)] {
             for l in [15.0, 5.0, 25.0] {
+                if horizon != MpcSettings::default().horizon && l != 15.0 {
+                    continue;
+                }
                 let d = design(l, step);
                 for (name, x0) in [
                     ("swing 0.05", swing()),
@@ -975,8 +993,8 @@ mod tests {
             }
         }
         // update_model's cost (a new linearisation while hoisting).
-        let d = design(15.0, 0.2);
-        let d2 = design(15.1, 0.2);
+        let d = design(15.0, tp());
+        let d2 = design(15.1, tp());
         let mut m = mpc(&d, MpcSettings::default());
         let mut t = Vec::new();
         for i in 0..200 {
