@@ -314,6 +314,9 @@ impl Mpc {
         }
         // q = (2 F ξ0; w): the slack's linear penalty.
         let lin: DVector<f64> = (&d.f * xi) * 2.0;
+        if !lin.iter().chain(h.iter()).all(|v| v.is_finite()) {
+            return Err(MpcError::Invalid("x0 (too large for the QP)"));
+        }
         self.q_buf[..n].copy_from_slice(lin.as_slice());
         self.q_buf[n] = self.settings.stroke_weight;
         // b: box rows (1), stroke rows (1 ∓ h), slack row (0); see build_solver.
@@ -608,6 +611,18 @@ mod tests {
 
     /// The discrete closed loop at the control period for `seconds`, re-solving every period.
     fn closed_loop(d: &Design, mpc: &mut Mpc, x0: [f64; 8], seconds: f64) -> Run {
+        closed_loop_timed(d, mpc, x0, seconds, 1)
+    }
+
+    /// The same, each solve repeated `repeats` times and timed by the fastest: solves do not
+    /// depend on history, so this removes the host's preemptions from the figures.
+    fn closed_loop_timed(
+        d: &Design,
+        mpc: &mut Mpc,
+        x0: [f64; 8],
+        seconds: f64,
+        repeats: usize,
+    ) -> Run {
         let steps = (seconds / PERIOD).round() as usize;
         let mut x = DVector::from_row_slice(&x0);
         let mut run = Run {
@@ -622,9 +637,17 @@ mod tests {
         let last = steps.saturating_sub((10.0 / PERIOD) as usize);
         for i in 0..steps {
             let state: [f64; 8] = std::array::from_fn(|j| x[j]);
-            let start = std::time::Instant::now();
-            let step = mpc.solve(&state).expect("MPC solve");
-            run.times.push(start.elapsed().as_secs_f64());
+            let mut fastest = f64::INFINITY;
+            let mut step = None;
+            for _ in 0..repeats {
+                let start = std::time::Instant::now();
+                let s = mpc.solve(&state).expect("MPC solve");
+                fastest = fastest.min(start.elapsed().as_secs_f64());
+                assert!(step.is_none_or(|p| p == s), "a repeated solve differs");
+                step = Some(s);
+            }
+            let step = step.expect("repeats ≥ 1");
+            run.times.push(fastest);
             run.iterations.push(step.iterations);
             if step.iterations > 0 {
                 run.solved += 1;
@@ -975,15 +998,19 @@ mod tests {
                             ..MpcSettings::default()
                         };
                         let mut m = mpc(&d, settings);
-                        let run = closed_loop(&d, &mut m, x0, 60.0);
+                        let wall = closed_loop(&d, &mut m, x0, 60.0);
+                        let run = closed_loop_timed(&d, &mut m, x0, 60.0, 3);
+                        let mut wall_t = wall.times.clone();
+                        wall_t.sort_by(f64::total_cmp);
                         let mut t = run.times.clone();
                         t.sort_by(f64::total_cmp);
                         let mut it: Vec<f64> = run.iterations.iter().map(|&i| i as f64).collect();
                         it.sort_by(f64::total_cmp);
                         let us = 1e6;
                         eprintln!(
-                            "N={horizon} Tp={step} l={l} {name} shortcut={shortcut}: QP {}/{}; time µs p50 {:.1} p99 {:.1} max {:.1}; iterations p50 {} p99 {} max {}; max|x_C| {:.3} max|u| {:.0} θ last 10 s {:.1e}",
+                            "N={horizon} Tp={step} l={l} {name} shortcut={shortcut}: QP {}/{}; wall µs p50 {:.1} p99 {:.1} max {:.1}; fastest of 3 µs p50 {:.1} p99 {:.1} max {:.1}; iterations p50 {} p99 {} max {}; max|x_C| {:.3} max|u| {:.0} θ last 10 s {:.1e}",
                             run.solved, run.times.len(),
+                            percentile(&wall_t, 0.5) * us, percentile(&wall_t, 0.99) * us, wall_t[wall_t.len() - 1] * us,
                             percentile(&t, 0.5) * us, percentile(&t, 0.99) * us, t[t.len() - 1] * us,
                             percentile(&it, 0.5), percentile(&it, 0.99), it[it.len() - 1],
                             run.max_stroke, run.max_u, run.theta_end
