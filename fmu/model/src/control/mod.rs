@@ -1,1 +1,2 @@
+pub mod mpc;
 pub mod riccati;
