@@ -14,11 +14,16 @@ use model_description::DefaultExperiment;
 use std::sync::OnceLock;
 
 use crane_model::cdpm::Geometry;
+use crane_model::control::limits::Limited;
+use crane_model::control::stabiliser::{Counts, Sample, Saved};
+use crane_model::control::Law;
 use crane_model::hoist::Command;
 use crane_model::params::{
-    param, real_param, Domain, Tunability, DEFAULT_TOLERANCE, PARAMS, TOLERANCE,
+    param, real_param, Domain, Tunability, CONTROL_LAW, DEFAULT_TOLERANCE, PARAMS, TOLERANCE,
 };
-use crane_model::{needs_crane, Clock, Inputs, ModelError, Outputs, Params, Simulation, State};
+use crane_model::{
+    needs_crane, Clock, Enumerated, Inputs, ModelError, Outputs, Params, Simulation, State,
+};
 
 /// The FMU's model: the parameters as set, the held inputs, and once initialised the running
 /// simulation with a cache of its outputs.
@@ -137,9 +142,11 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
-    /// 2: the hoist (its parameters, whether hoist.target and hoist.speed were set, the rate
-    /// input, the drive's origin and command). 1: the release before hoisting.
-    const STATE_LAYOUT: u32 = 2;
+    /// 3: the stabilisers (their parameters, from ctrl.law on, and the sampled law's held
+    /// sample, counters and instants). 2: the hoist (its parameters, whether hoist.target and
+    /// hoist.speed were set, the rate input, the drive's origin and command). 1: the release
+    /// before hoisting.
+    const STATE_LAYOUT: u32 = 3;
     /// The release before hoisting (layout 1): its states load, with the hoist at rest at
     /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs).
     const EARLIER_STATES: &'static [&'static str] = &["{1f885eb0-49fa-7cff-f69b-dda3b5888edc}"];
@@ -301,6 +308,22 @@ impl FmuModel for Crane {
                 out.put_u8(kind);
                 out.put_f64(value);
                 out.put_f64(speed);
+                // The sampled law: what it holds and when it samples next (its design follows
+                // from the parameters).
+                let st = sim.stabiliser().saved();
+                let x = &st.sample;
+                for v in [x.demand, x.limited.force, x.stroke_use, st.origin] {
+                    out.put_f64(v);
+                }
+                for b in [x.limited.guarded, x.limited.saturated] {
+                    out.put_u8(b as u8);
+                }
+                out.put_u8(x.active.code() as u8);
+                out.put_f64(f64::from(x.iterations));
+                let c = &st.counts;
+                for n in [st.next, c.updates, c.saturated, c.guarded, c.fallbacks] {
+                    out.put_f64(n as f64);
+                }
             }
         }
     }
@@ -308,15 +331,20 @@ impl FmuModel for Crane {
     fn load(&mut self, layout: u32, r: &mut ByteReader) -> Result<(), String> {
         // Layout 1 knew neither the hoist's parameters (the rows from cable.stored on, appended
         // to the table) nor its flags, rate input and drive: those keep their defaults, the
-        // hoist at rest at cable.length.
+        // hoist at rest at cable.length. Layout 2 knew no stabiliser (the rows from ctrl.law on):
+        // the PD law, as it was then.
         let hoisting = layout >= 2;
-        let rows = if hoisting {
-            PARAMS.len()
-        } else {
+        let stabilisers = layout >= 3;
+        let first_new = |name: &str| {
             PARAMS
                 .iter()
-                .position(|row| row.name == "cable.stored")
+                .position(|row| row.name == name)
                 .unwrap_or(PARAMS.len())
+        };
+        let rows = match layout {
+            1 => first_new("cable.stored"),
+            2 => first_new(CONTROL_LAW),
+            _ => PARAMS.len(),
         };
         // The geometry's points come from this instance's resources, the rest from the state.
         let mut p = Params {
@@ -397,6 +425,11 @@ impl FmuModel for Crane {
                     sim.restore_drive((t, l, v, cmd))
                         .map_err(|e| format!("serialized state: {e}"))?;
                 }
+                if stabilisers {
+                    let saved = read_stabiliser(r)?;
+                    sim.restore_stabiliser(saved)
+                        .map_err(|e| format!("serialized state: {e}"))?;
+                }
                 Some(sim)
             }
             b => return Err(format!("serialized state: bad simulation flag {b}")),
@@ -417,6 +450,53 @@ impl FmuModel for Crane {
     }
 }
 
+/// The sampled law's saved part (layout 3), in the order `save` writes it.
+fn read_stabiliser(r: &mut ByteReader) -> Result<Saved, String> {
+    let (demand, force, stroke_use, origin) = (r.f64()?, r.f64()?, r.f64()?, r.f64()?);
+    let flag = |b: u8, name: &str| match b {
+        0 => Ok(false),
+        1 => Ok(true),
+        b => Err(format!("serialized state: bad {name} flag {b}")),
+    };
+    let guarded = flag(r.u8()?, "ctrl.guarded")?;
+    let saturated = flag(r.u8()?, "ctrl.saturated")?;
+    let code = r.u8()?;
+    let active = Law::from_code(i32::from(code))
+        .ok_or_else(|| format!("serialized state: bad ctrl.active code {code}"))?;
+    // Counters are whole numbers below 2^53, saved as doubles.
+    let count = |v: f64, name: &str| {
+        if v.fract() == 0.0 && (0.0..9.0e15).contains(&v) {
+            Ok(v as u64)
+        } else {
+            Err(format!("serialized state: bad {name} {v}"))
+        }
+    };
+    let iterations = count(r.f64()?, "ctrl.mpcIterations")?;
+    let next = count(r.f64()?, "control instant")?;
+    let counts = Counts {
+        updates: count(r.f64()?, "ctrl.updates")?,
+        saturated: count(r.f64()?, "ctrl.saturations")?,
+        guarded: count(r.f64()?, "ctrl.guardings")?,
+        fallbacks: count(r.f64()?, "ctrl.fallbacks")?,
+    };
+    Ok(Saved {
+        sample: Sample {
+            demand,
+            limited: Limited {
+                force,
+                guarded,
+                saturated,
+            },
+            active,
+            stroke_use,
+            iterations: u32::try_from(iterations).unwrap_or(u32::MAX),
+        },
+        counts,
+        origin,
+        next,
+    })
+}
+
 fmi2::export_fmi2!(Crane);
 
 #[cfg(test)]
@@ -427,7 +507,7 @@ mod tests {
     #[test]
     fn enumeration_types_are_the_models() {
         let types = enumerations();
-        assert_eq!(types.len(), 4);
+        assert_eq!(types.len(), 5);
         for (t, e) in types.iter().zip(crane_model::enumeration::all()) {
             assert_eq!((t.0, t.2), (e.type_name, e.items));
         }

@@ -340,8 +340,11 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
     ]);
     // The closed form is the method that uses cdpm.tMax away from the limits.
     let internal = with(&[("cdpm.method", 1.0), ("hoist.target", 20.0)]);
+    // The MPC: its first move depends on every weight and setting but the period, and on the
+    // grid of lengths its model is taken from (hoist.lMin).
+    let predictive = with(&[("ctrl.law", 4.0)]);
     let mut moved_something = std::collections::BTreeSet::new();
-    for (settings, inputs_act) in [(&external, true), (&internal, false)] {
+    for (settings, inputs_act) in [(&external, true), (&internal, false), (&predictive, false)] {
         let mut base = instance(settings);
         let read = |inst: &mut Box<fmi2::instance::Instance<Crane>>| -> Option<Vec<f64>> {
             unknowns
@@ -388,9 +391,10 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
         }
     }
     // The probe is not vacuous: every known moved some unknown, except the solver's settings,
-    // which act only once a step is taken, and the hoist's shortest length, speed limit,
-    // target and cruise speed, which shape its profile after the first instant (where it starts at rest and
-    // accelerates at hoist.aMax whatever they are).
+    // which act only once a step is taken, the hoist's speed limit and cruise speed, which shape
+    // its profile after the first instant (where it starts at rest and accelerates at hoist.aMax
+    // whatever they are; the MPC's case, at rest, shows that hoist.target acts), and the control
+    // period, which says when the second sample is taken.
     let still: Vec<&str> = table
         .iter()
         .filter(|v| is_known(v) && !moved_something.contains(v.name))
@@ -402,10 +406,9 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
             "solver.tolerance",
             "solver.maxStep",
             "solver.maxSteps",
-            "hoist.lMin",
             "hoist.vMax",
-            "hoist.target",
-            "hoist.speed"
+            "hoist.speed",
+            "ctrl.period"
         ]
     );
 }

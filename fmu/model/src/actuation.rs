@@ -1,9 +1,10 @@
-//! What pushes the system: the paper's PD stabiliser (eq. 28/29) or external forces for the
-//! thrusters and the crane, and the Ricker gust plus an external gust force (docs/model-equations.md §5.4);
+//! What pushes the system: the paper's PD stabiliser (eq. 28/29), a sampled law's held force
+//! (docs/control.md) or external forces for the thrusters and the crane, and the Ricker gust plus an external gust force (docs/model-equations.md §5.4);
 //! and the held inputs, the hoisting rate among them.
 
 use std::f64::consts::PI;
 
+use super::control::limits::Limits;
 use super::params::{ix, Control, Gust};
 
 /// Inputs set from outside the model and held constant between steps (zero-order hold).
@@ -54,23 +55,47 @@ pub fn ricker(gust: &Gust, t: f64) -> f64 {
     gust.amplitude * (1.0 - 2.0 * a) * (-a).exp()
 }
 
+/// The paper's PD demand for F_C (eq. 29) at state y, before the limits.
+pub fn pd_demand(control: &Control, y: &[f64]) -> f64 {
+    control.sign
+        * (control.kp_theta * y[ix::THETA]
+            + control.kv_theta * y[ix::OMEGA]
+            + control.kp_delta * y[ix::DELTA]
+            + control.kv_delta * y[ix::DELTA_DOT])
+        - control.kp_c * (y[ix::XC] - control.xc_d)
+        - control.kv_c * y[ix::VC]
+}
+
+/// Where an internal crane force comes from: the PD law, continuous, through the limits; or a
+/// sampled law's held value (docs/control.md §7).
+#[derive(Clone, Copy, Debug)]
+pub enum CraneLaw {
+    Pd(Limits),
+    Held(f64),
+}
+
 /// The forces at time t and state y (order of [`ix`]).
-pub fn forces(control: &Control, gust: &Gust, inputs: &Inputs, t: f64, y: &[f64]) -> Forces {
+pub fn forces(
+    control: &Control,
+    gust: &Gust,
+    inputs: &Inputs,
+    crane: &CraneLaw,
+    t: f64,
+    y: &[f64],
+) -> Forces {
     let fa = if control.airship_internal {
         -control.kp_a * (y[ix::XA] - control.xa_d) - control.kv_a * y[ix::VA]
     } else {
         inputs.fa
     };
-    let fc = if control.crane_internal {
-        control.sign
-            * (control.kp_theta * y[ix::THETA]
-                + control.kv_theta * y[ix::OMEGA]
-                + control.kp_delta * y[ix::DELTA]
-                + control.kv_delta * y[ix::DELTA_DOT])
-            - control.kp_c * (y[ix::XC] - control.xc_d)
-            - control.kv_c * y[ix::VC]
-    } else {
-        inputs.fc
+    let fc = match (control.crane_internal, crane) {
+        (false, _) => inputs.fc,
+        (true, CraneLaw::Pd(limits)) => {
+            limits
+                .apply(pd_demand(control, y), y[ix::XC], y[ix::VC])
+                .force
+        }
+        (true, CraneLaw::Held(f)) => *f,
     };
     Forces {
         fa,

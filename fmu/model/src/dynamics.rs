@@ -30,6 +30,9 @@ struct MassTerms {
 pub struct Model {
     params: Params,
     coefficients: Coefficients,
+    /// The stroke the internal laws keep: ctrl.xcMax, or less where the crane's workspace ends
+    /// first (docs/control.md §3).
+    stroke: f64,
 }
 
 impl Model {
@@ -39,6 +42,7 @@ impl Model {
         params.validate()?;
         let model = Model {
             coefficients: Coefficients::new(&params),
+            stroke: crate::control::limits::stroke(&params),
             params,
         };
         let y0 = params.initial;
@@ -59,12 +63,18 @@ impl Model {
     pub(crate) fn unchecked(params: Params) -> Model {
         Model {
             coefficients: Coefficients::new(&params),
+            stroke: params.control.xc_max,
             params,
         }
     }
 
     pub fn params(&self) -> &Params {
         &self.params
+    }
+
+    /// The stroke the internal laws keep, m: ctrl.xcMax within the crane's workspace.
+    pub fn stroke(&self) -> f64 {
+        self.stroke
     }
 
     /// The coefficients at the start length `cable.length`.

@@ -99,14 +99,16 @@ macro_rules! enumeration {
 }
 
 /// Every enumeration of the model, for the FMU's type definitions and the docs.
-pub fn all() -> [EnumInfo; 4] {
+pub fn all() -> [EnumInfo; 5] {
     use crate::cdpm::{Method, TensionStatus};
+    use crate::control::Law;
     use crate::params::{CuboidEnergy, Variant};
     [
         Variant::INFO,
         CuboidEnergy::INFO,
         Method::INFO,
         TensionStatus::INFO,
+        Law::INFO,
     ]
 }
 

@@ -17,6 +17,8 @@ pub enum ModelError {
     Input { name: &'static str, value: f64 },
     /// The hoist drive refused a state or command (docs/hoisting.md §3).
     Hoist { reason: String },
+    /// A stabiliser could not be designed or run (docs/control.md).
+    Control { reason: String },
     /// A step size that is not a finite positive number.
     StepSize { h: f64 },
     /// The advance needs more internal steps than the work cap allows.
@@ -44,6 +46,7 @@ impl fmt::Display for ModelError {
                 write!(f, "input {name} = {value}: must be a finite number")
             }
             ModelError::Hoist { reason } => write!(f, "hoist: {reason}"),
+            ModelError::Control { reason } => write!(f, "ctrl.law: {reason}"),
             ModelError::StepSize { h } => {
                 write!(f, "step size h = {h}: must be a finite number > 0")
             }

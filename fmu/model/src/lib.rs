@@ -10,7 +10,7 @@
 //! - [`simulation`]: state, clock and the adaptive Dormand–Prince 5(4) stepper (docs/solver.md);
 //! - [`outputs`]: what is reported at each instant;
 //! - [`linear`]: the linearisation at the origin (§6);
-//! - [`control`]: design-time control tools: Riccati equations, LQR, ZOH (docs/control-riccati.md).
+//! - [`control`]: the stabilisers: laws, limits, LQR and MPC design (docs/control.md).
 
 pub mod actuation;
 pub mod cdpm;

@@ -3,6 +3,8 @@
 
 use super::actuation::Forces;
 use super::cdpm::CraneState;
+use super::control::stabiliser::Counts;
+use super::control::Law;
 use super::dynamics::{Model, Vec4};
 use super::hoisting::{self, Reeling};
 use super::simulation::State;
@@ -35,6 +37,25 @@ pub struct Outputs {
     pub hoist_power: f64,
     /// The eight crane cables.
     pub crane: CraneState,
+    /// The crane law's own state (docs/control.md §8).
+    pub control: ControlReport,
+}
+
+/// What the crane's law is doing at one instant.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ControlReport {
+    /// The law making F_C; `None` when F_C is the input in.FC.
+    pub active: Option<Law>,
+    /// Its demand before the limits, N.
+    pub demand: f64,
+    pub saturated: bool,
+    pub guarded: bool,
+    /// Predicted stroke use (1: the cuboid would reach ctrl.xcMax).
+    pub stroke_use: f64,
+    /// The sampled laws' counters.
+    pub counts: Counts,
+    /// The MPC's solver iterations at the last sample.
+    pub iterations: u32,
 }
 
 impl Outputs {
@@ -86,6 +107,7 @@ impl Outputs {
             hoist_force: -f_l,
             hoist_power: f_l * reel.l_dot,
             crane: CraneState::default(),
+            control: ControlReport::default(),
         }
     }
 
@@ -221,6 +243,16 @@ pub const OUTPUTS: &[OutputSpec] = &[
         feedthrough: FC,
         crane: true,
     },
+    out!("ctrl.active", "", "Code of the law making F_C (1 pd, 2 lqr, 3 lqr_scheduled, 4 mpc: the ControlLaw items; lqr_scheduled while the MPC falls back); 0 when F_C is the input in.FC", o => o.control.active.map_or(0.0, |l| f64::from(l.code()))),
+    out!("ctrl.demand", "N", "The law's F_C demand before the stroke guard and the force limit", o => o.control.demand),
+    out!("ctrl.saturated", "1", "1 while the force limit ctrl.fcMax clips the law's F_C, else 0", o => f64::from(u8::from(o.control.saturated))),
+    out!("ctrl.guarded", "1", "1 while the stroke guard changes the law's F_C, else 0", o => f64::from(u8::from(o.control.guarded))),
+    out!("ctrl.strokeUse", "1", "Predicted stroke use: the MPC's largest |x_C| over its horizon, otherwise the braking stopping point's, over ctrl.xcMax", o => o.control.stroke_use),
+    out!("ctrl.updates", "1", "Control updates of the sampled law so far", o => o.control.counts.updates as f64),
+    out!("ctrl.saturations", "1", "Control updates the force limit clipped", o => o.control.counts.saturated as f64),
+    out!("ctrl.guardings", "1", "Control updates the stroke guard changed", o => o.control.counts.guarded as f64),
+    out!("ctrl.fallbacks", "1", "MPC updates that fell back to the scheduled LQR (solver not done within its iteration bound)", o => o.control.counts.fallbacks as f64),
+    out!("ctrl.mpcIterations", "1", "Solver iterations of the MPC at the last update", o => f64::from(o.control.iterations)),
     out!("cdpm.minTensionMargin", "N", "Distance of the closest crane cable tension to a limit", o => o.crane.margin; feeds FC, crane true),
     out!("cdpm.residual", "1", "Relative wrench residual |W t - w_req| / |w_req| of the reported tensions", o => o.crane.residual; feeds FC, crane true),
 ];

@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::cdpm::{Crane, Method};
+use super::control::Law;
 use super::error::ModelError;
 use crate::enumeration::{EnumInfo, Enumerated};
 
@@ -65,6 +66,22 @@ pub struct Control {
     pub airship_internal: bool,
     /// F_C from the PD law inside the model (true) or from the input `in.FC` (false).
     pub crane_internal: bool,
+    /// The law that makes F_C when `crane_internal` (docs/control.md §1).
+    pub law: Law,
+    /// The sampled laws' period, s: F_C is computed at t0 + k·period and held in between.
+    pub period: f64,
+    /// The cuboid's stroke: every internal law keeps |x_C| within it (docs/control.md §3), m.
+    pub xc_max: f64,
+    /// The crane force limit of every internal law, N.
+    pub fc_max: f64,
+    /// The LQR and MPC state weights: the diagonal of Q in the order of [`ix`] (docs/control.md §4).
+    pub q: [f64; 8],
+    /// The LQR and MPC weight of F_C², 1/N².
+    pub r: f64,
+    /// The MPC's prediction steps.
+    pub mpc_horizon: u32,
+    /// The MPC's prediction step, s: F_C is held over each (move blocking).
+    pub mpc_step: f64,
 }
 
 /// The Ricker-wavelet gust (docs/model-equations.md §5.4); A = 0 switches it off.
@@ -184,6 +201,14 @@ impl Default for Params {
                 sign: 1.0,
                 airship_internal: true,
                 crane_internal: true,
+                law: Law::Pd,
+                period: DEFAULT_CONTROL_PERIOD,
+                xc_max: 1.5,
+                fc_max: 300.0,
+                q: DEFAULT_WEIGHTS,
+                r: DEFAULT_FORCE_WEIGHT,
+                mpc_horizon: 15,
+                mpc_step: 0.3,
             },
             gust: Gust {
                 amplitude: 200.0,
@@ -209,6 +234,17 @@ impl Default for Params {
         }
     }
 }
+
+/// The sampled laws' default period, s (100 Hz, a common crane-drive rate).
+pub const DEFAULT_CONTROL_PERIOD: f64 = 0.01;
+
+/// The default LQR/MPC state weights by Bryson's rule, 1/(acceptable value)², in the order of
+/// [`ix`] (docs/control.md §4): the swing within 2° and 0.02 rad/s, the stroke within 1 m; the
+/// airship's own law holds x_A, and δ follows θ.
+pub const DEFAULT_WEIGHTS: [f64; 8] = [0.0, 1.0, 820.0, 0.0, 0.0, 1.0, 2500.0, 0.0];
+
+/// The default weight of F_C²: 1/(300 N)².
+pub const DEFAULT_FORCE_WEIGHT: f64 = 1.0 / 90_000.0;
 
 /// The default relative tolerance. Chosen by measurement (docs/solver.md): it meets the
 /// trajectory bounds across the whole user envelope, open loop included.
@@ -831,6 +867,144 @@ pub const PARAMS: &[Param] = &[
             set: |p, v| p.hoist.speed = Some(v),
         }),
     },
+    enumeration_param!(
+        CONTROL_LAW,
+        Law,
+        Tunable,
+        "Law of the crane force F_C when ctrl.craneInternal (docs/control.md)",
+        control.law
+    ),
+    real!(
+        "ctrl.period",
+        "T_s",
+        "s",
+        Range(1e-4, 1.0),
+        Fixed,
+        "Control period of the sampled laws (lqr, lqr_scheduled, mpc): F_C is held in between",
+        control.period
+    ),
+    real!(
+        "ctrl.xcMax",
+        "x_Cmax",
+        "m",
+        Positive,
+        Tunable,
+        "Stroke of the cuboid: every internal law keeps |x_C| within it (stroke guard)",
+        control.xc_max
+    ),
+    real!(
+        "ctrl.fcMax",
+        "F_Cmax",
+        "N",
+        Positive,
+        Tunable,
+        "Crane force limit: every internal law's F_C saturates at it",
+        control.fc_max
+    ),
+    real!(
+        "ctrl.qXA",
+        "q_x_A",
+        "1/m2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the airship position squared",
+        control.q[0]
+    ),
+    real!(
+        "ctrl.qXC",
+        "q_x_C",
+        "1/m2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the cuboid position squared",
+        control.q[1]
+    ),
+    real!(
+        "ctrl.qTheta",
+        "q_theta",
+        "1/rad2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the swing angle squared",
+        control.q[2]
+    ),
+    real!(
+        "ctrl.qDelta",
+        "q_delta",
+        "m2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the cable deformation squared",
+        control.q[3]
+    ),
+    real!(
+        "ctrl.qVA",
+        "q_x_A'",
+        "s2/m2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the airship velocity squared",
+        control.q[4]
+    ),
+    real!(
+        "ctrl.qVC",
+        "q_x_C'",
+        "s2/m2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the cuboid velocity squared",
+        control.q[5]
+    ),
+    real!(
+        "ctrl.qOmega",
+        "q_theta'",
+        "s2/rad2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the swing rate squared",
+        control.q[6]
+    ),
+    real!(
+        "ctrl.qDeltaDot",
+        "q_delta'",
+        "m2.s2",
+        NonNegative,
+        Tunable,
+        "LQR/MPC weight of the cable deformation rate squared",
+        control.q[7]
+    ),
+    real!(
+        "ctrl.r",
+        "r",
+        "1/N2",
+        Positive,
+        Tunable,
+        "LQR/MPC weight of F_C squared",
+        control.r
+    ),
+    Param {
+        name: "ctrl.mpcHorizon",
+        symbol: "N",
+        unit: "",
+        description: "Prediction steps of the MPC",
+        tunability: Tunability::Fixed,
+        kind: Kind::Integer(Integer {
+            min: 2,
+            max: 200,
+            excluded: None,
+            get: |p| i64::from(p.control.mpc_horizon),
+            set: |p, v| p.control.mpc_horizon = v.clamp(0, i64::from(u32::MAX)) as u32,
+        }),
+    },
+    real!(
+        "ctrl.mpcStep",
+        "T_p",
+        "s",
+        Range(1e-3, 10.0),
+        Fixed,
+        "Prediction step of the MPC: F_C is held over each",
+        control.mpc_step
+    ),
 ];
 
 /// The parameter of that name, if any.
@@ -869,6 +1043,7 @@ pub const TENSION_METHOD: &str = "cdpm.method";
 pub const HOIST_INTERNAL: &str = "hoist.internal";
 pub const HOIST_TARGET: &str = "hoist.target";
 pub const HOIST_SPEED: &str = "hoist.speed";
+pub const CONTROL_LAW: &str = "ctrl.law";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.
@@ -961,6 +1136,7 @@ impl Param {
                 if v < i.min || v > i.max || Some(v) == i.excluded {
                     let reason = match i.excluded {
                         Some(_) => format!("must be {}", self.accepted()),
+                        None if v > i.max => format!("must be at most {}", i.max),
                         None => format!("must be at least {}", i.min),
                     };
                     Err(refuse(v as f64, reason))
@@ -1004,9 +1180,13 @@ impl Params {
         )
     }
 
-    /// The same parameters with every PD gain zero: the open loop (docs/model-equations.md §6, §7).
+    /// The same parameters with every PD gain zero and both forces external (zero unless an
+    /// input sets them): the open loop (docs/model-equations.md §6, §7). Zero gains alone would
+    /// still leave the stroke guard of the internal laws (docs/control.md §3).
     pub fn open_loop(mut self) -> Params {
         let c = &mut self.control;
+        c.airship_internal = false;
+        c.crane_internal = false;
         for gain in [
             &mut c.kp_a,
             &mut c.kv_a,
@@ -1083,6 +1263,14 @@ impl Params {
                 ),
             });
         }
+        let c = &self.control;
+        if c.mpc_step < c.period {
+            return Err(ModelError::Parameter {
+                name: "ctrl.mpcStep",
+                value: c.mpc_step,
+                reason: format!("must be at least ctrl.period = {} s", c.period),
+            });
+        }
         if let Err(reason) = self.crane.geometry.validate() {
             return Err(ModelError::Parameter {
                 name: "cdpm.geometry",
@@ -1091,6 +1279,11 @@ impl Params {
             });
         }
         Ok(())
+    }
+
+    /// The hanging weight the crane carries: cuboid (with its drum), load and hanging cable.
+    pub fn crane_weight(&self) -> f64 {
+        (self.cuboid_mass + self.load_mass + self.cable_rho * self.cable_length) * self.g
     }
 }
 

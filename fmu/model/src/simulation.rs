@@ -4,14 +4,17 @@
 
 use nalgebra::SVector;
 
-use super::actuation::{forces, Forces, Inputs};
+use super::actuation::{forces, pd_demand, CraneLaw, Forces, Inputs};
 use super::coefficients::Coefficients;
+use super::control::limits::Limits as CraneLimits;
+use super::control::stabiliser::{Saved, Stabiliser};
+use super::control::Law;
 use super::dynamics::{Model, Vec4};
 use super::error::ModelError;
 use super::hoist::{Command, Drive, Limits, Segment};
 use super::hoisting::Reeling;
-use super::outputs::Outputs;
-use super::params::Params;
+use super::outputs::{ControlReport, Outputs};
+use super::params::{ix, Params};
 
 /// y = (x_A, x_C, θ, δ, ẋ_A, ẋ_C, θ̇, δ̇).
 pub type State = SVector<f64, 8>;
@@ -109,17 +112,23 @@ fn hoist_error(reason: String) -> ModelError {
     ModelError::Hoist { reason }
 }
 
-/// One polynomial piece of the drive, and the coefficients when they do not change on it.
+/// One polynomial piece of the drive within one control period, the coefficients when they do
+/// not change on it, and where F_C comes from on it.
 struct Piece {
     segment: Segment,
     /// At rest the hanging length is constant: the coefficients are computed once per piece.
     fixed: Option<Coefficients>,
+    crane: CraneLaw,
 }
 
 impl Piece {
-    fn new(model: &Model, segment: Segment) -> Piece {
+    fn new(model: &Model, segment: Segment, crane: CraneLaw) -> Piece {
         let fixed = segment.is_rest().then(|| model.coefficients_at(segment.l));
-        Piece { segment, fixed }
+        Piece {
+            segment,
+            fixed,
+            crane,
+        }
     }
 
     /// The coefficients at l: a hoisting piece recomputes them in every right-hand side
@@ -144,6 +153,8 @@ pub struct Simulation {
     inputs: Inputs,
     /// The hoist drive: l(t), l̇(t), l̈(t) as exact piecewise polynomials.
     drive: Drive,
+    /// The sampled crane law's state (docs/control.md §7).
+    stabiliser: Stabiliser,
     /// The step-size controller's next internal step, s (solver state).
     step: f64,
     stats: SolverStats,
@@ -186,15 +197,31 @@ impl Simulation {
         drive
             .command(t0, command(&params, &inputs))
             .map_err(hoist_error)?;
-        Ok(Simulation {
+        let stabiliser = Stabiliser::new(&model, t0)?;
+        let mut sim = Simulation {
             y: State::from(params.initial),
             model,
             clock: Clock::from_parts(t0, 0.0),
             inputs,
             drive,
+            stabiliser,
             step: FIRST_STEP,
             stats: SolverStats::default(),
-        })
+        };
+        sim.sample_if_due()?;
+        Ok(sim)
+    }
+
+    /// Takes a sampled law's update now if one is due (at the start, and when a switch into a
+    /// sampled law starts a new grid of instants), so that the outputs now report the F_C the
+    /// next advance holds.
+    fn sample_if_due(&mut self) -> Result<(), ModelError> {
+        let t = self.time();
+        if Stabiliser::is_active(self.model.params()) && self.stabiliser.is_due(t, 0.0) {
+            let l = self.reeling().l;
+            self.stabiliser.update(&self.model, &self.y, l)?;
+        }
+        Ok(())
     }
 
     pub fn model(&self) -> &Model {
@@ -208,12 +235,36 @@ impl Simulation {
     /// Replaces the parameters, keeping time, state and inputs (for tunable changes between
     /// steps). Refused parameters leave the simulation as it was.
     /// A new hoist target or mode takes effect now, from the current l and l̇.
+    /// A sampled law is redesigned when a parameter its design depends on changed.
     pub fn set_params(&mut self, params: Params) -> Result<(), ModelError> {
         let model = Model::new(params)?;
         let drive = self.redirected(&params, &self.inputs)?;
+        let design = self.stabiliser.design_for(&model)?;
+        let old = *self.model.params();
         self.model = model;
         self.drive = drive;
-        Ok(())
+        self.stabiliser.adopt(design, &old, &params, self.time());
+        // With its design in place, a sampled law's update cannot fail (the MPC falls back).
+        self.sample_if_due()
+    }
+
+    /// The sampled crane law's state.
+    pub fn stabiliser(&self) -> &Stabiliser {
+        &self.stabiliser
+    }
+
+    /// Restores a saved sampled-law state (FMU state).
+    pub fn restore_stabiliser(&mut self, saved: Saved) -> Result<(), ModelError> {
+        self.stabiliser.restore(saved)
+    }
+
+    /// Where F_C comes from now: the held sample of a sampled law, else the PD law.
+    fn crane_law(&self) -> CraneLaw {
+        if Stabiliser::is_active(self.model.params()) {
+            CraneLaw::Held(self.stabiliser.sample().limited.force)
+        } else {
+            CraneLaw::Pd(CraneLimits::new(&self.model))
+        }
     }
 
     /// The drive after the parameters or inputs given, from now on.
@@ -298,15 +349,21 @@ impl Simulation {
         Ok(())
     }
 
-    /// The forces acting at time t in state y.
-    pub fn forces_at(&self, t: f64, y: &State) -> Forces {
+    /// The forces acting at time t in state y, F_C from `crane`.
+    fn forces_with(&self, crane: &CraneLaw, t: f64, y: &State) -> Forces {
         let p = self.model.params();
-        forces(&p.control, &p.gust, &self.inputs, t, y.as_slice())
+        forces(&p.control, &p.gust, &self.inputs, crane, t, y.as_slice())
     }
 
-    /// ẏ = f(t, y), and the forces used for it, with the drive's piece in force at t.
+    /// The forces acting at time t in state y (a sampled law's F_C as held now).
+    pub fn forces_at(&self, t: f64, y: &State) -> Forces {
+        self.forces_with(&self.crane_law(), t, y)
+    }
+
+    /// ẏ = f(t, y), and the forces used for it, with the drive's piece in force at t (and a
+    /// sampled law's F_C as held now).
     pub fn derivative(&self, t: f64, y: &State) -> Result<(State, Forces), ModelError> {
-        let piece = Piece::new(&self.model, self.drive.segment_at(t));
+        let piece = Piece::new(&self.model, self.drive.segment_at(t), self.crane_law());
         self.derivative_on(&piece, t, y)
     }
 
@@ -318,7 +375,7 @@ impl Simulation {
         t: f64,
         y: &State,
     ) -> Result<(State, Forces), ModelError> {
-        let f = self.forces_at(t, y);
+        let f = self.forces_with(&piece.crane, t, y);
         let x = Vec4::new(y[0], y[1], y[2], y[3]);
         let v = Vec4::new(y[4], y[5], y[6], y[7]);
         let tau = Vec4::new(f.fa + f.gust, f.fc, 0.0, 0.0);
@@ -343,8 +400,20 @@ impl Simulation {
     /// step clipped to land exactly on t + h. The interval is cut at the drive's switching
     /// instants, where l̈ jumps: each piece is integrated on its own polynomial and ends exactly
     /// on its switch (docs/hoisting.md §3). The controller's proposed step is carried from one
-    /// piece and one advance to the next. On any error the simulation is left exactly as it was.
+    /// piece and one advance to the next. A sampled crane law also cuts it at its control
+    /// instants, where it takes a new sample of the state and holds F_C until the next
+    /// (docs/control.md §7). On any error the simulation is left exactly as it was.
     pub fn advance(&mut self, h: f64) -> Result<(), ModelError> {
+        let saved = self.stabiliser.saved();
+        let result = self.advance_pieces(h);
+        if result.is_err() {
+            // What it saved is finite: it was the stabiliser's own.
+            let _ = self.stabiliser.restore(saved);
+        }
+        result
+    }
+
+    fn advance_pieces(&mut self, h: f64) -> Result<(), ModelError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::StepSize { h });
         }
@@ -365,14 +434,23 @@ impl Simulation {
         // stepper's smallest step is not cut there: the drive itself is exact in time, and
         // integrating 1e-13 s on the neighbouring polynomial changes nothing measurable.
         let min_piece = 1e-13 * t0.abs().max(1.0);
+        let sampled = Stabiliser::is_active(self.model.params());
         let mut start = 0.0;
         while start < h {
             let t = t0 + start;
-            let end = match self.drive.next_switch_after(t) {
-                Some(ts) if ts - t0 < h - min_piece && ts - t > min_piece => ts - t0,
-                _ => h,
-            };
-            let piece = Piece::new(&self.model, self.drive.segment_at(t));
+            let segment = self.drive.segment_at(t);
+            if sampled && self.stabiliser.is_due(t, min_piece) {
+                let l = reeling(&segment, t).l;
+                self.stabiliser.update(&self.model, &run.y, l)?;
+            }
+            let sample = sampled.then(|| self.stabiliser.next_instant());
+            let end = [self.drive.next_switch_after(t), sample]
+                .into_iter()
+                .flatten()
+                .filter(|&ts| ts - t0 < h - min_piece && ts - t > min_piece)
+                .map(|ts| ts - t0)
+                .fold(h, f64::min);
+            let piece = Piece::new(&self.model, segment, self.crane_law());
             self.integrate(&piece, t, end - start, &mut run)?;
             start = end;
         }
@@ -506,14 +584,47 @@ impl Simulation {
     pub fn planar_outputs(&self) -> Result<Outputs, ModelError> {
         let t = self.time();
         let (dy, forces) = self.derivative(t, &self.y)?;
-        Ok(Outputs::new(
-            &self.model,
-            t,
-            &self.y,
-            &dy,
-            &forces,
-            &self.reeling(),
-        ))
+        let mut o = Outputs::new(&self.model, t, &self.y, &dy, &forces, &self.reeling());
+        o.control = self.control_report();
+        Ok(o)
+    }
+
+    /// What the crane's law is doing now: a sampled law's held sample, or the PD law's demand
+    /// and limits at the current state.
+    fn control_report(&self) -> ControlReport {
+        let p = self.model.params();
+        let counts = self.stabiliser.counts();
+        if !p.control.crane_internal {
+            return ControlReport {
+                counts,
+                ..ControlReport::default()
+            };
+        }
+        if Stabiliser::is_active(p) {
+            let s = self.stabiliser.sample();
+            return ControlReport {
+                active: Some(s.active),
+                demand: s.demand,
+                saturated: s.limited.saturated,
+                guarded: s.limited.guarded,
+                stroke_use: s.stroke_use,
+                counts,
+                iterations: s.iterations,
+            };
+        }
+        let limits = CraneLimits::new(&self.model);
+        let (x, v) = (self.y[ix::XC], self.y[ix::VC]);
+        let demand = pd_demand(&p.control, self.y.as_slice());
+        let limited = limits.apply(demand, x, v);
+        ControlReport {
+            active: Some(Law::Pd),
+            demand,
+            saturated: limited.saturated,
+            guarded: limited.guarded,
+            stroke_use: limits.stroke_use(x, v),
+            counts,
+            iterations: 0,
+        }
     }
 }
 

@@ -50,6 +50,49 @@ pub struct Point {
     pub margin: f64,
 }
 
+/// Whether the crane can hold the cuboid at home + (x_c, 0, 0) at rest with the horizontal crane
+/// force f_c under the hanging weight (the exact test of §5.3).
+pub fn holds(g: &Geometry, x_c: f64, f_c: f64, weight: f64) -> bool {
+    let p = Vector3::from(g.home) + Vector3::new(x_c, 0.0, 0.0);
+    let z6 = Vector6::zeros();
+    kinematics(g, &p, &Vector3::zeros(), &z6, &z6).is_some_and(|k| {
+        let w_req = Vector6::new(f_c, 0.0, weight, 0.0, 0.0, 0.0);
+        is_feasible(&k.wrench, &w_req, g.t_min, g.t_max)
+    })
+}
+
+/// The stroke the workspace allows along x at the cuboid's height: the largest s (to 1 mm, at
+/// most `limit`) such that every |x_c| ≤ s holds both ±f_max, scanned outwards in 5 cm steps and
+/// refined by bisection at the first failure.
+pub fn stroke(g: &Geometry, f_max: f64, weight: f64, limit: f64) -> f64 {
+    let all = |x: f64| {
+        [(x, f_max), (x, -f_max), (-x, f_max), (-x, -f_max)]
+            .iter()
+            .all(|&(x, f)| holds(g, x, f, weight))
+    };
+    if !all(0.0) {
+        return 0.0;
+    }
+    let mut good = 0.0;
+    while good < limit {
+        let next = (good + 0.05_f64).min(limit);
+        if !all(next) {
+            let mut bad = next;
+            while bad - good > 1e-3 {
+                let mid = 0.5 * (good + bad);
+                if all(mid) {
+                    good = mid;
+                } else {
+                    bad = mid;
+                }
+            }
+            return good;
+        }
+        good = next;
+    }
+    limit
+}
+
 /// Every grid point, x fastest, then y, then z.
 pub fn workspace(g: &Geometry, grid: &Grid, mass: f64, gravity: f64) -> Vec<Point> {
     let (xs, ys, zs) = (grid.axis(0), grid.axis(1), grid.axis(2));

@@ -1,0 +1,419 @@
+//! The sampled laws in time (docs/control.md §7): F_C is computed at the control instants
+//! t_k = t_origin + k·ctrl.period from the state there and held until the next (zero-order
+//! hold), after the stroke guard and the saturation of [`super::limits`]. The MPC falls back to
+//! the scheduled LQR when its solver does not finish within its iteration bound (counted).
+
+use std::sync::{Arc, Mutex};
+
+use nalgebra::DMatrix;
+
+use super::design::{plant_at, weights, Schedule};
+use super::limits::{Limited, Limits};
+use super::mpc::{Mpc, MpcSettings};
+use super::riccati;
+use super::Law;
+use crate::dynamics::Model;
+use crate::error::ModelError;
+use crate::params::{ix, Params};
+use crate::simulation::State;
+
+/// Designs kept process-wide for reuse ([`Stabiliser::design_for`]).
+const RECENT_DESIGNS: usize = 4;
+
+/// What one control update decided, held until the next.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sample {
+    /// The law's demand before the limits, N.
+    pub demand: f64,
+    /// After the stroke guard and the saturation.
+    pub limited: Limited,
+    /// The law that made it: `lqr_scheduled` when the MPC fell back.
+    pub active: Law,
+    /// Predicted stroke use: the MPC's largest |x_C| over its horizon, otherwise the stopping
+    /// point's (eq. 3.1), over ctrl.xcMax.
+    pub stroke_use: f64,
+    /// Iterations of the MPC's solver (0 for the other laws).
+    pub iterations: u32,
+}
+
+/// Control updates since the simulation started, and how many of them the limits changed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub updates: u64,
+    /// The force limit clipped the demand.
+    pub saturated: u64,
+    /// The stroke guard changed it.
+    pub guarded: u64,
+    /// The MPC did not solve; the scheduled LQR gave F_C.
+    pub fallbacks: u64,
+}
+
+/// The designs of the sampled laws, made from the parameters at start-up or when one they
+/// depend on changes.
+#[derive(Debug, PartialEq)]
+pub struct Design {
+    /// The parameters it depends on ([`design_inputs`]).
+    inputs: Vec<f64>,
+    law: Law,
+    /// ctrl.period, s.
+    period: f64,
+    /// The LQR gains: one for `lqr`, over the hanging length for the others (the MPC's fallback).
+    schedule: Schedule,
+}
+
+/// Every number a design depends on: the plant at any length, the weights, the limits, the
+/// MPC's settings. Gusts, set points, the PD gains and the hoist's commands are not.
+fn design_inputs(p: &Params) -> Vec<f64> {
+    let c = &p.control;
+    let mut v = vec![
+        p.airship_mass,
+        p.cuboid_mass,
+        p.load_mass,
+        p.load_radius,
+        p.load_inertia(),
+        p.cable_length,
+        p.cable_rho,
+        p.cable_e,
+        p.cable_i,
+        p.damping,
+        p.g,
+        f64::from(crate::Enumerated::code(p.cuboid_energy)),
+        p.hoist.stored,
+        p.hoist.l_min,
+        c.kp_a,
+        c.kv_a,
+        c.r,
+        c.period,
+        c.fc_max,
+        c.xc_max,
+        f64::from(c.mpc_horizon),
+        c.mpc_step,
+    ];
+    v.extend_from_slice(&c.q);
+    v
+}
+
+/// The MPC at the schedule's grid point it was last built for. Its move is a function of the
+/// model and the state alone (docs/control.md §6: no warm start), so it is a cache: a clone
+/// starts without it and rebuilds it at its first sample.
+struct Predictive {
+    mpc: Mpc,
+    /// The grid length the MPC's model is the linearisation at.
+    at: f64,
+}
+
+/// The MPC cache, empty in a clone.
+#[derive(Default)]
+struct Cache(Option<Predictive>);
+
+impl Clone for Cache {
+    fn clone(&self) -> Cache {
+        Cache(None)
+    }
+}
+
+impl std::fmt::Debug for Cache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Cache(at {:?})", self.0.as_ref().map(|p| p.at))
+    }
+}
+
+/// The sampled law's state: design, held sample, instants and counters.
+#[derive(Clone, Debug, Default)]
+pub struct Stabiliser {
+    design: Option<Arc<Design>>,
+    predictive: Cache,
+    sample: Sample,
+    counts: Counts,
+    /// t_origin: the instant k = 0.
+    origin: f64,
+    /// k of the next control instant.
+    next: u64,
+}
+
+impl PartialEq for Stabiliser {
+    /// Equal when they hold the same sample, counters and instants: the design follows from the
+    /// parameters, and the MPC is a cache.
+    fn eq(&self, other: &Self) -> bool {
+        self.saved() == other.saved()
+    }
+}
+
+/// The part of the stabiliser's state that does not follow from the parameters: what a failed
+/// advance restores, and what an FMU state saves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Saved {
+    pub sample: Sample,
+    pub counts: Counts,
+    /// The instant k = 0, s.
+    pub origin: f64,
+    /// k of the next control instant.
+    pub next: u64,
+}
+
+impl Stabiliser {
+    /// The stabiliser for the parameters at time t0; designs when the law needs one.
+    pub fn new(model: &Model, t0: f64) -> Result<Stabiliser, ModelError> {
+        let design = Stabiliser::default().design_for(model)?;
+        Ok(Stabiliser {
+            design,
+            origin: t0,
+            ..Stabiliser::default()
+        })
+    }
+
+    /// Whether the crane force comes from a sampled law.
+    pub fn is_active(p: &Params) -> bool {
+        p.control.crane_internal && p.control.law.is_sampled()
+    }
+
+    /// The design the model's parameters need: the current one when nothing it depends on
+    /// changed, a new one otherwise, none for the PD law. Changes nothing.
+    pub fn design_for(&self, model: &Model) -> Result<Option<Arc<Design>>, ModelError> {
+        let p = model.params();
+        let law = p.control.law;
+        if !law.is_sampled() {
+            return Ok(None);
+        }
+        let inputs = design_inputs(p);
+        if let Some(d) = self
+            .design
+            .as_ref()
+            .filter(|d| d.inputs == inputs && d.law == law)
+        {
+            return Ok(Some(d.clone()));
+        }
+        // A study runs many cases with one design: the last few are kept process-wide.
+        static RECENT: Mutex<Vec<Arc<Design>>> = Mutex::new(Vec::new());
+        let cached = |recent: &Vec<Arc<Design>>| {
+            recent
+                .iter()
+                .find(|d| d.inputs == inputs && d.law == law)
+                .cloned()
+        };
+        if let Some(d) = RECENT.lock().ok().and_then(|r| cached(&r)) {
+            return Ok(Some(d));
+        }
+        let schedule = match law {
+            Law::Lqr => Schedule::fixed(model, p.cable_length)?,
+            _ => Schedule::over(model, p.hoist.l_min, p.hoist.l_max(p.cable_length))?,
+        };
+        let design = Arc::new(Design {
+            inputs: inputs.clone(),
+            law,
+            period: p.control.period,
+            schedule,
+        });
+        if let Ok(mut recent) = RECENT.lock() {
+            if recent.len() == RECENT_DESIGNS {
+                recent.remove(0);
+            }
+            recent.push(design.clone());
+        }
+        Ok(Some(design))
+    }
+
+    /// Follows new parameters at time t with the design [`Stabiliser::design_for`] made for
+    /// them. A switch into a sampled law, or between two, starts a new grid of instants at t.
+    pub fn adopt(&mut self, design: Option<Arc<Design>>, old: &Params, new: &Params, t: f64) {
+        let same = match (&self.design, &design) {
+            (Some(a), Some(b)) => Arc::ptr_eq(a, b),
+            _ => false,
+        };
+        if !same {
+            // The MPC is rebuilt at its next sample from the new design.
+            self.predictive = Cache(None);
+        }
+        if let Some(d) = design {
+            self.design = Some(d);
+        }
+        if Stabiliser::is_active(new)
+            && (!Stabiliser::is_active(old) || old.control.law != new.control.law)
+        {
+            self.origin = t;
+            self.next = 0;
+        }
+    }
+
+    /// The instant of control update k.
+    fn instant(&self, k: u64) -> f64 {
+        let period = self.design.as_ref().map_or(f64::INFINITY, |d| d.period);
+        self.origin + k as f64 * period
+    }
+
+    /// The next control instant (∞ without a sampled law).
+    pub fn next_instant(&self) -> f64 {
+        self.instant(self.next)
+    }
+
+    /// Whether an update is due at t (within `slack` of its instant).
+    pub fn is_due(&self, t: f64, slack: f64) -> bool {
+        t >= self.next_instant() - slack
+    }
+
+    /// The held sample.
+    pub fn sample(&self) -> &Sample {
+        &self.sample
+    }
+
+    pub fn counts(&self) -> Counts {
+        self.counts
+    }
+
+    /// The LQR gain the law uses at hanging length l (None for pd).
+    pub fn gain(&self, l: f64) -> Option<super::design::Gain> {
+        self.design.as_ref().map(|d| d.schedule.gain(l))
+    }
+
+    pub fn saved(&self) -> Saved {
+        Saved {
+            sample: self.sample,
+            counts: self.counts,
+            origin: self.origin,
+            next: self.next,
+        }
+    }
+
+    /// Restores a saved state; refuses one that is not finite.
+    pub fn restore(&mut self, s: Saved) -> Result<(), ModelError> {
+        let x = &s.sample;
+        let numbers = [x.demand, x.limited.force, x.stroke_use, s.origin];
+        // A sample not yet taken has a NaN-free default; the MPC's stroke use may be NaN-free too.
+        if !numbers.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::Control {
+                reason: format!("saved stabiliser state is not finite: {numbers:?}"),
+            });
+        }
+        self.sample = s.sample;
+        self.counts = s.counts;
+        self.origin = s.origin;
+        self.next = s.next;
+        Ok(())
+    }
+
+    /// The control update at instant `next`, from state y at hanging length l (eq. 7.1).
+    pub fn update(&mut self, model: &Model, y: &State, l: f64) -> Result<(), ModelError> {
+        let p = model.params();
+        let c = &p.control;
+        let design = self.design.clone().ok_or_else(|| ModelError::Control {
+            reason: "no design for a sampled law".into(),
+        })?;
+        let mut e = *y;
+        e[ix::XA] -= c.xa_d;
+        e[ix::XC] -= c.xc_d;
+        let limits = Limits::new(model);
+        let lqr = |e: &State| -(design.schedule.gain(l) * e)[0];
+        let (demand, active, predicted, iterations) = match c.law {
+            Law::Mpc => match self.predict(model, &design, &e, l) {
+                Ok(step) => (
+                    step.u,
+                    Law::Mpc,
+                    step.predicted_stroke / model.stroke(),
+                    step.iterations,
+                ),
+                Err(_) => {
+                    self.counts.fallbacks += 1;
+                    (lqr(&e), Law::LqrScheduled, f64::NAN, 0)
+                }
+            },
+            law => (lqr(&e), law, f64::NAN, 0),
+        };
+        let limited = limits.apply(demand, y[ix::XC], y[ix::VC]);
+        let stroke_use = if predicted.is_finite() {
+            predicted
+        } else {
+            limits.stroke_use(y[ix::XC], y[ix::VC])
+        };
+        self.sample = Sample {
+            demand,
+            limited,
+            active,
+            stroke_use,
+            iterations,
+        };
+        self.counts.updates += 1;
+        self.counts.saturated += u64::from(limited.saturated);
+        self.counts.guarded += u64::from(limited.guarded);
+        self.next += 1;
+        Ok(())
+    }
+
+    /// The MPC's move at the grid length nearest to l, rebuilt when that length changes.
+    fn predict(
+        &mut self,
+        model: &Model,
+        design: &Design,
+        e: &State,
+        l: f64,
+    ) -> Result<super::mpc::MpcStep, String> {
+        let lengths = design.schedule.lengths();
+        let at = lengths[nearest(lengths, l)];
+        if self.predictive.0.as_ref().map(|m| m.at) != Some(at) {
+            let (ad, bd, pt) = predictive_model(model, at).map_err(|e| e.to_string())?;
+            match self.predictive.0.as_mut() {
+                Some(m) => {
+                    m.mpc
+                        .update_model(&ad, &bd, &pt)
+                        .map_err(|e| e.to_string())?;
+                    m.at = at;
+                }
+                None => {
+                    let c = &model.params().control;
+                    let (q, _) = weights(model);
+                    let tp = c.mpc_step;
+                    let mpc = Mpc::new(
+                        &ad,
+                        &bd,
+                        &(q * tp),
+                        c.r * tp,
+                        &pt,
+                        c.fc_max,
+                        model.stroke(),
+                        MpcSettings {
+                            horizon: c.mpc_horizon as usize,
+                            step: tp,
+                            ..MpcSettings::default()
+                        },
+                    )
+                    .map_err(|e| e.to_string())?;
+                    self.predictive = Cache(Some(Predictive { mpc, at }));
+                }
+            }
+        }
+        let x: [f64; 8] = (*e).into();
+        let m = self.predictive.0.as_mut().ok_or("no MPC")?;
+        m.mpc.solve(&x).map_err(|e| e.to_string())
+    }
+}
+
+/// Index of the grid length nearest to l.
+fn nearest(lengths: &[f64], l: f64) -> usize {
+    let mut best = 0;
+    for (i, &x) in lengths.iter().enumerate() {
+        if (x - l).abs() < (lengths[best] - l).abs() {
+            best = i;
+        }
+    }
+    best
+}
+
+/// Ad, Bd and the terminal weight P of the MPC's prediction model.
+type Prediction = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
+
+/// The MPC's prediction model at length l: the zero-order-hold discretisation at the prediction
+/// step Tp, and the terminal weight from the discrete Riccati equation with Q·Tp, R·Tp (§6).
+fn predictive_model(
+    model: &Model,
+    l: f64,
+) -> Result<Prediction, ModelError> {
+    let pl = plant_at(model, l)?;
+    let tp = model.params().control.mpc_step;
+    let a = DMatrix::from_column_slice(8, 8, pl.a.as_slice());
+    let b = DMatrix::from_column_slice(8, 1, pl.b.as_slice());
+    let (ad, bd) = riccati::zoh(&a, &b, tp);
+    let (q, r) = weights(model);
+    let p = riccati::dare(&ad, &bd, &(q * tp), &(r * tp)).map_err(|e| ModelError::Control {
+        reason: format!("no MPC terminal weight at cable length {l} m: {e}"),
+    })?;
+    Ok((ad, bd, p))
+}
