@@ -122,3 +122,61 @@ fn a_state_saved_while_hoisting_continues_bit_identically() {
         }
     }
 }
+
+fn set_enumeration(inst: &mut Instance<Crane>, name: &str, code: i32) {
+    let v = Crane::table().iter().find(|v| v.name == name).unwrap();
+    inst.set(
+        BaseType::Integer,
+        &[v.value_reference],
+        &[code],
+        |v, m, x| match v {
+            Value::Enumeration { set, .. } => set.as_ref().map(|s| s(m, x)),
+            _ => None,
+        },
+    )
+    .unwrap();
+}
+
+/// A state saved between two control instants of a sampled law (4.5 ms after one, with the
+/// 10 ms period) restores the held F_C, the counters and the instants: continuing, in the same
+/// instance and in a new one from the bytes, equals the uninterrupted run bit for bit — for the
+/// LQR, and for the MPC while hoisting, whose solver is rebuilt in the restored instance (its
+/// move depends on the model and the state alone).
+#[test]
+fn a_state_saved_between_control_instants_continues_bit_identically() {
+    for (law, hoist) in [(2, false), (4, true)] {
+        let mut a = instance();
+        set_enumeration(&mut a, "ctrl.law", law);
+        if hoist {
+            set_real(&mut a, "hoist.target", 20.0);
+        }
+        steps(&mut a, 0, 2000);
+        a.do_step(20.0, 0.0045).unwrap();
+        let mut slot: fmi2FMUstate = std::ptr::null_mut();
+        a.get_state(&mut slot).unwrap();
+        let bytes = a.serialize(slot).unwrap();
+        let more = |inst: &mut Instance<Crane>| {
+            inst.do_step(20.0045, 0.0055).unwrap();
+            for k in 2001..2600 {
+                inst.do_step(k as f64 * 0.01, 0.01).unwrap();
+            }
+        };
+        more(&mut a);
+        let straight = outputs(&mut a);
+        let get = |o: &[(&str, f64)], n: &str| o.iter().find(|(m, _)| *m == n).unwrap().1;
+        assert_eq!(get(&straight, "ctrl.active"), f64::from(law));
+        assert_eq!(get(&straight, "ctrl.updates"), 2601.0);
+        a.set_state(slot).unwrap();
+        more(&mut a);
+        let mut b = instance();
+        let mut slot_b: fmi2FMUstate = std::ptr::null_mut();
+        b.deserialize(&bytes, &mut slot_b).unwrap();
+        b.set_state(slot_b).unwrap();
+        more(&mut b);
+        for run in [outputs(&mut a), outputs(&mut b)] {
+            for ((name, x), (_, y)) in run.iter().zip(&straight) {
+                assert_eq!(x.to_bits(), y.to_bits(), "law {law} {name}: {x} vs {y}");
+            }
+        }
+    }
+}

@@ -3,7 +3,8 @@
 //! design model of the stabilisers (docs/control.md §2); [`linearisation`] closes it with the
 //! internal PD law's gains.
 
-use nalgebra::{Complex, Matrix4, SMatrix, SVector};
+pub use nalgebra::Complex;
+use nalgebra::{Matrix4, SMatrix, SVector};
 
 use super::coefficients::Coefficients;
 use super::dynamics::Model;

@@ -454,6 +454,13 @@ impl Simulation {
             self.integrate(&piece, t, end - start, &mut run)?;
             start = end;
         }
+        // An advance that ends on a control instant takes its sample there, so that the outputs
+        // at an instant report the F_C held from it (as at a drive's switch, docs/control.md §7).
+        let t1 = t0 + h;
+        if sampled && self.stabiliser.is_due(t1, min_piece) {
+            let l = reeling(&self.drive.segment_at(t1), t1).l;
+            self.stabiliser.update(&self.model, &run.y, l)?;
+        }
         self.y = run.y;
         self.step = run.step;
         self.stats = run.stats;

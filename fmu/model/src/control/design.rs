@@ -1,7 +1,7 @@
 //! LQR designs on the model's own linearisation (docs/control.md §4, §5): the gain at one hanging
 //! length, and a schedule of gains over [lMin, l0 + s0] interpolated at the current length.
 
-use nalgebra::{DMatrix, SMatrix};
+use nalgebra::{Complex, DMatrix, SMatrix};
 
 use super::riccati::{self, RiccatiError};
 use crate::dynamics::Model;
@@ -36,13 +36,44 @@ pub fn weights(model: &Model) -> (DMatrix<f64>, DMatrix<f64>) {
     )
 }
 
-/// The infinite-horizon LQR gain at hanging length l (eq. 4.2): K = R⁻¹ Bᵀ P, P the stabilising
-/// solution of the continuous algebraic Riccati equation.
-pub fn gain_at(model: &Model, l: f64) -> Result<Gain, ModelError> {
-    let pl = plant_at(model, l)?;
+/// An LQR design at one hanging length, with what it was made from: for tools that check it
+/// against an independent solver (the `crane-design` command, docs/control.md §4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Design {
+    pub l: f64,
+    pub plant: Plant,
+    pub q: DMatrix<f64>,
+    pub r: DMatrix<f64>,
+    /// The stabilising solution of AᵀP + PA − PBR⁻¹BᵀP + Q = 0.
+    pub p: DMatrix<f64>,
+    pub k: Gain,
+}
+
+impl Design {
+    /// The closed loop's eigenvalues, eig(A − B K), sorted as [`crate::linear::sort_eigenvalues`].
+    pub fn closed_loop(&self) -> Vec<Complex<f64>> {
+        closed_loop(&self.plant, &self.k)
+    }
+}
+
+/// eig(A − B K) of a plant under a gain.
+pub fn closed_loop(plant: &Plant, k: &Gain) -> Vec<Complex<f64>> {
+    let mut ev: Vec<Complex<f64>> = (plant.a - plant.b * k)
+        .complex_eigenvalues()
+        .iter()
+        .copied()
+        .collect();
+    crate::linear::sort_eigenvalues(&mut ev);
+    ev
+}
+
+/// The infinite-horizon LQR design at hanging length l (eq. 4.2): K = R⁻¹ Bᵀ P, P the
+/// stabilising solution of the continuous algebraic Riccati equation.
+pub fn design_at(model: &Model, l: f64) -> Result<Design, ModelError> {
+    let plant = plant_at(model, l)?;
     let (q, r) = weights(model);
-    let a = DMatrix::from_column_slice(8, 8, pl.a.as_slice());
-    let b = DMatrix::from_column_slice(8, 1, pl.b.as_slice());
+    let a = DMatrix::from_column_slice(8, 8, plant.a.as_slice());
+    let b = DMatrix::from_column_slice(8, 1, plant.b.as_slice());
     let lqr = riccati::lqr(&a, &b, &q, &r).map_err(|e: RiccatiError| {
         let hint = if model.params().control.kp_a <= 0.0 {
             " (the design model needs the airship held by ctrl.kpA > 0: F_C cannot move the \
@@ -52,7 +83,19 @@ pub fn gain_at(model: &Model, l: f64) -> Result<Gain, ModelError> {
         };
         design_error(l, format!("{e}{hint}"))
     })?;
-    Ok(Gain::from_row_slice(lqr.k.as_slice()))
+    Ok(Design {
+        l,
+        plant,
+        q,
+        r,
+        k: Gain::from_row_slice(lqr.k.as_slice()),
+        p: lqr.p,
+    })
+}
+
+/// The LQR gain at hanging length l ([`design_at`]).
+pub fn gain_at(model: &Model, l: f64) -> Result<Gain, ModelError> {
+    Ok(design_at(model, l)?.k)
 }
 
 /// Gains designed at the lengths of a grid and interpolated linearly in l between them.

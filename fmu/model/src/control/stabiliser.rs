@@ -51,7 +51,7 @@ pub struct Counts {
 /// The designs of the sampled laws, made from the parameters at start-up or when one they
 /// depend on changes.
 #[derive(Debug, PartialEq)]
-pub struct Design {
+pub struct LawDesign {
     /// The parameters it depends on ([`design_inputs`]).
     inputs: Vec<f64>,
     law: Law,
@@ -121,7 +121,7 @@ impl std::fmt::Debug for Cache {
 /// The sampled law's state: design, held sample, instants and counters.
 #[derive(Clone, Debug, Default)]
 pub struct Stabiliser {
-    design: Option<Arc<Design>>,
+    design: Option<Arc<LawDesign>>,
     predictive: Cache,
     sample: Sample,
     counts: Counts,
@@ -169,7 +169,7 @@ impl Stabiliser {
 
     /// The design the model's parameters need: the current one when nothing it depends on
     /// changed, a new one otherwise, none for the PD law. Changes nothing.
-    pub fn design_for(&self, model: &Model) -> Result<Option<Arc<Design>>, ModelError> {
+    pub fn design_for(&self, model: &Model) -> Result<Option<Arc<LawDesign>>, ModelError> {
         let p = model.params();
         let law = p.control.law;
         if !law.is_sampled() {
@@ -184,8 +184,8 @@ impl Stabiliser {
             return Ok(Some(d.clone()));
         }
         // A study runs many cases with one design: the last few are kept process-wide.
-        static RECENT: Mutex<Vec<Arc<Design>>> = Mutex::new(Vec::new());
-        let cached = |recent: &Vec<Arc<Design>>| {
+        static RECENT: Mutex<Vec<Arc<LawDesign>>> = Mutex::new(Vec::new());
+        let cached = |recent: &Vec<Arc<LawDesign>>| {
             recent
                 .iter()
                 .find(|d| d.inputs == inputs && d.law == law)
@@ -198,7 +198,7 @@ impl Stabiliser {
             Law::Lqr => Schedule::fixed(model, p.cable_length)?,
             _ => Schedule::over(model, p.hoist.l_min, p.hoist.l_max(p.cable_length))?,
         };
-        let design = Arc::new(Design {
+        let design = Arc::new(LawDesign {
             inputs: inputs.clone(),
             law,
             period: p.control.period,
@@ -215,7 +215,7 @@ impl Stabiliser {
 
     /// Follows new parameters at time t with the design [`Stabiliser::design_for`] made for
     /// them. A switch into a sampled law, or between two, starts a new grid of instants at t.
-    pub fn adopt(&mut self, design: Option<Arc<Design>>, old: &Params, new: &Params, t: f64) {
+    pub fn adopt(&mut self, design: Option<Arc<LawDesign>>, old: &Params, new: &Params, t: f64) {
         let same = match (&self.design, &design) {
             (Some(a), Some(b)) => Arc::ptr_eq(a, b),
             _ => false,
@@ -342,7 +342,7 @@ impl Stabiliser {
     fn predict(
         &mut self,
         model: &Model,
-        design: &Design,
+        design: &LawDesign,
         e: &State,
         l: f64,
     ) -> Result<super::mpc::MpcStep, String> {
@@ -402,10 +402,7 @@ type Prediction = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
 
 /// The MPC's prediction model at length l: the zero-order-hold discretisation at the prediction
 /// step Tp, and the terminal weight from the discrete Riccati equation with Q·Tp, R·Tp (§6).
-fn predictive_model(
-    model: &Model,
-    l: f64,
-) -> Result<Prediction, ModelError> {
+fn predictive_model(model: &Model, l: f64) -> Result<Prediction, ModelError> {
     let pl = plant_at(model, l)?;
     let tp = model.params().control.mpc_step;
     let a = DMatrix::from_column_slice(8, 8, pl.a.as_slice());
