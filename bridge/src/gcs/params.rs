@@ -118,7 +118,7 @@ const fn row(name: &'static str, variable: &'static str, tuning: Option<(f64, f6
 
 /// The crane's gains are non-negative (a negative gain feeds the swing); the airship's own gains
 /// (`ctrl.kpA`, ...) are left out: in the bridge the autopilot flies the airship.
-const FMU_ROWS: [FmuRow; 12] = [
+const FMU_ROWS: [FmuRow; 20] = [
     row("CTRL_KP_THETA", "ctrl.kpTheta", Some((0.0, 2000.0))),
     row("CTRL_KV_THETA", "ctrl.kvTheta", Some((0.0, 1500.0))),
     row("CTRL_KP_DELTA", "ctrl.kpDelta", Some((0.0, 2000.0))),
@@ -132,6 +132,16 @@ const FMU_ROWS: [FmuRow; 12] = [
     row("CDPM_METHOD", "cdpm.method", None),
     // The stabiliser (the crane's force law) on or off: 1 or 0.
     row("CTRL_CRANE_ON", super::STABILISER, None),
+    // Which law makes F_C (the codes of ControlLaw), the limits every law keeps, and the
+    // LQR/MPC weights of the swing, the stroke and the force (docs/control.md).
+    row("CTRL_LAW", "ctrl.law", None),
+    row("CTRL_XC_MAX", "ctrl.xcMax", Some((0.1, 6.0))),
+    row("CTRL_FC_MAX", "ctrl.fcMax", Some((10.0, 2000.0))),
+    row("CTRL_Q_THETA", "ctrl.qTheta", Some((0.0, 1e6))),
+    row("CTRL_Q_OMEGA", "ctrl.qOmega", Some((0.0, 1e6))),
+    row("CTRL_Q_XC", "ctrl.qXC", Some((0.0, 1e4))),
+    row("CTRL_Q_VC", "ctrl.qVC", Some((0.0, 1e4))),
+    row("CTRL_R", "ctrl.r", Some((1e-9, 1.0))),
 ];
 
 /// The bridge's rows after the per-channel thrust map.
