@@ -122,9 +122,59 @@ fn crane(c: &mut Criterion) {
     }
 }
 
+/// The stabilisers (docs/control.md §10): one control update of each sampled law in the
+/// response to the 800 N, 0.08 Hz gust (where the MPC's constraints are active), and a 10 ms
+/// advance with each law there. The advances run on from one simulation (a clone would drop the
+/// MPC's solver, which is a cache), restarted from the same state every 500 advances outside
+/// the timing.
+fn control(c: &mut Criterion) {
+    use crane_model::control::stabiliser::Stabiliser;
+    use crane_model::control::Law;
+    for &law in Law::ALL {
+        let mut p = Params {
+            variant: Variant::Full,
+            ..Params::default()
+        };
+        p.gust.amplitude = 800.0;
+        p.gust.frequency = 0.08;
+        p.gust.t0 = 20.0;
+        p.control.law = law;
+        let mut sim = Simulation::new(p).unwrap();
+        for _ in 0..2000 {
+            sim.advance(0.01).unwrap();
+        }
+        let y = *sim.state();
+        if law.is_sampled() {
+            let mut st = Stabiliser::new(sim.model(), 20.0).unwrap();
+            st.update(sim.model(), &y, 15.0).unwrap();
+            c.bench_function(&format!("control/update/{}", law.name()), |b| {
+                b.iter(|| st.update(sim.model(), black_box(&y), 15.0).unwrap())
+            });
+        }
+        c.bench_function(&format!("control/advance_10ms/{}", law.name()), |b| {
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    let mut s = sim.clone();
+                    s.advance(0.01).unwrap(); // rebuilds the MPC's solver
+                    let n = (iters - done).min(500);
+                    let start = std::time::Instant::now();
+                    for _ in 0..n {
+                        s.advance(black_box(0.01)).unwrap();
+                    }
+                    total += start.elapsed();
+                    done += n;
+                }
+                total
+            })
+        });
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
-    targets = bench, crane, hoisting
+    targets = bench, crane, hoisting, control
 }
 criterion_main!(benches);

@@ -10,8 +10,8 @@ and a small generic problem) and writes, for each problem NAME, with scipy:
 
 Values are written with 17 significant digits (round trip). Run from anywhere:
 
-  python3 -m venv /work/ricvenv && /work/ricvenv/bin/pip install numpy scipy
-  /work/ricvenv/bin/python fmu/model/tests/data/riccati/make_reference.py
+  python3 -m venv venv && venv/bin/pip install numpy scipy
+  venv/bin/python fmu/model/tests/data/riccati/make_reference.py
 """
 
 import json
