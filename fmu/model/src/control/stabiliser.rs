@@ -5,7 +5,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DVector};
 
 use super::design::{plant_at, weights, Schedule};
 use super::limits::{Limited, Limits};
@@ -19,6 +19,14 @@ use crate::simulation::State;
 
 /// Designs kept process-wide for reuse ([`Stabiliser::design_for`]).
 const RECENT_DESIGNS: usize = 4;
+
+/// Time constant of the disturbance estimate's low-pass filters (the force and its rate), s:
+/// measured on the 45 gusts, 0.05 s beat 0.2 s (9.9° against 11.0° worst swing).
+const ESTIMATE_TIME: f64 = 0.05;
+
+/// Past samples the disturbance estimator keeps, so that a failed advance that restores an
+/// earlier instant finds the sample before it.
+const ESTIMATE_MEMORY: usize = 64;
 
 /// What one control update decided, held until the next.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -118,11 +126,103 @@ impl std::fmt::Debug for Cache {
     }
 }
 
+/// One control instant as the disturbance estimator remembers it.
+#[derive(Clone, Copy, Debug)]
+struct Remembered {
+    /// k of the instant.
+    k: u64,
+    /// The state error there.
+    e: [f64; 8],
+    /// The force applied from it, N.
+    force: f64,
+    /// The filtered disturbance estimate there, N.
+    estimate: f64,
+    /// Its filtered rate, N/s.
+    slope: f64,
+}
+
+/// The MPC's estimate of the force on the airship that its model does not explain (the gust):
+/// the least-squares fit of the one-period prediction's residual onto the airship-force column,
+/// low-pass filtered, and its rate (docs/control.md §6). The force is predicted to go on as a
+/// ramp over the horizon: the MPC plans from the error to the trajectory the airship's own law
+/// follows under it. Only the sampled states and the applied forces are used.
+#[derive(Clone, Debug, Default)]
+struct Estimator {
+    /// The grid length its model is at, and the model: Ad, and the columns of F_C and of the
+    /// airship force over one ctrl.period.
+    model: Option<(f64, DMatrix<f64>, DMatrix<f64>)>,
+    past: std::collections::VecDeque<Remembered>,
+}
+
+impl Estimator {
+    /// The estimate at instant k from the error e, with the model at grid length `at`.
+    fn estimate(
+        &mut self,
+        model: &Model,
+        at: f64,
+        k: u64,
+        e: &State,
+    ) -> Result<(f64, f64), ModelError> {
+        if self.model.as_ref().map(|m| m.0) != Some(at) {
+            let pl = plant_at(model, at)?;
+            let a = DMatrix::from_column_slice(8, 8, pl.a.as_slice());
+            let kp_a = model.params().control.kp_a;
+            // The airship's PD is the only stiffness on x_A: A's column x_A is −M0⁻¹ e₁ kp_a.
+            let mut b = DMatrix::zeros(8, 2);
+            for i in 4..8 {
+                b[(i, 0)] = pl.b[i];
+                b[(i, 1)] = -pl.a[(i, ix::XA)] / kp_a;
+            }
+            let (ad, bd) =
+                riccati::try_zoh(&a, &b, model.params().control.period).map_err(|r| {
+                    ModelError::Control {
+                        reason: format!("no disturbance model at cable length {at} m: {r}"),
+                    }
+                })?;
+            self.model = Some((at, ad, bd));
+        }
+        let e: [f64; 8] = (*e).into();
+        let previous = self.past.iter().rev().find(|r| r.k + 1 == k).copied();
+        let estimate = match (previous, self.model.as_ref()) {
+            (Some(r), Some((_, ad, bd))) => {
+                let x0 = DVector::from_row_slice(&r.e);
+                let predicted = ad * x0 + bd.column(0) * r.force;
+                let col = bd.column(1);
+                let residual = DVector::from_row_slice(&e) - predicted;
+                let raw = col.dot(&residual) / col.dot(&col);
+                let period = model.params().control.period;
+                let alpha = (period / ESTIMATE_TIME).min(1.0);
+                let d = if raw.is_finite() {
+                    r.estimate + alpha * (raw - r.estimate)
+                } else {
+                    r.estimate
+                };
+                let rate = (d - r.estimate) / period;
+                (d, r.slope + alpha * (rate - r.slope))
+            }
+            _ => (0.0, 0.0),
+        };
+        Ok(estimate)
+    }
+
+    /// Remembers instant k (forgetting any later one a restore made stale).
+    fn remember(&mut self, r: Remembered) {
+        while self.past.back().is_some_and(|p| p.k >= r.k) {
+            self.past.pop_back();
+        }
+        if self.past.len() == ESTIMATE_MEMORY {
+            self.past.pop_front();
+        }
+        self.past.push_back(r);
+    }
+}
+
 /// The sampled law's state: design, held sample, instants and counters.
 #[derive(Clone, Debug, Default)]
 pub struct Stabiliser {
     design: Option<Arc<Design>>,
     predictive: Cache,
+    estimator: Estimator,
     sample: Sample,
     counts: Counts,
     /// t_origin: the instant k = 0.
@@ -303,6 +403,18 @@ impl Stabiliser {
         e[ix::XC] -= c.xc_d;
         let limits = Limits::new(model);
         let lqr = |e: &State| -(design.schedule.gain(l) * e)[0];
+        let raw = e;
+        let (mut estimate, mut slope) = (0.0, 0.0);
+        if c.law == Law::Mpc {
+            let lengths = design.schedule.lengths();
+            let at = lengths[nearest(lengths, l)];
+            (estimate, slope) = self.estimator.estimate(model, at, self.next, &e)?;
+            // Under a force F + Ḟ t the airship's law holds it on x_A = (F + Ḟ t)/kp_a −
+            // kv_a Ḟ/kp_a², ẋ_A = Ḟ/kp_a, with the crane and the load at rest: the weighted
+            // states are zero there, so the MPC plans from the error to that trajectory.
+            e[ix::XA] -= estimate / c.kp_a - c.kv_a * slope / (c.kp_a * c.kp_a);
+            e[ix::VA] -= slope / c.kp_a;
+        }
         let (demand, active, predicted, iterations) = match c.law {
             Law::Mpc => match self.predict(model, &design, &e, l) {
                 Ok(step) => (
@@ -319,6 +431,15 @@ impl Stabiliser {
             law => (lqr(&e), law, f64::NAN, 0),
         };
         let limited = limits.apply(demand, y[ix::XC], y[ix::VC]);
+        if c.law == Law::Mpc {
+            self.estimator.remember(Remembered {
+                k: self.next,
+                e: raw.into(),
+                force: limited.force,
+                estimate,
+                slope,
+            });
+        }
         let stroke_use = if predicted.is_finite() {
             predicted
         } else {
@@ -402,10 +523,7 @@ type Prediction = (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>);
 
 /// The MPC's prediction model at length l: the zero-order-hold discretisation at the prediction
 /// step Tp, and the terminal weight from the discrete Riccati equation with Q·Tp, R·Tp (§6).
-fn predictive_model(
-    model: &Model,
-    l: f64,
-) -> Result<Prediction, ModelError> {
+fn predictive_model(model: &Model, l: f64) -> Result<Prediction, ModelError> {
     let pl = plant_at(model, l)?;
     let tp = model.params().control.mpc_step;
     let a = DMatrix::from_column_slice(8, 8, pl.a.as_slice());
