@@ -239,9 +239,12 @@ impl Default for Params {
 pub const DEFAULT_CONTROL_PERIOD: f64 = 0.01;
 
 /// The default LQR/MPC state weights by Bryson's rule, 1/(acceptable value)², in the order of
-/// [`ix`] (docs/control.md §4): the swing within 2° and 0.02 rad/s, the stroke within 1 m; the
-/// airship's own law holds x_A, and δ follows θ.
-pub const DEFAULT_WEIGHTS: [f64; 8] = [0.0, 1.0, 820.0, 0.0, 0.0, 1.0, 2500.0, 0.0];
+/// [`ix`] (docs/control.md §4): the swing within 0.63° and 0.063 rad/s, the stroke within 1 m
+/// and 1 m/s; the airship's own law holds x_A, and δ follows θ. Chosen on the 45 benchmark
+/// gusts (fmu/model/examples/laws.rs) as the best compromise of lqr (25/45 within 2°, worst
+/// 16.5°) and mpc (26/45, worst 10.1°); the former [0, 1, 820, 0, 0, 1, 2500, 0] gave 24/45,
+/// 18.3° and 27/45, 15.0°.
+pub const DEFAULT_WEIGHTS: [f64; 8] = [0.0, 1.0, 8200.0, 0.0, 0.0, 1.0, 250.0, 0.0];
 
 /// The default weight of F_C²: 1/(300 N)².
 pub const DEFAULT_FORCE_WEIGHT: f64 = 1.0 / 90_000.0;
