@@ -15,7 +15,7 @@ use std::sync::OnceLock;
 
 use crane_model::cdpm::Geometry;
 use crane_model::control::limits::Limited;
-use crane_model::control::stabiliser::{Counts, Sample, Saved};
+use crane_model::control::stabiliser::{Counts, Memory, Sample, Saved};
 use crane_model::control::Law;
 use crane_model::hoist::Command;
 use crane_model::params::{
@@ -324,6 +324,19 @@ impl FmuModel for Crane {
                 for n in [st.next, c.updates, c.saturated, c.guarded, c.fallbacks] {
                     out.put_f64(n as f64);
                 }
+                // The MPC's disturbance estimator: its last instant, if any.
+                out.put_u8(st.memory.is_some() as u8);
+                let m = st.memory.unwrap_or(Memory {
+                    k: 0,
+                    e: [0.0; 8],
+                    force: 0.0,
+                    estimate: 0.0,
+                    slope: 0.0,
+                });
+                out.put_f64(m.k as f64);
+                for v in m.e.iter().chain(&[m.force, m.estimate, m.slope]) {
+                    out.put_f64(*v);
+                }
             }
         }
     }
@@ -479,7 +492,22 @@ fn read_stabiliser(r: &mut ByteReader) -> Result<Saved, String> {
         guarded: count(r.f64()?, "ctrl.guardings")?,
         fallbacks: count(r.f64()?, "ctrl.fallbacks")?,
     };
+    let has_memory = flag(r.u8()?, "estimator")?;
+    let k = count(r.f64()?, "estimator instant")?;
+    let mut e = [0.0; 8];
+    for v in e.iter_mut() {
+        *v = r.f64()?;
+    }
+    let (applied, estimate, slope) = (r.f64()?, r.f64()?, r.f64()?);
+    let memory = has_memory.then_some(Memory {
+        k,
+        e,
+        force: applied,
+        estimate,
+        slope,
+    });
     Ok(Saved {
+        memory,
         sample: Sample {
             demand,
             limited: Limited {

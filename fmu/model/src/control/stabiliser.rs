@@ -24,10 +24,6 @@ const RECENT_DESIGNS: usize = 4;
 /// measured on the 45 gusts, 0.05 s beat 0.2 s (9.9° against 11.0° worst swing).
 const ESTIMATE_TIME: f64 = 0.05;
 
-/// Past samples the disturbance estimator keeps, so that a failed advance that restores an
-/// earlier instant finds the sample before it.
-const ESTIMATE_MEMORY: usize = 64;
-
 /// What one control update decided, held until the next.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Sample {
@@ -126,19 +122,20 @@ impl std::fmt::Debug for Cache {
     }
 }
 
-/// One control instant as the disturbance estimator remembers it.
-#[derive(Clone, Copy, Debug)]
-struct Remembered {
+/// The last control instant as the disturbance estimator remembers it (part of the saved state:
+/// the next estimate depends on it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Memory {
     /// k of the instant.
-    k: u64,
+    pub k: u64,
     /// The state error there.
-    e: [f64; 8],
+    pub e: [f64; 8],
     /// The force applied from it, N.
-    force: f64,
+    pub force: f64,
     /// The filtered disturbance estimate there, N.
-    estimate: f64,
+    pub estimate: f64,
     /// Its filtered rate, N/s.
-    slope: f64,
+    pub slope: f64,
 }
 
 /// The MPC's estimate of the force on the airship that its model does not explain (the gust):
@@ -151,7 +148,7 @@ struct Estimator {
     /// The grid length its model is at, and the model: Ad, and the columns of F_C and of the
     /// airship force over one ctrl.period.
     model: Option<(f64, DMatrix<f64>, DMatrix<f64>)>,
-    past: std::collections::VecDeque<Remembered>,
+    last: Option<Memory>,
 }
 
 impl Estimator {
@@ -182,7 +179,7 @@ impl Estimator {
             self.model = Some((at, ad, bd));
         }
         let e: [f64; 8] = (*e).into();
-        let previous = self.past.iter().rev().find(|r| r.k + 1 == k).copied();
+        let previous = self.last.filter(|r| r.k + 1 == k);
         let estimate = match (previous, self.model.as_ref()) {
             (Some(r), Some((_, ad, bd))) => {
                 let x0 = DVector::from_row_slice(&r.e);
@@ -205,15 +202,9 @@ impl Estimator {
         Ok(estimate)
     }
 
-    /// Remembers instant k (forgetting any later one a restore made stale).
-    fn remember(&mut self, r: Remembered) {
-        while self.past.back().is_some_and(|p| p.k >= r.k) {
-            self.past.pop_back();
-        }
-        if self.past.len() == ESTIMATE_MEMORY {
-            self.past.pop_front();
-        }
-        self.past.push_back(r);
+    /// Remembers instant k.
+    fn remember(&mut self, r: Memory) {
+        self.last = Some(r);
     }
 }
 
@@ -249,6 +240,8 @@ pub struct Saved {
     pub origin: f64,
     /// k of the next control instant.
     pub next: u64,
+    /// The MPC's disturbance estimator's last instant.
+    pub memory: Option<Memory>,
 }
 
 impl Stabiliser {
@@ -332,6 +325,8 @@ impl Stabiliser {
         {
             self.origin = t;
             self.next = 0;
+            // The estimator's last instant belongs to the old grid.
+            self.estimator.last = None;
         }
     }
 
@@ -371,14 +366,18 @@ impl Stabiliser {
             counts: self.counts,
             origin: self.origin,
             next: self.next,
+            memory: self.estimator.last,
         }
     }
 
     /// Restores a saved state; refuses one that is not finite.
     pub fn restore(&mut self, s: Saved) -> Result<(), ModelError> {
         let x = &s.sample;
-        let numbers = [x.demand, x.limited.force, x.stroke_use, s.origin];
-        // A sample not yet taken has a NaN-free default; the MPC's stroke use may be NaN-free too.
+        let mut numbers = vec![x.demand, x.limited.force, x.stroke_use, s.origin];
+        if let Some(m) = &s.memory {
+            numbers.extend_from_slice(&m.e);
+            numbers.extend_from_slice(&[m.force, m.estimate, m.slope]);
+        }
         if !numbers.iter().all(|v| v.is_finite()) {
             return Err(ModelError::Control {
                 reason: format!("saved stabiliser state is not finite: {numbers:?}"),
@@ -388,6 +387,7 @@ impl Stabiliser {
         self.counts = s.counts;
         self.origin = s.origin;
         self.next = s.next;
+        self.estimator.last = s.memory;
         Ok(())
     }
 
@@ -432,7 +432,7 @@ impl Stabiliser {
         };
         let limited = limits.apply(demand, y[ix::XC], y[ix::VC]);
         if c.law == Law::Mpc {
-            self.estimator.remember(Remembered {
+            self.estimator.remember(Memory {
                 k: self.next,
                 e: raw.into(),
                 force: limited.force,
