@@ -53,7 +53,8 @@ def test_riccati_solutions_and_gains_are_scipys(designs):
 def test_the_schedule_is_stable_between_its_grid_points(designs):
     """The scheduled law's interpolated gain is stable at every midpoint of its grid, where it is
     furthest from a design (numpy, from the printed A, B and gains), and no less damped there than
-    the start-up design at 15 m."""
+    the start-up design at 15 m, which with the default weights is unstable at the short lengths
+    the hoist reaches (docs/control.md §5)."""
     sched = designs["schedule"]
     grid, gains = np.array(sched["lengths"]), np.array(sched["gains"])
     mids = 0.5 * (grid[1:] + grid[:-1])
@@ -70,6 +71,7 @@ def test_the_schedule_is_stable_between_its_grid_points(designs):
     assert worst_sched < 0, worst_sched
     # The schedule is at least as well damped as the fixed design over the range.
     assert worst_sched <= worst_fixed + 1e-12, (worst_sched, worst_fixed)
+    assert worst_fixed > 0, worst_fixed
     print(f"slowest closed-loop real part over 2-25 m: scheduled {worst_sched:.4f}, fixed {worst_fixed:.4f}")
 
 
