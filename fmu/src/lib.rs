@@ -23,6 +23,7 @@ use crane_model::params::{
 };
 use crane_model::{
     needs_crane, Clock, Enumerated, Inputs, ModelError, Outputs, Params, Simulation, State,
+    Statistics,
 };
 
 /// The FMU's model: the parameters as set, the held inputs, and once initialised the running
@@ -142,11 +143,12 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
+    /// 4: the run statistics (stats.band, and the statistics after the sampled law's state).
     /// 3: the stabilisers (their parameters, from ctrl.law on, and the sampled law's held
     /// sample, counters and instants). 2: the hoist (its parameters, whether hoist.target and
     /// hoist.speed were set, the rate input, the drive's origin and command). 1: the release
     /// before hoisting.
-    const STATE_LAYOUT: u32 = 3;
+    const STATE_LAYOUT: u32 = 4;
     /// The release before hoisting (layout 1): its states load, with the hoist at rest at
     /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs).
     const EARLIER_STATES: &'static [&'static str] = &["{1f885eb0-49fa-7cff-f69b-dda3b5888edc}"];
@@ -324,6 +326,7 @@ impl FmuModel for Crane {
                 for n in [st.next, c.updates, c.saturated, c.guarded, c.fallbacks] {
                     out.put_f64(n as f64);
                 }
+                write_statistics(sim.statistics(), out);
             }
         }
     }
@@ -332,9 +335,11 @@ impl FmuModel for Crane {
         // Layout 1 knew neither the hoist's parameters (the rows from cable.stored on, appended
         // to the table) nor its flags, rate input and drive: those keep their defaults, the
         // hoist at rest at cable.length. Layout 2 knew no stabiliser (the rows from ctrl.law on):
-        // the PD law, as it was then.
+        // the PD law, as it was then. Layout 3 knew no run statistics (stats.band, the last
+        // row): they start empty at the restored time.
         let hoisting = layout >= 2;
         let stabilisers = layout >= 3;
+        let statistics = layout >= 4;
         let first_new = |name: &str| {
             PARAMS
                 .iter()
@@ -344,6 +349,7 @@ impl FmuModel for Crane {
         let rows = match layout {
             1 => first_new("cable.stored"),
             2 => first_new(CONTROL_LAW),
+            3 => first_new(STATS_BAND),
             _ => PARAMS.len(),
         };
         // The geometry's points come from this instance's resources, the rest from the state.
@@ -430,6 +436,11 @@ impl FmuModel for Crane {
                     sim.restore_stabiliser(saved)
                         .map_err(|e| format!("serialized state: {e}"))?;
                 }
+                sim.restore_statistics(if statistics {
+                    read_statistics(r)?
+                } else {
+                    Statistics::empty(clock.now())
+                });
                 Some(sim)
             }
             b => return Err(format!("serialized state: bad simulation flag {b}")),
@@ -497,6 +508,105 @@ fn read_stabiliser(r: &mut ByteReader) -> Result<Saved, String> {
     })
 }
 
+/// The parameter layout 4 added (the last row of the table).
+const STATS_BAND: &str = "stats.band";
+
+/// The run statistics (layout 4), in the order [`read_statistics`] reads them.
+fn write_statistics(s: &Statistics, out: &mut Vec<u8>) {
+    for v in [
+        s.theta_peak,
+        s.delta_peak,
+        s.xa_peak,
+        s.xc_peak,
+        s.fa_peak,
+        s.fc_peak,
+        s.stroke_use_peak,
+        s.settling_time,
+        s.last_time,
+        s.last_theta,
+        s.margin_min,
+        s.tension_min,
+        f64::from(s.status_worst),
+        s.tension_samples as f64,
+        s.next_tension,
+    ] {
+        out.put_f64(v);
+    }
+    out.put_u8(s.not_ok as u8);
+}
+
+fn read_statistics(r: &mut ByteReader) -> Result<Statistics, String> {
+    let mut v = [0.0; 15];
+    for x in &mut v {
+        *x = r.f64()?;
+    }
+    let [theta_peak, delta_peak, xa_peak, xc_peak, fa_peak, fc_peak, stroke_use_peak, settling_time, last_time, last_theta, margin_min, tension_min, status, samples, next_tension] =
+        v;
+    let bad = |name: &str, x: f64| Err(format!("serialized state: bad statistics {name} {x}"));
+    for (name, x) in [
+        ("peak", theta_peak),
+        ("peak", delta_peak),
+        ("peak", xa_peak),
+        ("peak", xc_peak),
+        ("peak", fa_peak),
+        ("peak", fc_peak),
+        ("peak", stroke_use_peak),
+    ] {
+        if !(x.is_finite() && x >= 0.0) {
+            return bad(name, x);
+        }
+    }
+    // NaN before the first observation or sample; never infinite.
+    for (name, x) in [
+        ("settling time", settling_time),
+        ("next tension sample", next_tension),
+    ] {
+        if !x.is_finite() {
+            return bad(name, x);
+        }
+    }
+    for (name, x) in [
+        ("last time", last_time),
+        ("last theta", last_theta),
+        ("margin", margin_min),
+        ("tension", tension_min),
+    ] {
+        if x.is_infinite() {
+            return bad(name, x);
+        }
+    }
+    let (lo, hi) = crane_model::cdpm::TensionStatus::INFO.code_range();
+    if !(status.fract() == 0.0 && (f64::from(lo)..=f64::from(hi)).contains(&status)) {
+        return bad("status", status);
+    }
+    if !(samples.fract() == 0.0 && (0.0..9.0e15).contains(&samples)) {
+        return bad("samples", samples);
+    }
+    let not_ok = match r.u8()? {
+        0 => false,
+        1 => true,
+        b => return Err(format!("serialized state: bad statistics flag {b}")),
+    };
+    Ok(Statistics {
+        theta_peak,
+        delta_peak,
+        xa_peak,
+        xc_peak,
+        fa_peak,
+        fc_peak,
+        stroke_use_peak,
+        settling_time,
+        last_time,
+        last_theta,
+        margin_min,
+        tension_min,
+        status_worst: status as i32,
+        not_ok,
+        tension_samples: samples as u64,
+        next_tension,
+    })
+}
+
 fmi2::export_fmi2!(Crane);
 
 #[cfg(test)]
@@ -536,6 +646,47 @@ mod tests {
             c.params.solver.tolerance, 1e-3,
             "moved to the range's bound"
         );
+    }
+
+    /// A layout-3 payload (no stats.band row, no statistics) loads with the statistics empty
+    /// at the restored time and the band at its default; the run goes on as before.
+    #[test]
+    fn a_layout_3_state_loads_with_empty_statistics() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.params.stats_band = 0.02;
+        a.exit_initialization().unwrap();
+        for _ in 0..2500 {
+            a.do_step(0.01).unwrap();
+        }
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        // Layout 3 = layout 4 without the last parameter row and the statistics at the end.
+        let band = 8 * (PARAMS.len() - 1);
+        assert_eq!(PARAMS.last().unwrap().name, STATS_BAND);
+        assert_eq!(bytes[band..band + 8], 0.02f64.to_le_bytes());
+        let mut old = [&bytes[..band], &bytes[band + 8..bytes.len() - (15 * 8 + 1)]].concat();
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&old);
+        b.load(3, &mut r).unwrap();
+        r.finish().unwrap();
+        let (sa, sb) = (a.sim.as_ref().unwrap(), b.sim.as_ref().unwrap());
+        assert_eq!(sb.state(), sa.state());
+        // (NaN fields: compared as text.)
+        let empty = Statistics::empty(25.0);
+        assert_eq!(format!("{:?}", sb.statistics()), format!("{empty:?}"));
+        assert_eq!(b.params.stats_band, crane_model::statistics::DEFAULT_BAND);
+        assert!(sa.statistics().theta_peak > 0.0);
+        // The same bytes as layout 4 are short: refused.
+        let mut c = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&old);
+        assert!(c.load(4, &mut r).and_then(|()| r.finish()).is_err());
+        // A layout-4 state whose statistics are damaged is refused.
+        old = bytes.clone();
+        let peak = bytes.len() - (15 * 8 + 1);
+        old[peak..peak + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+        let mut r = ByteReader::new(&old);
+        let e = c.load(4, &mut r).unwrap_err();
+        assert!(e.contains("statistics"), "{e}");
     }
 
     #[test]

@@ -394,7 +394,8 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
     // which act only once a step is taken, the hoist's speed limit and cruise speed, which shape
     // its profile after the first instant (where it starts at rest and accelerates at hoist.aMax
     // whatever they are; the MPC's case, at rest, shows that hoist.target acts), and the control
-    // period, which says when the second sample is taken.
+    // period, which says when the second sample is taken; and the run statistics' band, which
+    // only places the settling time once θ has left it.
     let still: Vec<&str> = table
         .iter()
         .filter(|v| is_known(v) && !moved_something.contains(v.name))
@@ -408,7 +409,8 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
             "solver.maxSteps",
             "hoist.vMax",
             "hoist.speed",
-            "ctrl.period"
+            "ctrl.period",
+            "stats.band"
         ]
     );
 }

@@ -62,7 +62,9 @@ fn set_real(inst: &mut Instance<Crane>, name: &str, x: f64) {
 /// A state the release before hoisting serialized at t = 25 s of the default gust run (payload
 /// layout 1, format version 1, that release's GUID) loads into this FMU, and continuing from it
 /// gives bit for bit what this FMU computes without the interruption (no hoisting: the same
-/// equations), every output but `cable.tension`, whose formula changed (docs/hoisting.md §5).
+/// equations), every output but `cable.tension`, whose formula changed (docs/hoisting.md §5),
+/// and the run statistics (`stats.*`), which that layout did not have: they start empty at the
+/// restored time.
 #[test]
 fn a_state_of_the_release_before_hoisting_still_loads() {
     let bytes = include_bytes!("data/state_layout1.bin");
@@ -78,12 +80,17 @@ fn a_state_of_the_release_before_hoisting_still_loads() {
     let (a, b) = (outputs(&mut restored), outputs(&mut straight));
     assert!(a.len() > 50);
     for ((name, x), (_, y)) in a.iter().zip(&b) {
-        if *name != "cable.tension" {
+        if *name != "cable.tension" && !name.starts_with("stats.") {
             assert_eq!(x.to_bits(), y.to_bits(), "{name}: {x} vs {y}");
         }
     }
-    // The hoist of a layout-1 state hangs at rest at cable.length.
+    // The statistics of the restored run saw 25–26 s only: two tension samples a 20th of a
+    // second apart, and the swing of that second.
     let get = |o: &[(&str, f64)], n: &str| o.iter().find(|(m, _)| *m == n).unwrap().1;
+    assert_eq!(get(&a, "stats.tensionSamples"), 21.0);
+    assert_eq!(get(&b, "stats.tensionSamples"), 521.0);
+    assert!(get(&a, "stats.thetaPeak") < get(&b, "stats.thetaPeak"));
+    // The hoist of a layout-1 state hangs at rest at cable.length.
     assert_eq!(get(&a, "cable.l"), 15.0);
     assert_eq!(get(&a, "cable.lDot"), 0.0);
     // A state of another GUID is still refused.
@@ -121,4 +128,46 @@ fn a_state_saved_while_hoisting_continues_bit_identically() {
             assert_eq!(x.to_bits(), y.to_bits(), "{name}: {x} vs {y}");
         }
     }
+}
+
+/// The run statistics are part of the state: restored in the same instance and in a new one
+/// from the bytes, a run continues to the statistics of the run never interrupted, bit for bit.
+#[test]
+fn the_run_statistics_are_part_of_the_state() {
+    let mut a = instance();
+    steps(&mut a, 0, 2500); // into the gust
+    let mut slot: fmi2FMUstate = std::ptr::null_mut();
+    a.get_state(&mut slot).unwrap();
+    let bytes = a.serialize(slot).unwrap();
+    steps(&mut a, 2500, 4000);
+    let straight = outputs(&mut a);
+    let stats: Vec<_> = straight
+        .iter()
+        .filter(|(n, _)| n.starts_with("stats."))
+        .collect();
+    assert!(stats.len() >= 12, "{stats:?}");
+    let get = |o: &[(&str, f64)], n: &str| o.iter().find(|(m, _)| *m == n).unwrap().1;
+    assert!(get(&straight, "stats.thetaPeak") > 0.01);
+    assert!(get(&straight, "stats.settlingTime") > 20.0);
+
+    a.set_state(slot).unwrap();
+    steps(&mut a, 2500, 4000);
+    let mut b = instance();
+    let mut slot_b: fmi2FMUstate = std::ptr::null_mut();
+    b.deserialize(&bytes, &mut slot_b).unwrap();
+    b.set_state(slot_b).unwrap();
+    steps(&mut b, 2500, 4000);
+    for run in [outputs(&mut a), outputs(&mut b)] {
+        for ((name, x), (_, y)) in run.iter().zip(&straight) {
+            assert_eq!(x.to_bits(), y.to_bits(), "{name}: {x} vs {y}");
+        }
+    }
+    // A reset starts a new run: its statistics are those of the initial point.
+    a.reset().unwrap();
+    a.setup_experiment(None, 0.0, None).unwrap();
+    a.enter_initialization().unwrap();
+    a.exit_initialization().unwrap();
+    let fresh = outputs(&mut a);
+    assert_eq!(get(&fresh, "stats.thetaPeak"), 0.0);
+    assert_eq!(get(&fresh, "stats.tensionSamples"), 1.0);
 }

@@ -9,6 +9,7 @@
 //! - [`actuation`]: the PD stabiliser, external forces and the Ricker gust (§5.4);
 //! - [`simulation`]: state, clock and the adaptive Dormand–Prince 5(4) stepper (docs/solver.md);
 //! - [`outputs`]: what is reported at each instant;
+//! - [`statistics`]: running extrema, settling time and worst tensions of a run (`stats.*`);
 //! - [`linear`]: the linearisation at the origin (§6);
 //! - [`control`]: the stabilisers: laws, limits, LQR and MPC design (docs/control.md).
 
@@ -25,6 +26,7 @@ pub mod linear;
 pub mod outputs;
 pub mod params;
 pub mod simulation;
+pub mod statistics;
 
 pub use actuation::{Forces, Inputs};
 pub use coefficients::Coefficients;
@@ -34,3 +36,4 @@ pub use error::ModelError;
 pub use outputs::{all_outputs, needs_crane, Outputs, OUTPUTS};
 pub use params::{CuboidEnergy, Param, Params, Variant, PARAMS};
 pub use simulation::{Clock, Simulation, SolverStats, State};
+pub use statistics::Statistics;

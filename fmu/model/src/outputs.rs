@@ -8,6 +8,7 @@ use super::control::Law;
 use super::dynamics::{Model, Vec4};
 use super::hoisting::{self, Reeling};
 use super::simulation::State;
+use super::statistics::Statistics;
 use crate::Enumerated;
 
 /// The outputs at one instant (state, accelerations, forces, energies, momenta, load position).
@@ -39,6 +40,8 @@ pub struct Outputs {
     pub crane: CraneState,
     /// The crane law's own state (docs/control.md §8).
     pub control: ControlReport,
+    /// The run's statistics so far (statistics.rs).
+    pub stats: Statistics,
 }
 
 /// What the crane's law is doing at one instant.
@@ -108,6 +111,7 @@ impl Outputs {
             hoist_power: f_l * reel.l_dot,
             crane: CraneState::default(),
             control: ControlReport::default(),
+            stats: Statistics::default(),
         }
     }
 
@@ -255,6 +259,27 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("ctrl.mpcIterations", "1", "Solver iterations of the MPC at the last update", o => f64::from(o.control.iterations)),
     out!("cdpm.minTensionMargin", "N", "Distance of the closest crane cable tension to a limit", o => o.crane.margin; feeds FC, crane true),
     out!("cdpm.residual", "1", "Relative wrench residual |W t - w_req| / |w_req| of the reported tensions", o => o.crane.residual; feeds FC, crane true),
+    out!("stats.thetaPeak", "rad", "Run statistics: max |theta| at the start and every accepted internal step", o => o.stats.theta_peak),
+    out!("stats.deltaPeak", "1/m", "Run statistics: max |delta| at the start and every accepted internal step", o => o.stats.delta_peak),
+    out!("stats.xAPeak", "m", "Run statistics: max |x_A| at the start and every accepted internal step", o => o.stats.xa_peak),
+    out!("stats.xCPeak", "m", "Run statistics: max |x_C| at the start and every accepted internal step", o => o.stats.xc_peak),
+    out!("stats.FAPeak", "N", "Run statistics: max |F_A| applied, at the start and every accepted internal step", o => o.stats.fa_peak),
+    out!("stats.FCPeak", "N", "Run statistics: max |F_C| applied, at the start and every accepted internal step", o => o.stats.fc_peak),
+    out!("stats.strokeUsePeak", "1", "Run statistics: max of ctrl.strokeUse at the start and every accepted internal step", o => o.stats.stroke_use_peak),
+    out!("stats.settlingTime", "s", "Run statistics: the last instant |theta| was outside stats.band (exits into the band interpolated linearly between internal steps); 0 if never", o => o.stats.settling_time),
+    out!("stats.tensionMarginMin", "N", "Run statistics: min of cdpm.minTensionMargin, sampled every 0.05 s of simulated time (NaN: no finite sample)", o => o.stats.margin_min),
+    out!("stats.tensionMin", "N", "Run statistics: min tension of the eight crane cables, sampled every 0.05 s of simulated time (NaN: no finite sample)", o => o.stats.tension_min),
+    OutputSpec {
+        name: "stats.tensionStatusWorst",
+        unit: "",
+        description: "Run statistics: the highest cdpm.status code, sampled every 0.05 s of simulated time",
+        get: |o| f64::from(o.stats.status_worst),
+        kind: OutputKind::Enumeration(<crate::cdpm::TensionStatus as crate::Enumerated>::INFO),
+        feedthrough: &[],
+        crane: false,
+    },
+    out!("stats.tensionNotOk", "1", "Run statistics: 1 if a sampled cdpm.status (every 0.05 s of simulated time) was not ok, else 0", o => f64::from(u8::from(o.stats.not_ok))),
+    out!("stats.tensionSamples", "1", "Run statistics: tension distributions sampled so far", o => o.stats.tension_samples as f64),
 ];
 
 /// The eight winches' outputs, in cable order.

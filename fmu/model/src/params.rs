@@ -168,6 +168,13 @@ pub struct Params {
     pub crane: Crane,
     /// The hoist: stored cable, drive limits and what it follows.
     pub hoist: Hoist,
+    /// The band of |θ| for the settling time of the run statistics, rad (statistics.rs).
+    #[serde(default = "default_band")]
+    pub stats_band: f64,
+}
+
+fn default_band() -> f64 {
+    crate::statistics::DEFAULT_BAND
 }
 
 impl Default for Params {
@@ -231,6 +238,7 @@ impl Default for Params {
                 target: None,
                 speed: None,
             },
+            stats_band: crate::statistics::DEFAULT_BAND,
         }
     }
 }
@@ -1004,6 +1012,15 @@ pub const PARAMS: &[Param] = &[
         Fixed,
         "Prediction step of the MPC: F_C is held over each",
         control.mpc_step
+    ),
+    real!(
+        "stats.band",
+        "b_theta",
+        "rad",
+        Positive,
+        Tunable,
+        "Band of |theta| for stats.settlingTime (default 0.5 deg)",
+        stats_band
     ),
 ];
 

@@ -15,6 +15,7 @@ use super::hoist::{Command, Drive, Limits, Segment};
 use super::hoisting::Reeling;
 use super::outputs::{ControlReport, Outputs};
 use super::params::{ix, Params};
+use super::statistics::{Point, Statistics};
 
 /// y = (x_A, x_C, θ, δ, ẋ_A, ẋ_C, θ̇, δ̇).
 pub type State = SVector<f64, 8>;
@@ -158,6 +159,8 @@ pub struct Simulation {
     /// The step-size controller's next internal step, s (solver state).
     step: f64,
     stats: SolverStats,
+    /// The run's statistics (statistics.rs): observed at the start and every accepted step.
+    statistics: Statistics,
 }
 
 /// The stepper's progress through one advance: the state, the controller's step, the work.
@@ -167,6 +170,7 @@ struct Run {
     stats: SolverStats,
     /// Internal steps taken in this advance, against the work cap.
     taken: u64,
+    statistics: Statistics,
 }
 
 /// Work done by the stepper since the simulation was created (for benchmarks and diagnostics;
@@ -207,9 +211,56 @@ impl Simulation {
             stabiliser,
             step: FIRST_STEP,
             stats: SolverStats::default(),
+            statistics: Statistics::empty(t0),
         };
         sim.sample_if_due()?;
+        sim.observe_start();
         Ok(sim)
+    }
+
+    /// The run statistics observe the initial point (a state the model cannot evaluate is left
+    /// to the first step to refuse).
+    fn observe_start(&mut self) {
+        let t = self.time();
+        if let Ok((dy, _)) = self.derivative(t, &self.y) {
+            let mut s = self.statistics;
+            let segment = self.drive.segment_at(t);
+            self.observe(&mut s, &self.crane_law(), &segment, t, &self.y, &dy);
+            self.statistics = s;
+        }
+    }
+
+    /// The run statistics observe (t, y), ẏ = dy, F_C from `crane` on the drive's `segment`.
+    fn observe(
+        &self,
+        statistics: &mut Statistics,
+        crane: &CraneLaw,
+        segment: &Segment,
+        t: f64,
+        y: &State,
+        dy: &State,
+    ) {
+        let forces = self.forces_with(crane, t, y);
+        let point = Point {
+            t,
+            y,
+            dy,
+            forces: &forces,
+            l: reeling(segment, t).l,
+            crane,
+            held_stroke_use: self.stabiliser.sample().stroke_use,
+        };
+        statistics.observe(&self.model, &point);
+    }
+
+    /// The run's statistics so far.
+    pub fn statistics(&self) -> &Statistics {
+        &self.statistics
+    }
+
+    /// Restores saved statistics (FMU state).
+    pub fn restore_statistics(&mut self, statistics: Statistics) {
+        self.statistics = statistics;
     }
 
     /// Takes a sampled law's update now if one is due (at the start, and when a switch into a
@@ -429,6 +480,7 @@ impl Simulation {
             step: self.step.min(solver.max_step),
             stats: self.stats,
             taken: 0,
+            statistics: self.statistics,
         };
         // Offsets of the pieces' ends from t0. A switch closer to a piece's ends than the
         // stepper's smallest step is not cut there: the drive itself is exact in time, and
@@ -457,6 +509,7 @@ impl Simulation {
         self.y = run.y;
         self.step = run.step;
         self.stats = run.stats;
+        self.statistics = run.statistics;
         self.clock.add(h);
         Ok(())
     }
@@ -500,6 +553,8 @@ impl Simulation {
                     }
                 }
                 k1 = k7;
+                let (crane, segment) = (&piece.crane, &piece.segment);
+                self.observe(&mut run.statistics, crane, segment, t0 + done, &y, &k1);
                 let proposal = (hs * step_factor(norm)).min(solver.max_step);
                 // A step clipped to the end says nothing about the step the dynamics allow.
                 step = if last { step.max(proposal) } else { proposal };
@@ -513,6 +568,7 @@ impl Simulation {
             step,
             stats,
             taken: run.taken,
+            statistics: run.statistics,
         };
         Ok(())
     }
@@ -586,6 +642,7 @@ impl Simulation {
         let (dy, forces) = self.derivative(t, &self.y)?;
         let mut o = Outputs::new(&self.model, t, &self.y, &dy, &forces, &self.reeling());
         o.control = self.control_report();
+        o.stats = self.statistics;
         Ok(o)
     }
 
