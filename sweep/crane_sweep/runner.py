@@ -67,7 +67,8 @@ def check_fingerprint(study, out_dir):
 def spec(study):
     """What the workers need, as plain data."""
     return {"fixed": study.fixed, "metrics": list(study.metrics), "output_step": study.output_step,
-            "steps": study.steps, "band_deg": study.settling_band_deg}
+            "steps": study.steps, "band_deg": study.settling_band_deg,
+            "scenarios": [over for _, over in study.scenarios]}
 
 
 def _prepare(study, out_dir):

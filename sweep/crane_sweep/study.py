@@ -3,7 +3,7 @@ modelDescription.xml before any run starts, and every problem is named.
 
     fmu = "../target/fmu/CraneAirship.fmu"   # relative to the study file
     horizon = 140.0                          # s
-    output_step = 0.01                       # s: communication step and sampling of the metrics
+    output_step = 0.01                       # s: communication step (metrics: the FMU's statistics)
     batch_size = 8                           # runs per Dask task (one FMU instance per batch)
     metrics = ["peak_theta_deg", ...]        # default: all
     settling_band_deg = 0.5                  # |θ| band for the settling time
@@ -16,6 +16,15 @@ modelDescription.xml before any run starts, and every problem is named.
     "gust.A" = { range = [50.0, 800.0], count = 6 }
     "gust.f" = { values = [0.02, 0.05, 0.1] }
     "ctrl.kvTheta" = { random = [5000.0, 20000.0], count = 4, seed = 1 }
+
+    [[scenario]]                             # optional: each crossed with [sweep]
+    name = "hoisting 15 -> 25 m"             # start values over [fixed]
+    "hoist.target" = 25.0
+
+    [report]                                 # optional
+    group_by = "ctrl.law"                    # a summary table with one row per value
+    baseline = 1                             # the value the worst peak swing is compared with
+    heatmaps = ["gust.A", "gust.f"]          # the heat maps' axes (default: the first two swept)
 """
 
 import dataclasses
@@ -28,40 +37,61 @@ import zlib
 
 import numpy as np
 
-# Metric name -> (description, needs the crane outputs).
+# Metric name -> description. Every metric comes from the FMU's run statistics (stats.*), read
+# once at the end of a run: extrema at the start and every accepted internal step of the FMU's
+# stepper, the crane's tensions sampled every 0.05 s of simulated time (docs/performance.md).
 METRICS = {
     "peak_theta_deg": "peak |θ|, degrees",
     "peak_delta": "peak |δ|",
     "peak_xA": "peak |x_A|, m",
     "peak_xC": "peak |x_C|, m",
-    "settling_theta": "settling time of θ, from t = 0: the first sample time from which |θ| stays within the band, s (0: never outside; NaN: outside at the horizon)",
+    "settling_theta": "settling time of θ, from t = 0: the last instant |θ| was outside the band (the exit interpolated between internal steps), s (0: never outside; NaN: outside at the horizon)",
     "peak_FA": "peak |F_A|, N",
-    "peak_FC": "peak |F_C|, N",
-    "min_cable_tension": "minimum tension of the eight crane cables, N (NaN where no distribution is feasible)",
-    "tension_not_ok": "1 if the crane's tension status (cdpm.status) was ever other than the FMU's `ok` item, else 0",
-    "worst_tension_status": "the highest cdpm.status code of the run (the FMU's modelDescription.xml names the codes: the items of cdpm.status's Enumeration type)",
+    "peak_FC": "peak |F_C| applied, N",
+    "min_cable_tension": "minimum tension of the eight crane cables, N, sampled every 0.05 s (NaN where no distribution is feasible)",
+    "min_tension_margin": "minimum distance of a crane cable's tension to a limit (cdpm.minTensionMargin), N, sampled every 0.05 s",
+    "tension_not_ok": "1 if the crane's tension status (cdpm.status), sampled every 0.05 s, was ever other than ok, else 0",
+    "worst_tension_status": "the highest cdpm.status code sampled (the FMU's modelDescription.xml names the codes: the items of the TensionStatus type)",
+    "peak_stroke_use": "peak of the predicted stroke use ctrl.strokeUse (1: the cuboid would reach ctrl.xcMax)",
+    "fallbacks": "MPC updates that fell back to the scheduled LQR (ctrl.fallbacks at the end)",
+    "saturations": "control updates the force limit clipped (ctrl.saturations at the end)",
+    "guardings": "control updates the stroke guard changed (ctrl.guardings at the end)",
 }
 
-# FMU outputs each metric is computed from.
+# FMU outputs each metric is computed from, read once at the end of a run.
 OUTPUTS = {
-    "peak_theta_deg": ["cable.theta"],
-    "peak_delta": ["cable.delta"],
-    "peak_xA": ["airship.x"],
-    "peak_xC": ["cuboid.x"],
-    "settling_theta": ["cable.theta"],
-    "peak_FA": ["force.FA"],
-    "peak_FC": ["force.FC"],
-    "min_cable_tension": [f"winch[{i}].tension" for i in range(1, 9)],
-    "tension_not_ok": ["cdpm.status"],
-    "worst_tension_status": ["cdpm.status"],
+    "peak_theta_deg": ["stats.thetaPeak"],
+    "peak_delta": ["stats.deltaPeak"],
+    "peak_xA": ["stats.xAPeak"],
+    "peak_xC": ["stats.xCPeak"],
+    # The band's end: the run has settled if |θ| is within the band at the horizon.
+    "settling_theta": ["stats.settlingTime", "cable.theta"],
+    "peak_FA": ["stats.FAPeak"],
+    "peak_FC": ["stats.FCPeak"],
+    "min_cable_tension": ["stats.tensionMin"],
+    "min_tension_margin": ["stats.tensionMarginMin"],
+    "tension_not_ok": ["stats.tensionNotOk"],
+    "worst_tension_status": ["stats.tensionStatusWorst"],
+    "peak_stroke_use": ["stats.strokeUsePeak"],
+    "fallbacks": ["ctrl.fallbacks"],
+    "saturations": ["ctrl.saturations"],
+    "guardings": ["ctrl.guardings"],
 }
 
-# The Enumeration output with the crane's tension status, and the name of its item for a valid
-# distribution.
-TENSION_STATUS = "cdpm.status"
+# The parameter the settling band is given to (settling_band_deg, in rad); a study does not set
+# it itself.
+BAND = "stats.band"
+
+# The Enumeration output with the crane's worst tension status, and the name of its item for a
+# valid distribution.
+TENSION_STATUS = "stats.tensionStatusWorst"
 TENSION_OK = "ok"
 
-TOP_KEYS = {"fmu", "horizon", "output_step", "batch_size", "metrics", "settling_band_deg", "fixed", "sweep"}
+TOP_KEYS = {"fmu", "horizon", "output_step", "batch_size", "metrics", "settling_band_deg", "fixed",
+            "sweep", "scenario", "report"}
+
+# The swept pseudo-variable of a study with [[scenario]] tables: the scenario's index.
+SCENARIO = "scenario"
 
 
 class StudyError(ValueError):
@@ -80,6 +110,25 @@ class Study:
     fixed: dict
     sweep: dict  # name -> tuple of values, in file order
     units: dict = dataclasses.field(default_factory=dict)  # swept variable -> unit (for plots)
+    # swept Enumeration variable -> {code: item name} (for tables and plots)
+    labels: dict = dataclasses.field(default_factory=dict)
+    report: dict = dataclasses.field(default_factory=dict)  # the [report] table, checked
+    # [[scenario]] tables: (name, {variable: value}); swept as SCENARIO = 0, 1, …
+    scenarios: tuple = ()
+
+    def label(self, name, value):
+        """A swept value as text: an enumeration's item name, a scenario's name, else the number."""
+        if name == SCENARIO and self.scenarios:
+            return self.scenarios[int(value)][0]
+        names = self.labels.get(name)
+        return names.get(int(value), f"{value:g}") if names else f"{value:g}"
+
+    def start_values(self, case):
+        """The start values of a case: [fixed], its scenario's, its swept values."""
+        case = dict(case)
+        index = case.pop(SCENARIO, None)
+        over = self.scenarios[int(index)][1] if index is not None else {}
+        return {**self.fixed, **over, **case}
 
     @property
     def steps(self):
@@ -113,6 +162,7 @@ class Study:
             "horizon": self.horizon, "output_step": self.output_step, "metrics": self.metrics,
             "band": self.settling_band_deg, "fixed": self.fixed,
             "sweep": {k: list(v) for k, v in self.sweep.items()},
+            **({"scenarios": [list(s) for s in self.scenarios]} if self.scenarios else {}),
         }, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -276,7 +326,8 @@ def load_study(path):
     sweep = raw.get("sweep", {})
     if not isinstance(sweep, dict) or not sweep:
         raise StudyError("sweep: at least one swept variable")
-    swept = {}
+    scenarios = _scenarios(raw.get("scenario", []), sweep, settable, variables)
+    swept = {SCENARIO: tuple(float(i) for i in range(len(scenarios)))} if scenarios else {}
     for name, spec in sweep.items():
         settable(f"sweep.\"{name}\"", name)
         if name in fixed_values:
@@ -287,14 +338,87 @@ def load_study(path):
     for m in metrics:
         for o in OUTPUTS[m]:
             if o not in variables:
-                raise StudyError(f"metrics: {m} needs the output {o!r}, which this FMU does not have")
-            if o == TENSION_STATUS:
-                try:
-                    ok_code(variables[o])
-                except StudyError as e:
-                    raise StudyError(f"metrics: {m}: {e}") from None
+                raise StudyError(f"metrics: {m} needs the output {o!r}, which this FMU does not have "
+                                 "(an FMU without the run statistics stats.* is older than this tool)")
+    if "settling_theta" in metrics:
+        if BAND not in variables:
+            raise StudyError(f"metrics: settling_theta needs the parameter {BAND!r}, which this FMU does not have")
+        if BAND in fixed_values or BAND in swept:
+            raise StudyError(f"{BAND} is set from settling_band_deg; do not set it in [fixed] or [sweep]")
+        check_value("settling_band_deg", variables[BAND], float(np.radians(band)))
     def unit(v):
         return v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+    labels = {n: {c: k for k, c in items(variables[n]).items()}
+              for n in swept
+              if n in variables and variables[n].type == "Enumeration" and variables[n].declaredType is not None}
+    report = _report(raw.get("report", {}), swept, labels)
+    if BAND in {k for _, over in scenarios for k in over} and "settling_theta" in metrics:
+        raise StudyError(f"{BAND} is set from settling_band_deg; do not set it in a scenario")
     return Study(path=path, fmu=fmu, horizon=horizon, output_step=step, batch_size=batch,
                  metrics=tuple(metrics), settling_band_deg=band, fixed=fixed_values, sweep=swept,
-                 units={n: unit(variables[n]) for n in swept})
+                 units={n: unit(variables[n]) if n in variables else "" for n in swept},
+                 labels=labels, report=report, scenarios=tuple(scenarios))
+
+
+def _scenarios(raw, sweep, settable, variables):
+    """The [[scenario]] tables: [(name, {variable: value})], each checked like [fixed]."""
+    if not isinstance(raw, list) or not all(isinstance(s, dict) for s in raw):
+        raise StudyError("scenario: use [[scenario]] tables (name = \"...\" and start values)")
+    out, names = [], set()
+    for k, s in enumerate(raw):
+        where = f"scenario {k + 1}"
+        name = s.get("name")
+        if not isinstance(name, str) or not name:
+            raise StudyError(f"{where}: needs name = \"...\"")
+        if name in names:
+            raise StudyError(f"{where}: the name {name!r} is taken")
+        names.add(name)
+        values = {}
+        for var, v in s.items():
+            if var == "name":
+                continue
+            w = f"{where} ({name}): \"{var}\""
+            settable(w, var)
+            if var in sweep:
+                raise StudyError(f"{w}: also in [sweep]")
+            values[var] = v if isinstance(v, bool) else _number(w, v)
+            check_value(w, variables[var], values[var])
+        out.append((name, values))
+    return out
+
+
+REPORT_KEYS = {"group_by", "baseline", "heatmaps"}
+
+
+def _report(raw, swept, labels):
+    """The [report] table, checked: group_by (default ctrl.law when swept), baseline (a value of
+    it, a number or an enumeration item's name; default its first value), heatmaps (two swept
+    variables; default the first two)."""
+    if not isinstance(raw, dict):
+        raise StudyError("report: must be a table")
+    extra = set(raw) - REPORT_KEYS
+    if extra:
+        raise StudyError(f"report: unknown key(s) {sorted(extra)}; known: {sorted(REPORT_KEYS)}")
+    group = raw.get("group_by", "ctrl.law" if "ctrl.law" in swept else None)
+    out = {"group_by": None, "baseline": None, "heatmaps": [n for n in swept if n != SCENARIO][:2]}
+    if group is not None:
+        if group not in swept:
+            raise StudyError(f"report.group_by: {group!r} is not a swept variable")
+        base = raw.get("baseline", swept[group][0])
+        if isinstance(base, str):
+            codes = {v: k for k, v in labels.get(group, {}).items()}
+            if base not in codes:
+                raise StudyError(f"report.baseline: {base!r} is not an item of {group}")
+            base = float(codes[base])
+        else:
+            base = _number("report.baseline", base)
+        if base not in swept[group]:
+            raise StudyError(f"report.baseline: {base:g} is not a swept value of {group}")
+        out["group_by"], out["baseline"] = group, base
+    if "heatmaps" in raw:
+        axes = raw["heatmaps"]
+        if not (isinstance(axes, list) and len(axes) == 2 and axes[0] != axes[1]
+                and all(isinstance(a, str) and a in swept for a in axes)):
+            raise StudyError(f"report.heatmaps: two different swept variables, not {axes!r}")
+        out["heatmaps"] = axes
+    return out

@@ -1,5 +1,6 @@
 """What runs on a Dask worker: a batch of cases on one FMU instance, each reduced to its
-metrics. The FMU reaches every worker — restarted ones too — through a worker plugin, which
+metrics, which the FMU's run statistics (stats.*) give at the end of the run: the worker steps
+and reads once. The FMU reaches every worker — restarted ones too — through a worker plugin, which
 writes and extracts it once per worker process; each batch instantiates it once and resets it
 between runs. A run the FMU refuses or fails is recorded with its error, not raised: one bad
 case must not stop a study."""
@@ -16,7 +17,7 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 import numpy as np
 
-from .study import OUTPUTS, TENSION_STATUS, ok_code
+from .study import BAND, OUTPUTS, SCENARIO
 
 # Per worker process: sha256 of the FMU -> (unzip folder, model description, variables by name).
 _EXTRACTED = {}
@@ -72,42 +73,21 @@ def _set(slave, var, value):
         raise ValueError(f"{var.name}: {var.type} variables cannot be swept")
 
 
-def metrics(study_spec, traj, status_ok):
-    """The metrics of one run from its sampled outputs (name -> array over t = k·step);
-    `status_ok`: the code of the tension status's `ok` item (the FMU's; None when no metric reads
-    cdpm.status)."""
-    t = np.arange(len(traj["cable.theta"] if "cable.theta" in traj else next(iter(traj.values())))) * study_spec["output_step"]
+def metrics(study_spec, end):
+    """The metrics of one run from the outputs read at its end (name -> value): the FMU's run
+    statistics (stats.*) and counters."""
     out = {}
     for m in study_spec["metrics"]:
         if m == "peak_theta_deg":
-            out[m] = float(np.degrees(np.max(np.abs(traj["cable.theta"]))))
-        elif m == "peak_delta":
-            out[m] = float(np.max(np.abs(traj["cable.delta"])))
-        elif m == "peak_xA":
-            out[m] = float(np.max(np.abs(traj["airship.x"])))
-        elif m == "peak_xC":
-            out[m] = float(np.max(np.abs(traj["cuboid.x"])))
-        elif m == "peak_FA":
-            out[m] = float(np.max(np.abs(traj["force.FA"])))
-        elif m == "peak_FC":
-            out[m] = float(np.max(np.abs(traj["force.FC"])))
+            out[m] = float(np.degrees(end["stats.thetaPeak"]))
         elif m == "settling_theta":
-            # The first sample time from which |θ| stays within the band; NaN if it is outside
-            # at the horizon (not settled), 0 if it never left.
-            outside = np.flatnonzero(np.abs(traj["cable.theta"]) > np.radians(study_spec["band_deg"]))
-            if outside.size == 0:
-                out[m] = 0.0
-            elif outside[-1] == len(t) - 1:
-                out[m] = float("nan")
-            else:
-                out[m] = float(t[outside[-1] + 1])
-        elif m == "min_cable_tension":
-            tensions = np.stack([traj[f"winch[{i}].tension"] for i in range(1, 9)])
-            out[m] = float(np.nanmin(tensions)) if np.isfinite(tensions).any() else float("nan")
-        elif m == "tension_not_ok":
-            out[m] = float(np.any(traj[TENSION_STATUS] != status_ok))
-        elif m == "worst_tension_status":
-            out[m] = float(np.max(traj[TENSION_STATUS]))
+            # The last instant |θ| was outside the band; NaN if it is outside at the horizon
+            # (not settled), 0 if it never left.
+            outside = abs(end["cable.theta"]) > np.radians(study_spec["band_deg"])
+            out[m] = float("nan") if outside else float(end["stats.settlingTime"])
+        else:
+            (name,) = OUTPUTS[m]
+            out[m] = float(end[name])
     return out
 
 
@@ -130,34 +110,35 @@ def run_batch(key, study_spec, cases):
         names += [o for o in OUTPUTS[m] if o not in names]
     reals = [n for n in names if variables[n].type == "Real"]
     ints = [n for n in names if variables[n].type in ("Integer", "Enumeration")]
-    status_ok = ok_code(variables[TENSION_STATUS]) if TENSION_STATUS in names else None
     real_vrs = [variables[n].valueReference for n in reals]
     int_vrs = [variables[n].valueReference for n in ints]
     h, steps = study_spec["output_step"], study_spec["steps"]
+    # The settling band goes to the FMU, which keeps the settling time as it steps.
+    band = {BAND: float(np.radians(study_spec["band_deg"]))} if "settling_theta" in study_spec["metrics"] else {}
     slave = _slave(unzipdir, md)
     results = []
     try:
         for run_id, values in cases:
             try:
-                for name, v in {**study_spec["fixed"], **values}.items():
+                values = dict(values)
+                scenario = values.pop(SCENARIO, None)
+                over = study_spec.get("scenarios", [])[int(scenario)] if scenario is not None else {}
+                for name, v in {**study_spec["fixed"], **over, **values, **band}.items():
                     _set(slave, variables[name], v)
                 slave.setupExperiment(startTime=0.0)
                 slave.enterInitializationMode()
                 slave.exitInitializationMode()
-                r = np.empty((steps + 1, len(reals)))
-                i = np.empty((steps + 1, len(ints)), dtype=np.int64)
-                for k in range(steps + 1):
-                    if k:
-                        # Communication points k·h, steps their differences: no drift over long
-                        # runs, and the same steps fmpy.simulate_fmu takes (so results match it).
-                        t = (k - 1) * h
-                        slave.doStep(currentCommunicationPoint=t, communicationStepSize=k * h - t)
-                    r[k] = slave.getReal(real_vrs)
-                    if ints:
-                        i[k] = slave.getInteger(int_vrs)
-                traj = {n: r[:, j] for j, n in enumerate(reals)}
-                traj.update({n: i[:, j] for j, n in enumerate(ints)})
-                results.append((run_id, metrics(study_spec, traj, status_ok), ""))
+                do_step = slave.doStep
+                for k in range(1, steps + 1):
+                    # Communication points k·h, steps their differences: no drift over long
+                    # runs, and the same steps fmpy.simulate_fmu takes (so results match it).
+                    # Nothing is read in between: the FMU keeps the statistics as it steps.
+                    t = (k - 1) * h
+                    do_step(t, k * h - t)
+                end = dict(zip(reals, slave.getReal(real_vrs)))
+                if ints:
+                    end.update(zip(ints, slave.getInteger(int_vrs)))
+                results.append((run_id, metrics(study_spec, end), ""))
                 slave.reset()
             except Exception as e:  # the FMU refused or failed this case: record it, go on
                 results.append((run_id, {m: float("nan") for m in study_spec["metrics"]},

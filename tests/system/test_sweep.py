@@ -1,8 +1,11 @@
 """crane-sweep: design studies of the packaged FMU on Dask, checked against direct fmpy runs.
 
-- a 2-worker cluster runs a 24-run study; every metric equals the one computed here from a direct
-  fmpy.simulate_fmu run of the same case (bit-identical: same FMU, same steps), and each worker
-  extracted the FMU once;
+- a 2-worker cluster runs a 24-run study; every metric equals the one computed here from the
+  run statistics (stats.*) at the end of a direct fmpy.simulate_fmu run of the same case
+  (bit-identical: same FMU, same steps), and agrees with the same quantity computed from that
+  run's outputs sampled every 10 ms; each worker extracted the FMU once;
+- with report.group_by (ctrl.law), the report's summary table (CSV and markdown) holds per law
+  the counts, extrema and ratios of the runs' metrics, and the laws' maps side by side;
 - `report` writes the results sorted by run (in whatever order they were written) and one heat map
   per metric and value of the third swept variable;
 - a study killed halfway (SIGKILL) resumes without redoing finished runs and without duplicates;
@@ -69,35 +72,59 @@ def tension_codes(fmu_path):
     return {i.name: int(i.value) for i in v.declaredType.items}
 
 
+STATS = {
+    "peak_delta": "stats.deltaPeak", "peak_xA": "stats.xAPeak", "peak_xC": "stats.xCPeak",
+    "peak_FA": "stats.FAPeak", "peak_FC": "stats.FCPeak", "min_cable_tension": "stats.tensionMin",
+    "min_tension_margin": "stats.tensionMarginMin", "tension_not_ok": "stats.tensionNotOk",
+    "worst_tension_status": "stats.tensionStatusWorst", "peak_stroke_use": "stats.strokeUsePeak",
+    "fallbacks": "ctrl.fallbacks", "saturations": "ctrl.saturations", "guardings": "ctrl.guardings",
+}
+
+
 def direct_metrics(fmu_path, start, horizon, band_deg):
-    """The metrics of one case from fmpy.simulate_fmu, computed here independently."""
+    """The metrics of one case from fmpy.simulate_fmu, computed here independently: from the
+    run statistics at its end, checked against the same quantities from its outputs sampled
+    every 10 ms (the metrics of the tool before the statistics). Returns them and the number of
+    samples."""
     ok = tension_codes(fmu_path)["ok"]
+    band = np.radians(band_deg)
     tensions = [f"winch[{i}].tension" for i in range(1, 9)]
-    out = ["cable.theta", "cable.delta", "airship.x", "cuboid.x", "force.FA", "force.FC",
-           "cdpm.status", *tensions]
-    r = simulate_fmu(fmu_path, start_values=start, stop_time=horizon, output_interval=0.01, output=out)
+    sampled = ["cable.theta", "cable.delta", "airship.x", "cuboid.x", "force.FA", "force.FC",
+               "cdpm.status", "cdpm.minTensionMargin", "ctrl.strokeUse", *tensions]
+    out = [*sampled, "stats.thetaPeak", "stats.settlingTime", *STATS.values()]
+    r = simulate_fmu(fmu_path, start_values={**start, "stats.band": band}, stop_time=horizon,
+                     output_interval=0.01, output=out)
+    end = {n: r[n][-1] for n in out}
     theta = r["cable.theta"]
-    outside = np.flatnonzero(np.abs(theta) > np.radians(band_deg))
-    if outside.size == 0:
-        settle = 0.0
-    elif outside[-1] == len(theta) - 1:
+    settle = 0.0 if end["stats.settlingTime"] == 0 else float(end["stats.settlingTime"])
+    if abs(theta[-1]) > band:
         settle = float("nan")
+    want = {"peak_theta_deg": float(np.degrees(end["stats.thetaPeak"])), "settling_theta": settle,
+            **{m: float(end[o]) for m, o in STATS.items()}}
+    # The statistics against the 10 ms samples: extrema at the internal steps are never below
+    # the samples' and within 1e-3 of them; the tensions, sampled every 50 ms, within 10 % (a 1 m
+    # set-point step at k_pC = 1000 N/m dips 30 N, 9 %, between the 50 ms instants).
+    for m, name in (("peak_theta_deg", None), ("peak_delta", "cable.delta"), ("peak_xA", "airship.x"),
+                    ("peak_xC", "cuboid.x"), ("peak_FA", "force.FA"), ("peak_FC", "force.FC"),
+                    ("peak_stroke_use", "ctrl.strokeUse")):
+        s = np.max(np.abs(theta)) if name is None else np.max(np.abs(r[name]))
+        s = np.degrees(s) if name is None else s
+        assert s * (1 - 1e-12) <= want[m] <= s * (1 + 1e-3) + 1e-12, (m, want[m], s)
+    outside = np.flatnonzero(np.abs(theta) > band)
+    if outside.size and outside[-1] < len(theta) - 1:
+        # The first sample from which |θ| stays in the band, against the interpolated exit.
+        first_in = (outside[-1] + 1) * 0.01
+        assert first_in - 0.01 - 1e-9 <= want["settling_theta"] <= first_in + 1e-9, (want, first_in)
     else:
-        settle = float((outside[-1] + 1) * 0.01)  # the time of sample k is k · 0.01
+        assert (outside.size == 0) == (want["settling_theta"] == 0.0), want
     t = np.vstack([r[n] for n in tensions])
-    return {
-        "peak_theta_deg": float(np.degrees(np.max(np.abs(theta)))),
-        "peak_delta": float(np.max(np.abs(r["cable.delta"]))),
-        "peak_xA": float(np.max(np.abs(r["airship.x"]))),
-        "peak_xC": float(np.max(np.abs(r["cuboid.x"]))),
-        "settling_theta": settle,
-        "peak_FA": float(np.max(np.abs(r["force.FA"]))),
-        "peak_FC": float(np.max(np.abs(r["force.FC"]))),
-        # NaN tensions where no distribution is feasible (infeasible) are left out.
-        "min_cable_tension": float(np.nanmin(t)) if np.isfinite(t).any() else float("nan"),
-        "tension_not_ok": float(np.any(r["cdpm.status"] != ok)),
-        "worst_tension_status": float(np.max(r["cdpm.status"])),
-    }, len(theta)
+    if np.isfinite(t).any() and np.isfinite(want["min_cable_tension"]):
+        lo = float(np.nanmin(t))
+        assert lo - 1e-9 <= want["min_cable_tension"] <= lo + 0.1 * abs(lo) + 1.0, (want, lo)
+    # Statuses every 50 ms are among those every 10 ms.
+    assert want["worst_tension_status"] <= np.max(r["cdpm.status"])
+    assert want["tension_not_ok"] <= float(np.any(r["cdpm.status"] != ok))
+    return want, len(theta)
 
 
 def assert_rows_equal_direct_runs(fmu_path, study, rows):
@@ -106,7 +133,7 @@ def assert_rows_equal_direct_runs(fmu_path, study, rows):
     assert sorted(rows) == list(range(study.count()))
     want_all = {}
     for run_id, case in study.cases():
-        want, samples = direct_metrics(fmu_path, {**study.fixed, **case}, study.horizon,
+        want, samples = direct_metrics(fmu_path, study.start_values(case), study.horizon,
                                        study.settling_band_deg)
         assert samples == study.steps + 1
         assert set(want) == set(study.metrics), "a metric of the study is not computed here"
@@ -183,7 +210,8 @@ def test_the_report_sorts_the_results_and_draws_a_map_per_metric_and_third_varia
             assert float(text) == want[name] or (np.isnan(want[name]) and text == "nan"), (row[0], name)
         assert row[-1] == want["error"] == ""
     # One map per metric drawn and value of the third swept variable, over the first two.
-    maps = {f"{m}_ctrl.kvTheta={v:g}.png" for m in ("peak_theta_deg", "min_cable_tension") for v in (150, 300)}
+    maps = {f"{m}_ctrl.kvTheta={v:g}.png" for m in ("peak_theta_deg", "min_cable_tension", "min_tension_margin")
+            for v in (150, 300)}
     assert {p.name for p in report.glob("*.png")} == maps
     assert set(r.stdout.split()) == {str(report / n) for n in maps} | {str(report / "metrics.csv")}
     from PIL import Image
@@ -379,10 +407,11 @@ def relabelled(fmu_path, tmp_path, renames):
     return out
 
 
-def test_the_tension_metrics_take_the_ok_code_from_the_fmus_items(fmu_path, tmp_path):
-    """tension_not_ok compares cdpm.status with the code the FMU's modelDescription calls `ok`:
-    with the items renamed so that `ok` is the code of `infeasible`, runs whose status stays at
-    the real ok code are "not ok" at every sample; an FMU without an `ok` item is refused."""
+def test_the_tension_metrics_are_the_models_whatever_the_items_are_called(fmu_path, tmp_path):
+    """tension_not_ok and worst_tension_status come from the FMU's run statistics
+    (stats.tensionNotOk, stats.tensionStatusWorst), which compare the model's own status codes:
+    an FMU whose modelDescription names TensionStatus's items otherwise gives the same numbers
+    (before the statistics the tool compared cdpm.status with the XML's `ok` item itself)."""
     from crane_sweep.runner import spec
     from crane_sweep.worker import _extract, fmu_key
 
@@ -400,16 +429,9 @@ def test_the_tension_metrics_take_the_ok_code_from_the_fmus_items(fmu_path, tmp_
         results[name] = worker_run_batch(fmu_key(data), spec(study), list(study.cases()))
     for (run, m, err), (run2, swapped, err2) in zip(results["as built"], results["swapped"]):
         assert run == run2 and err == err2 == "", (err, err2)
-        # The status stays at the real ok code in these short calm runs ...
+        # The status stays at the ok code in these short calm runs, however the XML names it.
         assert (m["tension_not_ok"], m["worst_tension_status"]) == (0.0, codes["ok"]), m
-        # ... which the swapped names do not call ok; the codes themselves are the same.
-        assert (swapped["tension_not_ok"], swapped["worst_tension_status"]) == (1.0, codes["ok"]), swapped
-    no_ok = relabelled(fmu_path, tmp_path, swap[:1])
-    bad = tmp_path / "no_ok.toml"
-    bad.write_text(SMALL.format(fmu=no_ok, horizon=5.0, batch=6, a_count=1))
-    with pytest.raises(StudyError) as e:
-        load_study(bad)
-    assert "TensionStatus has no item 'ok'" in str(e.value), str(e.value)
+        assert swapped == m
 
 
 def test_the_example_study_is_valid():
@@ -420,6 +442,89 @@ def test_the_example_study_is_valid():
     f_min = min(study.sweep["gust.f"])
     assert study.fixed["gust.t0"] >= 1.2 / f_min - 1e-9
     assert study.horizon >= study.fixed["gust.t0"] + 80
+
+
+def test_the_stabilisers_study_is_valid():
+    """sweep/examples/stabilisers.toml: the four laws × 9 amplitudes × 5 frequencies in four
+    scenarios (15, 8 and 25 m, hoisting 15 → 25 m), every hanging length within the hoist's."""
+    root = pathlib.Path(__file__).resolve().parents[2]
+    study = load_study(root / "sweep" / "examples" / "stabilisers.toml")
+    assert study.fixed["model"] == 2 and study.fixed["gust.t0"] == 60.0 and study.horizon == 140.0
+    assert study.sweep["ctrl.law"] == (1.0, 2.0, 3.0, 4.0)
+    assert [study.label("ctrl.law", v) for v in study.sweep["ctrl.law"]] == ["pd", "lqr", "lqr_scheduled", "mpc"]
+    assert study.sweep["gust.A"] == tuple(np.linspace(50, 800, 9))
+    assert study.sweep["gust.f"] == tuple(np.linspace(0.02, 0.1, 5))
+    assert [n for n, _ in study.scenarios] == ["l = 15 m", "l = 8 m", "l = 25 m", "hoisting 15 -> 25 m"]
+    assert study.count() == 4 * 4 * 45
+    assert study.report == {"group_by": "ctrl.law", "baseline": 1.0, "heatmaps": ["gust.A", "gust.f"]}
+    for _, over in study.scenarios:
+        assert over.get("cable.length", 15.0) >= 2.0  # hoist.lMin's default
+
+
+LAWS = """
+fmu = "{fmu}"
+horizon = 30.0
+batch_size = 2
+settling_band_deg = 0.5
+[fixed]
+model = 2
+"gust.t0" = 12.0
+[[scenario]]
+name = "short"
+"cable.length" = 8.0
+[sweep]
+"ctrl.law" = {{ values = [1, 2] }}
+"gust.A" = {{ values = [100.0, 400.0] }}
+"gust.f" = {{ values = [0.15] }}
+[report]
+baseline = "pd"
+heatmaps = ["gust.A", "gust.f"]
+"""
+
+
+def test_the_report_summarises_per_law(fmu_path, tmp_path):
+    """A study of 2 laws × 2 gusts (one scenario): the summary has one row per law with the
+    counts and extrema of its runs' metrics and the ratio of its worst swing to pd's; the
+    markdown says the same; one figure shows both laws' maps."""
+    study_file = tmp_path / "laws.toml"
+    study_file.write_text(LAWS.format(fmu=fmu_path))
+    study = load_study(study_file)
+    assert list(study.sweep) == ["scenario", "ctrl.law", "gust.A", "gust.f"]
+    assert study.count() == 4
+    out = tmp_path / "out"
+    o = run_study(study, out, workers=1, progress=False)
+    assert (o.written, o.errors) == (4, 0)
+    rows = read_results(out, study)
+    assert_rows_equal_direct_runs(fmu_path, study, rows)
+    r = cli("report", study_file, "--out", out)
+    assert r.returncode == 0, r.stderr
+    report = out / "report"
+    with open(report / "summary.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert [(t["scenario"], t["ctrl.law"]) for t in table] == [("short", "pd"), ("short", "lqr")]
+    worst = {}
+    for t, law in zip(table, (1.0, 2.0)):
+        mine = [r for r in rows.values() if r["ctrl.law"] == law]
+        th = [r["peak_theta_deg"] for r in mine]
+        worst[law] = max(th)
+        assert int(t["cases"]) == 2 and int(t["errors"]) == 0
+        assert int(t["theta_le_2deg"]) == sum(x <= 2.0 for x in th)
+        assert float(t["worst_theta_deg"]) == max(th)
+        assert float(t["peak_FC"]) == max(r["peak_FC"] for r in mine)
+        assert float(t["peak_xC"]) == max(r["peak_xC"] for r in mine)
+        assert float(t["min_tension_margin"]) == min(r["min_tension_margin"] for r in mine)
+        assert int(t["fallbacks"]) == sum(r["fallbacks"] for r in mine) == 0
+        s = sorted(np.inf if np.isnan(r["settling_theta"]) else r["settling_theta"] for r in mine)
+        assert float(t["settling_median"]) == (s[0] + s[1]) / 2 and float(t["settling_worst"]) == s[1]
+    assert float(table[0]["worst_theta_ratio"]) == 1.0
+    assert float(table[1]["worst_theta_ratio"]) == worst[2.0] / worst[1.0]
+    assert worst[2.0] != worst[1.0], "the laws differ"
+    md = (report / "summary.md").read_text().splitlines()
+    assert md[0].startswith("| scenario | ctrl.law | cases | peak θ ≤ 2° | worst peak θ [°] | ratio to pd |")
+    assert md[2].startswith(f"| short | pd | 2 | {table[0]['theta_le_2deg']} / 2 | {worst[1.0]:.2f} | 1.00 |")
+    assert len(md) == 4
+    assert (report / "peak_theta_deg_by_ctrl.law_scenario=short.png").is_file()
+    assert (report / "peak_theta_deg_scenario=short_ctrl.law=lqr.png").is_file()
 
 
 def test_a_case_the_fmu_refuses_is_recorded_with_its_error_and_the_study_goes_on(fmu_path, tmp_path):
