@@ -56,12 +56,19 @@ def test_archive_layout_and_description(fmu_path):
     in.Fgust airship.x airship.v airship.a cuboid.x cuboid.v cuboid.a cable.theta cable.omega cable.delta
     cable.deltaDot cable.tip load.x load.z force.FA force.FC force.gust energy.T energy.V momentum.pA
     momentum.pC cable.stored hoist.lMin hoist.vMax hoist.aMax hoist.internal hoist.target hoist.speed
-    in.hoistRate cable.l cable.lDot cable.lDdot cuboid.mass hoist.force hoist.power""".split()
+    in.hoistRate cable.l cable.lDot cable.lDdot cuboid.mass hoist.force hoist.power ctrl.law ctrl.period
+    ctrl.xcMax ctrl.fcMax ctrl.qXA ctrl.qXC ctrl.qTheta ctrl.qDelta ctrl.qVA ctrl.qVC ctrl.qOmega
+    ctrl.qDeltaDot ctrl.r ctrl.mpcHorizon ctrl.mpcStep ctrl.active ctrl.demand ctrl.saturated
+    ctrl.guarded ctrl.strokeUse ctrl.updates ctrl.saturations ctrl.guardings ctrl.fallbacks
+    ctrl.mpcIterations""".split()
     missing = [n for n in contract if n not in variables]
     assert not missing, missing
     for name in ["cable.length", "model", "init.theta", "ctrl.sign", "solver.maxStep"]:
         assert (variables[name].causality, variables[name].variability) == ("parameter", "fixed"), name
-    for name in ["ctrl.kpA", "gust.A", "ctrl.craneInternal"]:
+    for name in ["ctrl.period", "ctrl.mpcHorizon", "ctrl.mpcStep"]:
+        assert (variables[name].causality, variables[name].variability) == ("parameter", "fixed"), name
+    assert variables["ctrl.law"].declaredType.name == "ControlLaw"
+    for name in ["ctrl.kpA", "gust.A", "ctrl.craneInternal", "ctrl.law", "ctrl.xcMax", "ctrl.qTheta"]:
         assert (variables[name].causality, variables[name].variability) == ("parameter", "tunable"), name
     assert variables["load.I"].causality == "calculatedParameter"
     assert variables["cable.theta"].unit == "rad" and variables["cable.theta"].displayUnit == "deg"

@@ -247,7 +247,7 @@ pub const OUTPUTS: &[OutputSpec] = &[
         feedthrough: FC,
         crane: true,
     },
-    out!("ctrl.active", "", "Code of the law making F_C (1 pd, 2 lqr, 3 lqr_scheduled, 4 mpc: the ControlLaw items; lqr_scheduled while the MPC falls back); 0 when F_C is the input in.FC", o => o.control.active.map_or(0.0, |l| f64::from(l.code()))),
+    out!("ctrl.active", "1", "Code of the law making F_C (1 pd, 2 lqr, 3 lqr_scheduled, 4 mpc: the ControlLaw items; lqr_scheduled while the MPC falls back); 0 when F_C is the input in.FC", o => o.control.active.map_or(0.0, |l| f64::from(l.code()))),
     out!("ctrl.demand", "N", "The law's F_C demand before the stroke guard and the force limit", o => o.control.demand),
     out!("ctrl.saturated", "1", "1 while the force limit ctrl.fcMax clips the law's F_C, else 0", o => f64::from(u8::from(o.control.saturated))),
     out!("ctrl.guarded", "1", "1 while the stroke guard changes the law's F_C, else 0", o => f64::from(u8::from(o.control.guarded))),
