@@ -40,6 +40,10 @@ startup_wait = 10.0
 [site]
 heading = {{heading}}
 [fmu.parameters]
+# A 1000 N bang-bang on the airship swings the load beyond what the crane's default 1.5 m stroke
+# can hold (docs/control.md §3): this test is about the sensors, so the crane gets the stroke its
+# workspace allows (6.3 m at 300 N).
+"ctrl.xcMax" = 6.0
 {{parameters}}
 [sensors]
 noise = false

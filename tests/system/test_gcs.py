@@ -346,13 +346,17 @@ def test_telemetry_follows_the_gust_and_the_stabiliser_and_a_cuboid_left_alone_g
     assert station.set("GUST_T0", t0).param_value == np.float32(t0)
     named = station.until("NAMED_VALUE_FLOAT", lambda m: sim_time(m) >= t0 + 15.0)
     # Then the cuboid's set point steps to -1 m; 1.5 s (simulated) into the step response,
-    # while the cuboid moves at 0.2 to 0.5 m/s, every gain goes to zero, the cuboid's first:
-    # nothing holds it any more, it drifts out of the crane's feasible workspace (x_C < -7.3 m).
+    # while the cuboid moves at 0.2 to 0.5 m/s, every gain goes to zero, the cuboid's first, and
+    # the stabiliser off: nothing holds it any more, it drifts out of the crane's feasible
+    # workspace (x_C < -7.3 m).
     assert station.set("CTRL_XC_SP", -1.0).param_value == -1.0
     t_sp = sim_time(station.recv("NAMED_VALUE_FLOAT"))
     named += station.until("NAMED_VALUE_FLOAT", lambda m: sim_time(m) >= t_sp + 1.5)
     for name in reversed(GAINS):
         assert station.set(name, 0.0).param_value == 0.0, name
+    # Zero gains still leave the stroke guard, which would stop the cuboid at ctrl.xcMax
+    # (docs/control.md §3): with the stabiliser off nothing holds it.
+    assert station.set("CTRL_CRANE_ON", 0.0).param_value == 0.0
     # The event: the first CRANE_FC of exactly 0; from then on there is no crane force.
     named += station.until("NAMED_VALUE_FLOAT", lambda m: m.name == "CRANE_FC" and m.value == 0.0)
     t_zero = sim_time(named[-1])
@@ -405,7 +409,7 @@ def test_telemetry_follows_the_gust_and_the_stabiliser_and_a_cuboid_left_alone_g
     assert t[first] > t_zero and record.d["cuboidx"][first] < -7.0, (t[first], record.d["cuboidx"][first])
 
     s = json.loads(stats.read_text())["gcs"][0]
-    assert s["messages_in"]["PARAM_SET"] == 2 + len(GAINS)
+    assert s["messages_in"]["PARAM_SET"] == 3 + len(GAINS)   # GUST_T0, CTRL_XC_SP, CTRL_CRANE_ON
 
 
 def test_an_enumeration_parameter_from_the_station_switches_the_tension_distribution(loop):
@@ -574,7 +578,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
     """MAVProxy 1.8.75 first asks for the parameters by MAVFTP (its `param_ftp` default):
     OpenFileRO of `@PARAM/param.pck`. The crane has no files and answers with a NAK
     (FileNotFound), the request's sequence number plus one, its session and opcode; MAVProxy
-    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: all 19
+    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: all 27
     parameters (docs/gcs.md's table)."""
     cfg = config(tmp_path)
     stats = tmp_path / "stats.json"
@@ -584,7 +588,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
     mp = MavProxy(address, tmp_path)
     try:
         mp.wait_for("Detected vehicle 1:169")
-        received = mp.wait_for("Received 19 parameters")
+        received = mp.wait_for("Received 27 parameters")
         assert "(ftp)" not in received
         before = mp.lines[:mp.lines.index(received)]
         ops = [m.groups() for m in map(FTP_OP.match, before) if m]
@@ -603,7 +607,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
         assert any("ftp open failed" in line for line in before), "".join(before)
         since = mp.mark()
         mp.send("param fetch")
-        mp.wait_for("Received 19 parameters", since=since)
+        mp.wait_for("Received 27 parameters", since=since)
         since = bridge.mark()
         mp.send("param set CTRL_KP_THETA 250")
         bridge.wait_for("parameter CTRL_KP_THETA = 250", 20, since=since)
