@@ -474,6 +474,26 @@ fn unscale_k(k: &DMatrix<f64>, d: &[f64]) -> DMatrix<f64> {
 // ---------------------------------------------------------------------------------------------
 // The solvers.
 
+/// The checked problem, scaled by the symplectic balancing (or not, `balanced = false`), and
+/// the scaling: the common start of both solvers.
+fn prepared(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    balanced: bool,
+) -> Result<(Problem, Vec<f64>), RiccatiError> {
+    let original = Problem::new(a, b, q, r)?;
+    let d = if balanced {
+        symplectic_balance(&original.a, &original.g, &original.q)
+    } else {
+        vec![1.0; original.n]
+    };
+    let pr = original.scaled(&d);
+    psd(&pr.q, "Q")?;
+    Ok((pr, d))
+}
+
 fn solve_care(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -491,14 +511,7 @@ fn solve_care_balanced(
     r: &DMatrix<f64>,
     balanced: bool,
 ) -> Result<Solution, RiccatiError> {
-    let original = Problem::new(a, b, q, r)?;
-    let d = if balanced {
-        symplectic_balance(&original.a, &original.g, &original.q)
-    } else {
-        vec![1.0; original.n]
-    };
-    let pr = original.scaled(&d);
-    psd(&pr.q, "Q")?;
+    let (pr, d) = prepared(a, b, q, r, balanced)?;
     let n = pr.n;
     let id = DMatrix::<f64>::identity(n, n);
 
@@ -617,14 +630,7 @@ fn solve_dare_balanced(
     r: &DMatrix<f64>,
     balanced: bool,
 ) -> Result<Solution, RiccatiError> {
-    let original = Problem::new(a, b, q, r)?;
-    let d = if balanced {
-        symplectic_balance(&original.a, &original.g, &original.q)
-    } else {
-        vec![1.0; original.n]
-    };
-    let pr = original.scaled(&d);
-    psd(&pr.q, "Q")?;
+    let (pr, d) = prepared(a, b, q, r, balanced)?;
     // SDA for the DARE (Chu, Fan, Lin, Wang 2004): A₀ = A, G₀ = BR⁻¹Bᵀ, H₀ = Q.
     let result = doubling(pr.a.clone(), pr.g.clone(), pr.q.clone())
         .and_then(|(pt, iterations)| finish_dare(&pr, &d, pt, iterations));
