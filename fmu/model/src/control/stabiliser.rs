@@ -355,11 +355,6 @@ impl Stabiliser {
         self.counts
     }
 
-    /// The LQR gain the law uses at hanging length l (None for pd).
-    pub fn gain(&self, l: f64) -> Option<super::design::Gain> {
-        self.design.as_ref().map(|d| d.schedule.gain(l))
-    }
-
     pub fn saved(&self) -> Saved {
         Saved {
             sample: self.sample,
