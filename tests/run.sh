@@ -17,6 +17,10 @@ cd "$(dirname "$0")/.."
 if ! command -v readelf >/dev/null || ! command -v nm >/dev/null; then
   apt-get update -qq && apt-get install -y -qq binutils
 fi
+# valgrind (memcheck) runs the FMU binary under a native host (tests/native/valgrind.sh).
+if ! command -v valgrind >/dev/null; then
+  apt-get update -qq && apt-get install -y -qq valgrind
+fi
 if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
   apt-get update -qq && apt-get install -y -qq python3-venv
 fi
@@ -31,6 +35,9 @@ bash bridge/portable-toolchain.sh
 echo "== packaging the FMU (binary for glibc 2.17; --portable: no silent native fallback)"
 cargo run --release --locked -q -p bridge --bin crane-package -- --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
+
+echo "== the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run"
+bash tests/native/valgrind.sh
 
 echo "== Rust tests"
 cargo test --workspace --locked

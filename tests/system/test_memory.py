@@ -1,0 +1,58 @@
+"""The memory check can fail: tests/native/valgrind.sh (the FMU under valgrind's memcheck, run in
+full by tests/run.sh) exits non-zero when the host leaks an instance the FMU allocated or reads a
+byte past a buffer, and passes on the same short run without the defect (docs/reliability.md)."""
+
+import os
+import pathlib
+import shutil
+import subprocess
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+SCRIPT = ROOT / "tests" / "native" / "valgrind.sh"
+
+pytestmark = pytest.mark.skipif(
+    shutil.which("valgrind") is None or shutil.which("cc") is None,
+    reason="valgrind or cc is not installed (tests/run.sh installs valgrind with apt-get)",
+)
+
+
+def memcheck(fmu_path, *flags):
+    """Runs the script on a short sequence (3 cycles) and returns its exit status and output."""
+    env = dict(os.environ, CRANE_FMU=fmu_path)
+    run = subprocess.run(["bash", str(SCRIPT), "--cycles", "3", *flags], env=env,
+                         capture_output=True, text=True, timeout=1800)
+    return run.returncode, run.stdout + run.stderr
+
+
+def test_a_short_run_passes(fmu_path):
+    status, out = memcheck(fmu_path)
+    assert status == 0, out
+    assert "ERROR SUMMARY: 0 errors" in out
+    assert "valgrind.sh: ok (10 scenario rows bit-identical" in out
+
+
+def test_a_leaked_instance_fails(fmu_path):
+    status, out = memcheck(fmu_path, "--leak-one-instance")
+    assert status != 0, out
+    # The instance's memory (allocated by the FMU) is lost, and what it owned with it.
+    assert "definitely lost" in out and "in use at exit" in out
+    lost = [line for line in out.splitlines() if "definitely lost:" in line]
+    assert lost and " 0 bytes" not in lost[0], out
+
+
+def test_an_invalid_read_fails(fmu_path):
+    status, out = memcheck(fmu_path, "--invalid-read")
+    assert status != 0, out
+    assert "Invalid read of size 1" in out, out
+
+
+@pytest.mark.xfail(strict=True, reason="known: unloading the FMU loses its process-wide tables "
+                   "(the variable table and others, built once and never freed), about 37 KB per "
+                   "load and unload (docs/reliability.md); strict: passing means it was fixed, "
+                   "and this marker must go")
+def test_unloading_loses_nothing(fmu_path, monkeypatch):
+    monkeypatch.setenv("VALGRIND_UNLOAD", "1")
+    status, out = memcheck(fmu_path, "--reloads", "2")
+    assert status == 0, out
