@@ -524,8 +524,13 @@ static void stale_handles(void) {
     fmi2FreeInstance(c);
     /* A new instance that may reuse the freed address: the old handle still refused. */
     fmi2Component d = instantiate(fmi2CoSimulation, "reuse");
-    if (d != c) fprintf(stderr, "host: the new instance did not reuse the freed address\n");
-    CHECK(fmi2DoStep(c, 0.0, step_size, 1) == fmi2Error || d != c);
+    initialise(d);
+    fprintf(stderr, "host: the new instance %s the freed address\n",
+            d == c ? "reuses" : "does not reuse");
+    /* d would take this step (it is initialised): a stale handle acting on it fails here. */
+    CHECK(fmi2DoStep(c, 0.0, step_size, 1) == fmi2Error);
+    OK2(fmi2DoStep(d, 0.0, step_size, 1));
+    OK2(fmi2Terminate(d));
     fmi2FreeInstance(d);
 }
 
