@@ -18,7 +18,7 @@ import math
 import shutil
 import struct
 import sys
-from ctypes import c_double
+from ctypes import c_double, create_string_buffer
 
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave
@@ -38,6 +38,9 @@ def main():
     ap.add_argument("fmu")
     ap.add_argument("reference")
     ap.add_argument("--cycles", type=int, default=1000)
+    # A deliberate defect with which the check must fail: the FMU is told a serialisation buffer
+    # is one byte longer than it is, and writes that byte.
+    ap.add_argument("--overflow", action="store_true")
     a = ap.parse_args()
 
     md = read_model_description(a.fmu)
@@ -74,6 +77,9 @@ def main():
             f.doStep(t, h)
             assert bits(f.getReal(out)) == bits(after), "restored state"
             data = f.serializeFMUstate(s)
+            if a.overflow:
+                short = create_string_buffer(len(data) - 1)
+                f.fmi2SerializeFMUstate(f.component, s, short, len(data))
             restored = f.deSerializeFMUstate(data)
             f.setFMUstate(restored)
             f.doStep(t, h)
