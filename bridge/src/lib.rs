@@ -3,8 +3,9 @@
 //! configuration ([`config`]), the FMU side ([`plant`]), the messages' physics ([`sensors`], [`noise`],
 //! [`thrust`], [`gust`]), the raw MAVLink layer ([`wire`]) under the autopilot links ([`link`]) and
 //! the ground-station side ([`gcs`]), the run loop that drives a link ([`run`]), the stand-in autopilot ([`standin`]); what a loop is told
-//! while it runs ([`tokens`]).
+//! while it runs ([`tokens`]); files replaced whole or not at all ([`atomic`]).
 
+pub mod atomic;
 pub mod cli;
 pub mod config;
 pub mod fmu_host;

@@ -348,7 +348,7 @@ fn main() -> ExitCode {
                 print_stats(json, &stats);
                 if let Some(p) = m.get_one::<PathBuf>("stats") {
                     let text = serde_json::to_string_pretty(&stats).expect("stats serialise");
-                    if let Err(e) = std::fs::write(p, text) {
+                    if let Err(e) = crane_bridge::atomic::write(p, text.as_bytes()) {
                         log::error!("crane-bridge: {}: {e}", p.display());
                         return ExitCode::from(1);
                     }

@@ -373,7 +373,8 @@ pub fn load(path: &Path, table: &[Param], values: &mut [f64]) -> Result<Loaded, 
 }
 
 /// Saves the values a ground station set (`changed`), so edits of bridge.toml still apply to
-/// the others. Written to a temporary file, then renamed: a crash leaves the old file.
+/// the others. Replaced whole ([`crate::atomic`]): a crash at any moment leaves the old file or
+/// the new one, both complete.
 pub fn save(
     path: &Path,
     table: &[Param],
@@ -384,9 +385,7 @@ pub fn save(
     for &i in changed {
         text.push_str(&format!("{} = {:?}\n", table[i].name, values[i]));
     }
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(&tmp, path)
+    crate::atomic::write(path, text.as_bytes())
 }
 
 #[cfg(test)]

@@ -161,8 +161,12 @@ impl Link for UdpLink {
     }
 
     fn stepped(&mut self, stats: &mut Stats) {
+        let now = Instant::now();
+        // From the step's scheduled start to its end: the figure the deadline is about.
+        let took = now.saturating_duration_since(self.deadline).as_secs_f64();
+        stats.worst_step = stats.worst_step.max(took);
         // Missed: this step ended after the next one should have started.
-        if Instant::now() > self.deadline + Duration::from_secs_f64(self.period) {
+        if now > self.deadline + Duration::from_secs_f64(self.period) {
             stats.overruns += 1;
         }
     }

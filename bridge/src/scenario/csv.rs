@@ -1,7 +1,7 @@
 //! One CSV file per run: `time` and every output of the model's table, by its public name.
 
 use crane_model::Enumerated;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use super::Run;
@@ -18,13 +18,16 @@ pub fn write_csv(dir: &Path, run: &Run) -> std::io::Result<PathBuf> {
 }
 
 /// Writes a header line and the rows at full precision: Rust's `{:e}` prints the shortest text
-/// that reads back to the same double.
+/// that reads back to the same double. The file appears whole or not at all
+/// ([`crate::atomic`]): a crash while it is written leaves at most `<name>.tmp`, never a
+/// truncated CSV under the final name.
 pub fn write_table(path: &Path, columns: &[String], rows: &[Vec<f64>]) -> std::io::Result<()> {
-    let mut w = BufWriter::new(std::fs::File::create(path)?);
-    writeln!(w, "{}", columns.join(","))?;
-    for row in rows {
-        let text: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
-        writeln!(w, "{}", text.join(","))?;
-    }
-    w.flush()
+    crate::atomic::write_with(path, |w| {
+        writeln!(w, "{}", columns.join(","))?;
+        for row in rows {
+            let text: Vec<String> = row.iter().map(|v| format!("{v:e}")).collect();
+            writeln!(w, "{}", text.join(","))?;
+        }
+        Ok(())
+    })
 }

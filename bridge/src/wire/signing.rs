@@ -132,10 +132,10 @@ impl Signer {
         }
     }
 
+    /// Replaced whole ([`crate::atomic`]): a crash at any moment leaves a timestamp file that
+    /// parses, the last one saved or this one.
     fn save(&self) -> Result<(), String> {
-        let tmp = self.file.with_extension("tmp");
-        std::fs::write(&tmp, format!("{}\n", self.timestamp))
-            .and_then(|_| std::fs::rename(&tmp, &self.file))
+        crate::atomic::write(&self.file, format!("{}\n", self.timestamp).as_bytes())
             .map_err(|e| format!("{}: {e}", self.file.display()))
     }
 

@@ -29,6 +29,9 @@ pub struct Stats {
     pub lockstep_timeouts: u64,
     /// Real-time steps that finished after their deadline.
     pub overruns: u64,
+    /// Real time: the longest from a step's scheduled start to its end, s (an overrun: more
+    /// than the period); 0 in lockstep, which has no deadline.
+    pub worst_step: f64,
     /// Times the real-time thrust command went stale (thrust set to zero).
     pub stale_commands: u64,
     /// Steps run with zero thrust because the autopilot was disarmed.
@@ -147,10 +150,11 @@ impl fmt::Display for Stats {
         }
         writeln!(
             f,
-            "dropped: {}; lockstep timeouts {}, overruns {}, stale commands {}, disarmed steps {}, startup steps {}, rest steps {}",
+            "dropped: {}; lockstep timeouts {}, overruns {} (worst step {:.3} ms), stale commands {}, disarmed steps {}, startup steps {}, rest steps {}",
             self.dropped,
             self.lockstep_timeouts,
             self.overruns,
+            self.worst_step * 1e3,
             self.stale_commands,
             self.disarmed_steps,
             self.startup_steps,
