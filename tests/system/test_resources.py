@@ -6,8 +6,8 @@ import pytest
 
 import resources
 
-# Simulated seconds of the lockstep run: 60 000 steps of 4 ms.
-LOCKSTEP_SECONDS = 240.0
+# Simulated seconds of the lockstep run: 25 000 steps of 4 ms.
+LOCKSTEP_SECONDS = 100.0
 
 
 def test_memory_stays_flat_over_a_lockstep_run_with_a_busy_ground_station(fmu_path, tmp_path):
@@ -22,8 +22,9 @@ def test_memory_stays_flat_over_a_lockstep_run_with_a_busy_ground_station(fmu_pa
                  "GLOBAL_POSITION_INT", "ATTITUDE", "COMMAND_ACK"):
         assert got.get(kind, 0) > 0, (kind, got)
     # Flat: a leak of one allocation per step (at least 32 bytes, malloc's smallest chunk) would
-    # add 60 000 x 32 B = 1.9 MB, more than 10 % of the start (about 15 MB, docs/reliability.md).
-    assert r["rss_end_kb"] - r["rss_start_kb"] < 0.1 * r["rss_start_kb"], r
+    # add 25 000 x 32 B = 800 kB, 9 % of the start (about 8.8 MB, docs/reliability.md): more
+    # than the 5 % allowed for the allocator's own growth.
+    assert r["rss_end_kb"] - r["rss_start_kb"] < 0.05 * r["rss_start_kb"], r
 
 
 @pytest.mark.parametrize("busy", [False, True])
