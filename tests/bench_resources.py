@@ -2,7 +2,7 @@
 test, and not part of tests/run.sh (the hour takes minutes):
 
     CRANE_FMU=target/fmu/CraneAirship.fmu CRANE_BRIDGE=target/debug/crane-bridge \\
-        /work/sysvenv/bin/python tests/bench_resources.py [--hours 1] [--realtime-seconds 20]
+        python tests/bench_resources.py [--hours 1] [--realtime-seconds 20]
 
 1. Memory over a lockstep run of `--hours` simulated hours (the stand-in autopilot as fast as it
    answers) with a ground station asking for every stream at 1 kHz and for parameters without
