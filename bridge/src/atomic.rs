@@ -41,23 +41,9 @@ fn replace(
     before_rename: impl FnOnce(&Path) -> io::Result<()>,
 ) -> io::Result<()> {
     let tmp = temporary(path);
-    let written = (|| {
-        // Truncating: a temporary file left by a crash is replaced, not appended to.
-        let file = OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(true)
-            .open(&tmp)?;
-        let mut w = BufWriter::new(file);
-        fill(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        // The content on the disk before the name points at it: else a power cut after the
-        // rename can leave the new name with no (or part of the) data.
-        file.sync_all()?;
-        drop(file);
-        before_rename(&tmp)?;
-        std::fs::rename(&tmp, path)
-    })();
+    let written = fill_flushed(&tmp, fill)
+        .and_then(|()| before_rename(&tmp))
+        .and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
@@ -73,6 +59,25 @@ fn replace(
         Err(e) if e.kind() != io::ErrorKind::InvalidInput => Err(e),
         _ => Ok(()),
     }
+}
+
+/// `tmp` created (or truncated: a temporary file left by a crash is replaced, not appended
+/// to), filled, and flushed to the disk.
+fn fill_flushed(
+    tmp: &Path,
+    fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
+) -> io::Result<()> {
+    let file = OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .open(tmp)?;
+    let mut w = BufWriter::new(file);
+    fill(&mut w)?;
+    let file = w.into_inner().map_err(|e| e.into_error())?;
+    // The content on the disk before the name points at it: else a power cut after the rename
+    // can leave the new name with no (or part of the) data.
+    file.sync_all()
 }
 
 #[cfg(test)]
