@@ -21,8 +21,6 @@ import threading
 import time
 import tomllib
 
-import pytest
-
 os.environ["MAVLINK20"] = "1"  # before importing mavutil: MAVLink 2 framing
 os.environ["MAVLINK_DIALECT"] = "common"
 from pymavlink import mavutil  # noqa: E402
