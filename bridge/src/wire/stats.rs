@@ -65,6 +65,9 @@ pub struct EndpointStats {
     pub refused: Refused,
     /// Accepted frames addressed to another system or component.
     pub not_for_us: u64,
+    /// Copies of a hoisting command already acted on (a duplicated datagram, or a
+    /// retransmission with a higher `confirmation`): ACKed again, not applied.
+    pub duplicate_commands: u64,
     pub messages_in: BTreeMap<&'static str, u64>,
     pub frames_out: u64,
     pub send_errors: u64,

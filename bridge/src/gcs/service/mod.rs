@@ -52,6 +52,8 @@ pub struct Service {
     changed: BTreeSet<usize>,
     /// Asks for the endpoints' counters in the log.
     stats_request: StatsRequest,
+    /// The last hoisting command of each requester, to recognise its copies.
+    acted: commands::ActedOn,
 }
 
 /// Who a frame is for.
@@ -84,6 +86,7 @@ impl Service {
             last_status: None,
             changed,
             stats_request,
+            acted: commands::ActedOn::new(),
         }
     }
 
@@ -225,7 +228,7 @@ impl Service {
         if let Some(c) = super::commands::parse(f) {
             self.accepted(k, from, name, trusted);
             match self.addressee(c.target_system, c.target_component) {
-                Some(who) => self.command(k, from, requester, who, &c),
+                Some(who) => self.command(k, from, requester, who, &c, f),
                 None => self.endpoints[k].stats.not_for_us += 1,
             }
             return;

@@ -65,6 +65,17 @@ impl Service {
             return;
         };
         let mut proposed = self.shared.lock().values.clone();
+        if proposed[i] == v {
+            // The value in force already (a retry whose echo was lost, a duplicated datagram):
+            // nothing to apply, only the echo again. It still counts as set (and saved).
+            log::debug!("parameter {id} = {v}: unchanged");
+            if self.changed.insert(i) {
+                self.save_params();
+            }
+            let m = self.param_value(i);
+            self.echo(k, from, &m);
+            return;
+        }
         proposed[i] = v;
         let refusal = self.table[i]
             .refuse(v)
@@ -89,11 +100,16 @@ impl Service {
             self.changed.insert(i);
             self.save_params();
         }
-        // The value in force, to everyone (the parameter protocol broadcasts changes).
         let m = self.param_value(i);
+        self.echo(k, from, &m);
+    }
+
+    /// The value in force, to everyone (the parameter protocol broadcasts changes) and to the
+    /// sender if it is no peer.
+    fn echo(&mut self, k: usize, from: SocketAddr, m: &MavMessage) {
         let bytes = self
             .sender
-            .frame(self.config.gcs.component_id, &m, self.signer.as_mut());
+            .frame(self.config.gcs.component_id, m, self.signer.as_mut());
         for e in &mut self.endpoints {
             e.broadcast(&bytes);
         }
