@@ -3,16 +3,29 @@
 //! exports them with their standard names for the one model a binary carries. Every function
 //! checks its pointers and its state before anything else, and no panic crosses the boundary: a
 //! caught panic answers fmi2Fatal.
+//!
+//! An fmi2Component is a handle of [`INSTANCES`] (the `handles` crate: a slot index and its
+//! generation, never an address), looked up before anything else: a freed, foreign or random
+//! component, or one whose slot a later instance reuses, answers fmi2Error and touches nothing
+//! (no callbacks can be trusted then, so nothing is logged). A live instance is taken by
+//! `try_lock`: a concurrent or re-entrant call on it (a logger that calls back into the FMU)
+//! answers fmi2Error with a log message instead of waiting for ever. Docs: docs/reliability.md,
+//! Handles.
 
 #![allow(non_snake_case)]
 #![allow(clippy::missing_safety_doc)]
 
-use std::ffi::{c_char, CStr};
+use std::any::Any;
+use std::cell::Cell;
+use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
+
+use handles::Registry;
 
 use libc::size_t;
 
-use crate::instance::{allowed, Failure, Instance, Interface, Outcome};
+use crate::instance::{allowed, log_to, Failure, Instance, Interface, Outcome};
 use crate::types::*;
 use crate::variables::{BaseType, Value};
 use crate::FmuModel;
@@ -26,6 +39,86 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "panic".into())
 }
 
+/// What the registry holds for one instance: the instance behind its own lock, and a copy of
+/// what it takes to tell the master, without that lock, that the instance is busy.
+struct Entry<M: FmuModel> {
+    name: CString,
+    callbacks: Option<fmi2CallbackFunctions>,
+    instance: Mutex<Instance<M>>,
+}
+
+// SAFETY: Instance<M> is Send (see there) and behind a Mutex; `name` is plain data; the
+// callbacks are the master's function and environment pointers, only ever passed to the
+// master's logger (from the thread the master calls from), never dereferenced here.
+unsafe impl<M: FmuModel> Send for Entry<M> {}
+// SAFETY: as for Send: shared access reads `name` and copies the callback pointers only.
+unsafe impl<M: FmuModel> Sync for Entry<M> {}
+
+/// Every live instance of this layer, of every model: an `Entry<M>` behind `dyn Any`, so that
+/// a handle of another model's instance fails the downcast like any foreign value.
+static INSTANCES: Registry<Arc<dyn Any + Send + Sync>> = Registry::new(1);
+
+thread_local! {
+    /// Set while this thread tells a master its instance is busy: a logger that calls back
+    /// into the instance from that message gets fmi2Error without another message (no
+    /// endless recursion).
+    static REPORTING_BUSY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// The live instance of model M a component names, if any (nothing is dereferenced).
+fn entry<M: FmuModel>(c: fmi2Component) -> Option<Arc<Entry<M>>> {
+    INSTANCES.get_ptr(c)?.downcast::<Entry<M>>().ok()
+}
+
+/// The instance's lock, or None (logged: fmi2Error) while another call holds it: a concurrent
+/// call from another thread, or a re-entrant one from a callback of this thread.
+fn lock<'a, M: FmuModel>(
+    entry: &'a Entry<M>,
+    function: &str,
+) -> Option<MutexGuard<'a, Instance<M>>> {
+    match entry.instance.try_lock() {
+        Ok(guard) => Some(guard),
+        // A panic is caught inside the lock, so poisoning means nothing was left half-done by
+        // a panic of this layer's; the instance stays usable as before.
+        Err(TryLockError::Poisoned(p)) => Some(p.into_inner()),
+        Err(TryLockError::WouldBlock) => {
+            REPORTING_BUSY.with(|busy| {
+                if !busy.replace(true) {
+                    log_to(
+                        entry.callbacks.as_ref(),
+                        &entry.name,
+                        fmi2Error,
+                        "logStatusError",
+                        &format!(
+                            "{function}: the instance is busy with another call (a concurrent \
+                             call, or a callback calling back into it); FMI allows one call \
+                             at a time per instance"
+                        ),
+                    );
+                    busy.set(false);
+                }
+            });
+            None
+        }
+    }
+}
+
+/// Runs `f` on a registered instance and tells what it returns; None if `c` names no live
+/// instance of model M or the instance is busy. For tests and hosts that link the layer.
+pub fn with_instance<M: FmuModel, R>(
+    c: fmi2Component,
+    f: impl FnOnce(&Instance<M>) -> R,
+) -> Option<R> {
+    let entry = entry::<M>(c)?;
+    let guard = lock(&entry, "with_instance")?;
+    Some(f(&guard))
+}
+
+/// The number of live instances of this layer (every model).
+pub fn live_instances() -> usize {
+    INSTANCES.len()
+}
+
 /// Runs `f` on a checked instance in an allowed state, catching any panic.
 fn call<M: FmuModel>(
     c: fmi2Component,
@@ -33,14 +126,13 @@ fn call<M: FmuModel>(
     mask: u32,
     f: impl FnOnce(&mut Instance<M>) -> Outcome,
 ) -> fmi2Status {
-    let ptr = c as *mut Instance<M>;
-    // SAFETY: a master passes null or the pointer fmi2Instantiate returned; null, misaligned and
-    // freed instances (magic cleared) are refused here.
-    if !unsafe { Instance::is_instance(ptr) } {
+    let Some(entry) = entry::<M>(c) else {
         return fmi2Error;
-    }
-    // SAFETY: checked above; FMI forbids concurrent calls on one instance.
-    let inst = unsafe { &mut *ptr };
+    };
+    let Some(mut guard) = lock(&entry, function) else {
+        return fmi2Error;
+    };
+    let inst = &mut *guard;
     let result = catch_unwind(AssertUnwindSafe(|| {
         let outcome = inst.check_phase(function, mask).and_then(|()| f(inst));
         inst.finish(function, outcome)
@@ -253,7 +345,7 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated");
-                Box::into_raw(inst).cast()
+                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }
@@ -261,24 +353,38 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
     result.unwrap_or(std::ptr::null_mut())
 }
 
+/// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi2Component.
+fn register<M: FmuModel>(mut inst: Instance<M>) -> Option<fmi2Component> {
+    let handle = INSTANCES.insert_with(|h| {
+        inst.set_handle(h.raw());
+        Arc::new(Entry {
+            name: inst.name().to_owned(),
+            callbacks: inst.callbacks(),
+            instance: Mutex::new(inst),
+        })
+    })?;
+    Some(handle.as_ptr())
+}
+
 pub unsafe fn fmi2FreeInstance<M: FmuModel>(c: fmi2Component) {
-    let ptr = c as *mut Instance<M>;
-    // SAFETY: null, misaligned and freed instances (magic cleared) are refused first; what
-    // remains is a live instance this layer created, and FMI forbids concurrent calls on it.
-    let live = unsafe { Instance::is_instance(ptr) };
-    if !live
-        // SAFETY: a live instance (checked just before).
-        || unsafe { &*ptr }
+    // A freed, foreign or random component is not a live instance: nothing to do.
+    let Some(entry) = entry::<M>(c) else { return };
+    let _ = catch_unwind(AssertUnwindSafe(move || {
+        let Some(guard) = lock(&entry, "fmi2FreeInstance") else {
+            return;
+        };
+        if guard
             .check_phase("fmi2FreeInstance", allowed::FREE_INSTANCE)
             .is_err()
-    {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: a live instance from Box::into_raw in fmi2Instantiate (checked above); its
-        // magic is cleared by `retire`, so a second free is refused.
-        let mut inst = unsafe { Box::from_raw(ptr) };
-        inst.retire();
+        {
+            return;
+        }
+        // From here every copy of the handle is dead; the instance (and with it its FMU
+        // states) is dropped with the last reference, normally `entry` at the end of this.
+        let registered = INSTANCES.remove(c.addr());
+        drop(guard);
+        drop(registered);
+        drop(entry);
     }));
 }
 

@@ -1,7 +1,7 @@
 //! One FMU instance: the FMI 2.0 state machines (Co-Simulation, §4.2.4; Model Exchange, §3.2.3), logging through the master's
 //! callback, value dispatch through the variable table, and FMU states.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::ffi::{CStr, CString};
 use std::path::PathBuf;
 
@@ -13,9 +13,12 @@ use crate::types::*;
 use crate::variables::{BaseType, Value, Variable};
 use crate::{FmuModel, StepError};
 
-/// Marks a live instance; checked before any instance pointer from a master is used. The same
-/// for every model: it tells an instance of this layer from anything else a master might pass.
-pub const MAGIC: u64 = u64::from_le_bytes(*b"FMI2INST");
+use handles::Registry;
+
+/// Every live FMU state of this layer (of every instance and model), by handle: the value is
+/// the raw handle of the instance that owns it (0 for an instance made by [`Instance::new`]
+/// outside the C API). The snapshot itself is in its instance's `states`.
+static STATES: Registry<usize> = Registry::new(2);
 
 /// The states of the FMI 2.0 state machines: those of Co-Simulation that a synchronous FMU can be
 /// in (FMI 2.0.4 §4.2.4; no doStep runs asynchronously, so stepInProgress and stepCanceled never
@@ -224,10 +227,11 @@ pub struct Snapshot<M> {
 /// serialised before Model Exchange existed have it clear: Co-Simulation).
 const ME_BIT: u8 = 0x80;
 
-/// An FMU instance. `magic` comes first so that a master's pointer can be checked.
-#[repr(C)]
+/// An FMU instance. A master names it by a handle of the C API's registry
+/// (`functions::INSTANCES`), never by its address.
 pub struct Instance<M: FmuModel> {
-    magic: u64,
+    /// The raw handle the master holds, or 0 outside the C API.
+    handle: usize,
     name: CString,
     callbacks: Option<fmi2CallbackFunctions>,
     logging_on: bool,
@@ -238,9 +242,50 @@ pub struct Instance<M: FmuModel> {
     resources: Option<PathBuf>,
     guid: String,
     by_vr: HashMap<(BaseType, u32), usize>,
-    /// Every FMU state handed out and not yet freed, by address: no other pointer is trusted.
-    states: HashSet<usize>,
+    /// Every FMU state handed out and not yet freed, by its raw handle in `STATES`.
+    states: HashMap<usize, Snapshot<M>>,
     model: M,
+}
+
+// SAFETY: the only fields that are not Send are the master's callback pointers (the logger and
+// componentEnvironment), which are only called, never dereferenced here. FMI lets a master call
+// an instance from a thread other than the one that created it (one call at a time, which the
+// C API's per-instance lock enforces); then the logger is called from that thread, as the
+// master arranged.
+unsafe impl<M: FmuModel> Send for Instance<M> {}
+
+impl<M: FmuModel> Drop for Instance<M> {
+    /// Freeing an instance frees its FMU states: their handles die with it.
+    fn drop(&mut self) {
+        for h in self.states.keys() {
+            STATES.remove(*h);
+        }
+    }
+}
+
+/// Sends a message to a master's logger (`%` escaped as `%%`: masters run printf on it).
+pub(crate) fn log_to(
+    callbacks: Option<&fmi2CallbackFunctions>,
+    name: &CStr,
+    status: fmi2Status,
+    category: &str,
+    message: &str,
+) {
+    let Some(cb) = callbacks else { return };
+    let Some(logger) = cb.logger else { return };
+    let text = CString::new(message.replace('\0', " ").replace('%', "%%")).unwrap_or_default();
+    let cat = CString::new(category).unwrap_or_default();
+    // SAFETY: the logger is the master's callback; every string is a valid C string that
+    // outlives the call, and the format contains no conversion specifications.
+    unsafe {
+        logger(
+            cb.component_environment,
+            name.as_ptr(),
+            status,
+            cat.as_ptr(),
+            text.as_ptr(),
+        );
+    }
 }
 
 /// Turns an FMI resource location (a file URI) into a path: `file:///a/b`, `file:/a/b`,
@@ -321,7 +366,7 @@ impl<M: FmuModel> Instance<M> {
             .map(|(i, v)| ((v.value.base_type(), v.value_reference), i))
             .collect();
         Ok(Box::new(Instance {
-            magic: MAGIC,
+            handle: 0,
             name: CString::new(name.replace('\0', "")).unwrap_or_default(),
             callbacks,
             logging_on,
@@ -331,37 +376,38 @@ impl<M: FmuModel> Instance<M> {
             resources,
             guid: ours,
             by_vr,
-            states: HashSet::new(),
+            states: HashMap::new(),
             model,
         }))
     }
 
-    /// Whether `ptr` points at a live instance (null and foreign pointers are refused).
-    ///
-    /// # Safety
-    /// `ptr` must be null or readable for 8 bytes.
-    pub unsafe fn is_instance(ptr: *const Instance<M>) -> bool {
-        !ptr.is_null()
-            && (ptr as usize).is_multiple_of(std::mem::align_of::<Instance<M>>())
-            // SAFETY: not null and aligned (checked first); the caller guarantees 8 readable bytes.
-            && unsafe { (*ptr).magic } == MAGIC
+    /// Records the handle the C API gave this instance: the owner of the states it makes.
+    pub(crate) fn set_handle(&mut self, handle: usize) {
+        self.handle = handle;
     }
 
-    /// Clears the magic before the memory is released, so a second free is recognised.
-    pub fn retire(&mut self) {
-        self.magic = 0;
-        for s in self.states.drain() {
-            // SAFETY: every address in `states` came from Box::into_raw of a Snapshot<M>.
-            drop(unsafe { Box::from_raw(s as *mut Snapshot<M>) });
-        }
+    /// The instance name (for the C API's messages when the instance itself is busy).
+    pub(crate) fn name(&self) -> &CStr {
+        &self.name
+    }
+
+    /// The master's callbacks.
+    pub(crate) fn callbacks(&self) -> Option<fmi2CallbackFunctions> {
+        self.callbacks
+    }
+
+    /// The number of live FMU states of this instance.
+    pub fn state_count(&self) -> usize {
+        self.states.len()
     }
 
     /// Sends a message to the master's logger if its category is enabled; discards, errors and
     /// fatal errors are always sent, since each explains a status the master must act on. `%`
     /// is escaped as `%%`: masters run printf on the message.
     pub fn log(&self, status: fmi2Status, category: &str, message: &str) {
-        let Some(cb) = &self.callbacks else { return };
-        let Some(logger) = cb.logger else { return };
+        if self.callbacks.is_none_or(|c| c.logger.is_none()) {
+            return;
+        }
         let enabled = match status {
             fmi2Status::fmi2Discard | fmi2Status::fmi2Error | fmi2Status::fmi2Fatal => true,
             _ => {
@@ -377,19 +423,13 @@ impl<M: FmuModel> Instance<M> {
         if !enabled {
             return;
         }
-        let text = CString::new(message.replace('\0', " ").replace('%', "%%")).unwrap_or_default();
-        let cat = CString::new(category).unwrap_or_default();
-        // SAFETY: the logger is the master's callback; every string is a valid C string that
-        // outlives the call, and the format contains no conversion specifications.
-        unsafe {
-            logger(
-                cb.component_environment,
-                self.name.as_ptr(),
-                status,
-                cat.as_ptr(),
-                text.as_ptr(),
-            );
-        }
+        log_to(
+            self.callbacks.as_ref(),
+            &self.name,
+            status,
+            category,
+            message,
+        );
     }
 
     pub fn log_event(&self, message: &str) {
@@ -804,33 +844,46 @@ impl<M: FmuModel> Instance<M> {
         }
     }
 
-    fn own_state(&self, state: fmi2FMUstate) -> Result<*mut Snapshot<M>, Failure> {
-        if state.is_null() || !self.states.contains(&(state as usize)) {
-            return refused(
-                "the FMU state pointer was not created by this instance (or was freed)",
-            );
+    /// The key of one of this instance's live states; anything else is refused with what it
+    /// is (only integers are compared: a state handle is never dereferenced).
+    fn own_state(&self, state: fmi2FMUstate) -> Result<usize, Failure> {
+        let h = state.addr();
+        if self.states.contains_key(&h) {
+            return Ok(h);
         }
-        Ok(state as *mut Snapshot<M>)
+        refused(if state.is_null() {
+            "the FMU state is a null pointer (not created by this instance)"
+        } else if STATES.contains(h) {
+            "the FMU state was not created by this instance: it is another instance's"
+        } else {
+            "the FMU state was not created by this instance, or was freed (a freed state, a \
+             state of a freed instance, or not an FMU state)"
+        })
+    }
+
+    /// A new state of this instance, its handle as the master's fmi2FMUstate.
+    fn new_state(&mut self, snap: Snapshot<M>) -> Result<fmi2FMUstate, Failure> {
+        let h = STATES
+            .insert(self.handle)
+            .ok_or_else(|| Failure::Refused("too many live FMU states in this process".into()))?;
+        self.states.insert(h.raw(), snap);
+        Ok(h.as_ptr())
     }
 
     /// fmi2GetFMUstate: a new state, or the master's own one overwritten.
     pub fn get_state(&mut self, slot: &mut fmi2FMUstate) -> Outcome {
         let snap = self.snapshot();
-        if !slot.is_null() && self.states.contains(&(*slot as usize)) {
-            // SAFETY: the address is one of ours (checked above) and live.
-            unsafe { *(*slot as *mut Snapshot<M>) = snap };
+        if let Some(old) = self.states.get_mut(&slot.addr()) {
+            *old = snap;
         } else {
-            let ptr = Box::into_raw(Box::new(snap));
-            self.states.insert(ptr as usize);
-            *slot = ptr.cast();
+            *slot = self.new_state(snap)?;
         }
         Ok(fmi2Status::fmi2OK)
     }
 
     pub fn set_state(&mut self, state: fmi2FMUstate) -> Outcome {
-        let ptr = self.own_state(state)?;
-        // SAFETY: checked to be a live Snapshot<M> of this instance.
-        let snap = unsafe { &*ptr }.clone();
+        let h = self.own_state(state)?;
+        let snap = self.states[&h].clone();
         if snap.interface != self.interface {
             return refused(format!(
                 "the FMU state was taken in {:?}; this instance was created for {:?}",
@@ -847,10 +900,9 @@ impl<M: FmuModel> Instance<M> {
         if slot.is_null() {
             return Ok(fmi2Status::fmi2OK);
         }
-        let ptr = self.own_state(*slot)?;
-        self.states.remove(&(ptr as usize));
-        // SAFETY: created by Box::into_raw in get_state/deserialize, removed from the registry.
-        drop(unsafe { Box::from_raw(ptr) });
+        let h = self.own_state(*slot)?;
+        self.states.remove(&h);
+        STATES.remove(h);
         *slot = std::ptr::null_mut();
         Ok(fmi2Status::fmi2OK)
     }
@@ -868,9 +920,7 @@ impl<M: FmuModel> Instance<M> {
 
     /// The serialised bytes of a state.
     pub fn serialize(&self, state: fmi2FMUstate) -> Result<Vec<u8>, Failure> {
-        let ptr = self.own_state(state)?;
-        // SAFETY: checked to be a live Snapshot<M> of this instance.
-        let snap = unsafe { &*ptr };
+        let snap = &self.states[&self.own_state(state)?];
         let mut payload = Vec::new();
         snap.model.save(&mut payload);
         let me = match snap.interface {
@@ -917,13 +967,11 @@ impl<M: FmuModel> Instance<M> {
             .load(frame.layout, &mut reader)
             .map_err(Failure::Refused)?;
         reader.finish().map_err(Failure::Refused)?;
-        let ptr = Box::into_raw(Box::new(Snapshot {
+        *slot = self.new_state(Snapshot {
             phase,
             interface,
             model,
-        }));
-        self.states.insert(ptr as usize);
-        *slot = ptr.cast();
+        })?;
         Ok(fmi2Status::fmi2OK)
     }
 }

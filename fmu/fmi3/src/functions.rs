@@ -7,19 +7,32 @@
 //! nValueReferences = 0 and refuses any value reference). Every function checks its pointers
 //! and its state before anything else, and no panic crosses the boundary: a caught panic
 //! answers fmi3Fatal.
+//!
+//! An fmi3Instance is a handle of [`INSTANCES`] (the `handles` crate: a slot index and its
+//! generation, never an address; a tag of its own, so an fmi2Component is foreign here), looked
+//! up before anything else: a freed, foreign or random instance, or one whose slot a later
+//! instance reuses, answers fmi3Error and touches nothing (no callback can be trusted then, so
+//! nothing is logged). A live instance is taken by `try_lock`: a concurrent or re-entrant call
+//! on it (a logger that calls back into the FMU) answers fmi3Error with a log message instead of
+//! waiting for ever. Docs: docs/reliability.md, Handles.
 
 #![allow(non_snake_case)]
 #![allow(clippy::missing_safety_doc)]
 #![allow(clippy::too_many_arguments)]
 
+use std::any::Any;
+use std::cell::Cell;
 use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
+
+use handles::Registry;
 
 use libc::size_t;
 
 use fmi2::Value;
 
-use crate::instance::{allowed, refused, Failure, Instance, Interface, Outcome};
+use crate::instance::{allowed, log_to, refused, Failure, Instance, Interface, Outcome};
 use crate::layout::Fmi3Type;
 use crate::types::*;
 use crate::Fmi3Model;
@@ -33,6 +46,103 @@ fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "panic".into())
 }
 
+/// What the registry holds for one instance: the instance behind its own lock, and a copy of
+/// what it takes to tell the master, without that lock, that the instance is busy.
+struct Entry<M: Fmi3Model> {
+    name: String,
+    logger: fmi3LogMessageCallback,
+    environment: fmi3InstanceEnvironment,
+    instance: Mutex<Instance<M>>,
+}
+
+// SAFETY: Instance<M> is Send (see there) and behind a Mutex; `name` is plain data; the logger
+// and environment are the master's pointers, only ever passed to the master's logger (from the
+// thread the master calls from), never dereferenced here.
+unsafe impl<M: Fmi3Model> Send for Entry<M> {}
+// SAFETY: as for Send: shared access reads `name` and copies the two pointers only.
+unsafe impl<M: Fmi3Model> Sync for Entry<M> {}
+
+/// Every live instance of this layer, of every model: an `Entry<M>` behind `dyn Any`, so that
+/// a handle of another model's instance fails the downcast like any foreign value.
+static INSTANCES: Registry<Arc<dyn Any + Send + Sync>> = Registry::new(3);
+
+thread_local! {
+    /// Set while this thread tells a master its instance is busy: a logger that calls back
+    /// into the instance from that message gets fmi3Error without another message (no
+    /// endless recursion).
+    static REPORTING_BUSY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// The live instance of model M an fmi3Instance names, if any (nothing is dereferenced).
+fn entry<M: Fmi3Model>(c: fmi3Instance) -> Option<Arc<Entry<M>>> {
+    INSTANCES.get_ptr(c)?.downcast::<Entry<M>>().ok()
+}
+
+/// The instance's lock, or None (logged: fmi3Error) while another call holds it: a concurrent
+/// call from another thread, or a re-entrant one from a callback of this thread.
+fn lock<'a, M: Fmi3Model>(
+    entry: &'a Entry<M>,
+    function: &str,
+) -> Option<MutexGuard<'a, Instance<M>>> {
+    match entry.instance.try_lock() {
+        Ok(guard) => Some(guard),
+        // A panic is caught inside the lock, so poisoning means nothing was left half-done by
+        // a panic of this layer's; the instance stays usable as before.
+        Err(TryLockError::Poisoned(p)) => Some(p.into_inner()),
+        Err(TryLockError::WouldBlock) => {
+            REPORTING_BUSY.with(|busy| {
+                if !busy.replace(true) {
+                    log_to(
+                        entry.logger,
+                        entry.environment,
+                        &entry.name,
+                        fmi3Error,
+                        "logStatusError",
+                        &format!(
+                            "{function}: the instance is busy with another call (a concurrent \
+                             call, or a callback calling back into it); FMI allows one call \
+                             at a time per instance"
+                        ),
+                    );
+                    busy.set(false);
+                }
+            });
+            None
+        }
+    }
+}
+
+/// Runs `f` on a registered instance and tells what it returns; None if `c` names no live
+/// instance of model M or the instance is busy. For tests and hosts that link the layer.
+pub fn with_instance<M: Fmi3Model, R>(
+    c: fmi3Instance,
+    f: impl FnOnce(&Instance<M>) -> R,
+) -> Option<R> {
+    let entry = entry::<M>(c)?;
+    let guard = lock(&entry, "with_instance")?;
+    Some(f(&guard))
+}
+
+/// The number of live instances of this layer (every model).
+pub fn live_instances() -> usize {
+    INSTANCES.len()
+}
+
+/// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi3Instance.
+fn register<M: Fmi3Model>(mut inst: Instance<M>) -> Option<fmi3Instance> {
+    let handle = INSTANCES.insert_with(|h| {
+        inst.set_handle(h.raw());
+        let (logger, environment) = inst.logger();
+        Arc::new(Entry {
+            name: inst.name().to_owned(),
+            logger,
+            environment,
+            instance: Mutex::new(inst),
+        })
+    })?;
+    Some(handle.as_ptr())
+}
+
 /// Runs `f` on a checked instance in an allowed state, catching any panic.
 fn call<M: Fmi3Model>(
     c: fmi3Instance,
@@ -40,14 +150,13 @@ fn call<M: Fmi3Model>(
     mask: u32,
     f: impl FnOnce(&mut Instance<M>) -> Outcome,
 ) -> fmi3Status {
-    let ptr = c as *mut Instance<M>;
-    // SAFETY: a master passes null or the pointer fmi3InstantiateCoSimulation returned; null,
-    // misaligned and freed instances (magic cleared) are refused here.
-    if !unsafe { Instance::is_instance(ptr) } {
+    let Some(entry) = entry::<M>(c) else {
         return fmi3Error;
-    }
-    // SAFETY: checked above; FMI forbids concurrent calls on one instance.
-    let inst = unsafe { &mut *ptr };
+    };
+    let Some(mut guard) = lock(&entry, function) else {
+        return fmi3Error;
+    };
+    let inst = &mut *guard;
     let result = catch_unwind(AssertUnwindSafe(|| {
         let outcome = inst.check_phase(function, mask).and_then(|()| f(inst));
         inst.finish(function, outcome)
@@ -234,7 +343,7 @@ pub unsafe fn fmi3InstantiateModelExchange<M: Fmi3Model>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated (FMI 3.0 Model Exchange)");
-                Box::into_raw(inst).cast()
+                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }
@@ -317,7 +426,7 @@ pub unsafe fn fmi3InstantiateCoSimulation<M: Fmi3Model>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated (FMI 3.0 Co-Simulation)");
-                Box::into_raw(inst).cast()
+                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }
@@ -326,17 +435,18 @@ pub unsafe fn fmi3InstantiateCoSimulation<M: Fmi3Model>(
 }
 
 pub unsafe fn fmi3FreeInstance<M: Fmi3Model>(c: fmi3Instance) {
-    let ptr = c as *mut Instance<M>;
-    // SAFETY: null, misaligned and freed instances (magic cleared) are refused first; what
-    // remains is a live instance this layer created, and FMI forbids concurrent calls on it.
-    if !unsafe { Instance::is_instance(ptr) } {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: a live instance from Box::into_raw in fmi3InstantiateCoSimulation (checked
-        // above); its magic is cleared by `retire`, so a second free is refused.
-        let mut inst = unsafe { Box::from_raw(ptr) };
-        inst.retire();
+    // A freed, foreign or random instance is not a live instance: nothing to do.
+    let Some(entry) = entry::<M>(c) else { return };
+    let _ = catch_unwind(AssertUnwindSafe(move || {
+        let Some(guard) = lock(&entry, "fmi3FreeInstance") else {
+            return;
+        };
+        // From here every copy of the handle is dead; the instance (and with it its FMU
+        // states) is dropped with the last reference, normally `entry` at the end of this.
+        let registered = INSTANCES.remove(c.addr());
+        drop(guard);
+        drop(registered);
+        drop(entry);
     }));
 }
 

@@ -2,7 +2,7 @@
 //! without event mode, intermediate update or early return; ME: §3.2), logging through `fmi3LogMessageCallback`, value
 //! dispatch through the [`Layout`] of the model's table, and FMU states.
 
-use std::collections::HashSet;
+use std::collections::HashMap;
 use std::ffi::{CStr, CString};
 use std::path::PathBuf;
 
@@ -16,8 +16,13 @@ use crate::layout::{Entry, Fmi3Type, Kind, Layout};
 use crate::types::*;
 use crate::Fmi3Model;
 
-/// Marks a live instance; checked before any instance pointer from a master is used.
-pub const MAGIC: u64 = u64::from_le_bytes(*b"FMI3INST");
+use handles::Registry;
+
+/// Every live FMU state of this layer (of every instance and model), by handle: the value is
+/// the raw handle of the instance that owns it (0 for an instance made by [`Instance::new`]
+/// outside the C API). The snapshot itself is in its instance's `states`. Its tag differs from
+/// the fmi2 layer's, so a state of one standard is refused by the other.
+static STATES: Registry<usize> = Registry::new(4);
 
 /// The log categories every FMU of this layer declares and honours.
 pub const LOG_CATEGORIES: [(&str, &str); 6] = [
@@ -224,10 +229,11 @@ pub struct StepReport {
     pub last_successful_time: f64,
 }
 
-/// An FMU instance. `magic` comes first so that a master's pointer can be checked.
-#[repr(C)]
+/// An FMU instance. A master names it by a handle of the C API's registry
+/// (`functions::INSTANCES`), never by its address.
 pub struct Instance<M: Fmi3Model> {
-    magic: u64,
+    /// The raw handle the master holds, or 0 outside the C API.
+    handle: usize,
     name: String,
     environment: fmi3InstanceEnvironment,
     logger: fmi3LogMessageCallback,
@@ -239,9 +245,43 @@ pub struct Instance<M: Fmi3Model> {
     resources: Option<PathBuf>,
     token: String,
     layout: Layout,
-    /// Every FMU state handed out and not yet freed, by address: no other pointer is trusted.
-    states: HashSet<usize>,
+    /// Every FMU state handed out and not yet freed, by its raw handle in `STATES`.
+    states: HashMap<usize, Snapshot<M>>,
     model: M,
+}
+
+// SAFETY: the only fields that are not Send are the master's logger and instanceEnvironment
+// pointers, which are only passed to the logger, never dereferenced here. FMI lets a master call
+// an instance from a thread other than the one that created it (one call at a time, which the
+// C API's per-instance lock enforces); then the logger is called from that thread, as the
+// master arranged.
+unsafe impl<M: Fmi3Model> Send for Instance<M> {}
+
+impl<M: Fmi3Model> Drop for Instance<M> {
+    /// Freeing an instance frees its FMU states: their handles die with it.
+    fn drop(&mut self) {
+        for h in self.states.keys() {
+            STATES.remove(*h);
+        }
+    }
+}
+
+/// Sends a message, prefixed with the instance name, to a master's logger (FMI 3 messages are
+/// plain text, not printf formats).
+pub(crate) fn log_to(
+    logger: fmi3LogMessageCallback,
+    environment: fmi3InstanceEnvironment,
+    name: &str,
+    status: fmi3Status,
+    category: &str,
+    message: &str,
+) {
+    let Some(logger) = logger else { return };
+    let text = CString::new(format!("{name}: {message}").replace('\0', " ")).unwrap_or_default();
+    let cat = CString::new(category).unwrap_or_default();
+    // SAFETY: the logger is the master's callback; both strings are valid C strings that
+    // outlive the call.
+    unsafe { logger(environment, status, cat.as_ptr(), text.as_ptr()) };
 }
 
 /// The entries of a call's value references, all of type `ty`; the number of values they move
@@ -299,7 +339,7 @@ impl<M: Fmi3Model> Instance<M> {
         let layout = Layout::of::<M>()?;
         let model = M::instantiate(resources.clone())?;
         Ok(Box::new(Instance {
-            magic: MAGIC,
+            handle: 0,
             name: name.to_string(),
             environment,
             logger,
@@ -310,35 +350,37 @@ impl<M: Fmi3Model> Instance<M> {
             resources,
             token: ours,
             layout,
-            states: HashSet::new(),
+            states: HashMap::new(),
             model,
         }))
     }
 
-    /// Whether `ptr` points at a live instance (null and foreign pointers are refused).
-    ///
-    /// # Safety
-    /// `ptr` must be null or readable for 8 bytes.
-    pub unsafe fn is_instance(ptr: *const Instance<M>) -> bool {
-        !ptr.is_null()
-            && (ptr as usize).is_multiple_of(std::mem::align_of::<Instance<M>>())
-            // SAFETY: not null and aligned (checked first); the caller guarantees 8 readable bytes.
-            && unsafe { (*ptr).magic } == MAGIC
+    /// Records the handle the C API gave this instance: the owner of the states it makes.
+    pub(crate) fn set_handle(&mut self, handle: usize) {
+        self.handle = handle;
     }
 
-    /// Clears the magic before the memory is released, so a second free is recognised.
-    pub fn retire(&mut self) {
-        self.magic = 0;
-        for s in self.states.drain() {
-            // SAFETY: every address in `states` came from Box::into_raw of a Snapshot<M>.
-            drop(unsafe { Box::from_raw(s as *mut Snapshot<M>) });
-        }
+    /// The instance name (for the C API's messages when the instance itself is busy).
+    pub(crate) fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The master's logger and its environment.
+    pub(crate) fn logger(&self) -> (fmi3LogMessageCallback, fmi3InstanceEnvironment) {
+        (self.logger, self.environment)
+    }
+
+    /// The number of live FMU states of this instance.
+    pub fn state_count(&self) -> usize {
+        self.states.len()
     }
 
     /// Sends a message to the master's logger if its category is enabled; discards, errors and
     /// fatal errors are always sent, since each explains a status the master must act on.
     pub fn log(&self, status: fmi3Status, category: &str, message: &str) {
-        let Some(logger) = self.logger else { return };
+        if self.logger.is_none() {
+            return;
+        }
         let enabled = match status {
             fmi3Status::fmi3Discard | fmi3Status::fmi3Error | fmi3Status::fmi3Fatal => true,
             _ => {
@@ -354,12 +396,14 @@ impl<M: Fmi3Model> Instance<M> {
         if !enabled {
             return;
         }
-        let text = CString::new(format!("{}: {}", self.name, message).replace('\0', " "))
-            .unwrap_or_default();
-        let cat = CString::new(category).unwrap_or_default();
-        // SAFETY: the logger is the master's callback; both strings are valid C strings that
-        // outlive the call (FMI 3 messages are plain text, not printf formats).
-        unsafe { logger(self.environment, status, cat.as_ptr(), text.as_ptr()) };
+        log_to(
+            self.logger,
+            self.environment,
+            &self.name,
+            status,
+            category,
+            message,
+        );
     }
 
     pub fn log_event(&self, message: &str) {
@@ -842,13 +886,30 @@ impl<M: Fmi3Model> Instance<M> {
         Ok(fmi3Status::fmi3OK)
     }
 
-    fn own_state(&self, state: fmi3FMUState) -> Result<*mut Snapshot<M>, Failure> {
-        if state.is_null() || !self.states.contains(&(state as usize)) {
-            return refused(
-                "the FMU state pointer was not created by this instance (or was freed)",
-            );
+    /// The key of one of this instance's live states; anything else is refused with what it
+    /// is (only integers are compared: a state handle is never dereferenced).
+    fn own_state(&self, state: fmi3FMUState) -> Result<usize, Failure> {
+        let h = state.addr();
+        if self.states.contains_key(&h) {
+            return Ok(h);
         }
-        Ok(state as *mut Snapshot<M>)
+        refused(if state.is_null() {
+            "the FMU state is a null pointer (not created by this instance)"
+        } else if STATES.contains(h) {
+            "the FMU state was not created by this instance: it is another instance's"
+        } else {
+            "the FMU state was not created by this instance, or was freed (a freed state, a \
+             state of a freed instance, or not an FMU state)"
+        })
+    }
+
+    /// A new state of this instance, its handle as the master's fmi3FMUState.
+    fn new_state(&mut self, snap: Snapshot<M>) -> Result<fmi3FMUState, Failure> {
+        let h = STATES
+            .insert(self.handle)
+            .ok_or_else(|| Failure::Refused("too many live FMU states in this process".into()))?;
+        self.states.insert(h.raw(), snap);
+        Ok(h.as_ptr())
     }
 
     /// fmi3GetFMUState: a new state, or the master's own one overwritten.
@@ -858,13 +919,10 @@ impl<M: Fmi3Model> Instance<M> {
             interface: self.interface,
             model: self.model.clone(),
         };
-        if !slot.is_null() && self.states.contains(&(*slot as usize)) {
-            // SAFETY: the address is one of ours (checked above) and live.
-            unsafe { *(*slot as *mut Snapshot<M>) = snap };
+        if let Some(old) = self.states.get_mut(&slot.addr()) {
+            *old = snap;
         } else if slot.is_null() {
-            let ptr = Box::into_raw(Box::new(snap));
-            self.states.insert(ptr as usize);
-            *slot = ptr.cast();
+            *slot = self.new_state(snap)?;
         } else {
             return refused(
                 "*FMUState is neither NULL nor a live state of this instance (freed, or foreign)",
@@ -874,9 +932,8 @@ impl<M: Fmi3Model> Instance<M> {
     }
 
     pub fn set_state(&mut self, state: fmi3FMUState) -> Outcome {
-        let ptr = self.own_state(state)?;
-        // SAFETY: checked to be a live Snapshot<M> of this instance.
-        let snap = unsafe { &*ptr }.clone();
+        let h = self.own_state(state)?;
+        let snap = self.states[&h].clone();
         if snap.interface != self.interface {
             return refused(format!(
                 "the FMU state was taken in {:?}; this instance was created for {:?}",
@@ -893,10 +950,9 @@ impl<M: Fmi3Model> Instance<M> {
         if slot.is_null() {
             return Ok(fmi3Status::fmi3OK);
         }
-        let ptr = self.own_state(*slot)?;
-        self.states.remove(&(ptr as usize));
-        // SAFETY: created by Box::into_raw in get_state/deserialize, removed from the registry.
-        drop(unsafe { Box::from_raw(ptr) });
+        let h = self.own_state(*slot)?;
+        self.states.remove(&h);
+        STATES.remove(h);
         *slot = std::ptr::null_mut();
         Ok(fmi3Status::fmi3OK)
     }
@@ -916,9 +972,7 @@ impl<M: Fmi3Model> Instance<M> {
 
     /// The serialised bytes of a state.
     pub fn serialize(&self, state: fmi3FMUState) -> Result<Vec<u8>, Failure> {
-        let ptr = self.own_state(state)?;
-        // SAFETY: checked to be a live Snapshot<M> of this instance.
-        let snap = unsafe { &*ptr };
+        let snap = &self.states[&self.own_state(state)?];
         let mut payload = Vec::new();
         snap.model.save(&mut payload);
         let me = match snap.interface {
@@ -933,7 +987,7 @@ impl<M: Fmi3Model> Instance<M> {
     }
 
     pub fn deserialize(&mut self, bytes: &[u8], slot: &mut fmi3FMUState) -> Outcome {
-        if !slot.is_null() && !self.states.contains(&(*slot as usize)) {
+        if !slot.is_null() && !self.states.contains_key(&slot.addr()) {
             return refused(
                 "*FMUState is neither NULL nor a live state of this instance (freed, or foreign)",
             );
@@ -976,13 +1030,10 @@ impl<M: Fmi3Model> Instance<M> {
             interface,
             model,
         };
-        if slot.is_null() {
-            let ptr = Box::into_raw(Box::new(snap));
-            self.states.insert(ptr as usize);
-            *slot = ptr.cast();
-        } else {
-            // SAFETY: one of ours and live (checked above).
-            unsafe { *(*slot as *mut Snapshot<M>) = snap };
+        match self.states.get_mut(&slot.addr()) {
+            // One of ours and live (checked above).
+            Some(old) => *old = snap,
+            None => *slot = self.new_state(snap)?,
         }
         Ok(fmi3Status::fmi3OK)
     }

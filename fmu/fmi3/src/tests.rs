@@ -11,7 +11,7 @@ use fmi2::{ByteReader, EnumerationType, FmuModel, StepError, Value, Variable};
 use model_description::{Causality, DefaultExperiment, Initial, Variability};
 
 use crate::functions::*;
-use crate::instance::{instantiation_token, Instance, Phase};
+use crate::instance::{instantiation_token, Phase};
 use crate::layout::{Kind, Layout};
 use crate::types::*;
 use crate::Fmi3Model;
@@ -331,8 +331,7 @@ fn instantiate<M: Fmi3Model>(name: &str, early_return: bool) -> fmi3Instance {
 }
 
 fn phase<M: Fmi3Model>(c: fmi3Instance) -> Phase {
-    // SAFETY: a live instance of the test.
-    unsafe { &*(c as *const Instance<M>) }.phase()
+    crate::functions::with_instance::<M, _>(c, |i| i.phase()).expect("a live instance")
 }
 
 fn init<M: Fmi3Model>(c: fmi3Instance) {
@@ -585,13 +584,11 @@ fn wrong_state_calls_are_refused_and_change_nothing() {
                     }
                 }
             }
-            // SAFETY: a live instance.
-            let before = unsafe { &*(c as *const Instance<Relax>) }.time();
+            let before = crate::functions::with_instance::<Relax, _>(c, |i| i.time()).unwrap();
             let status = call_one(c, function);
             assert_eq!(status, fmi3Error, "{function} in {target:?}");
             assert_eq!(phase::<Relax>(c), target, "{function} changed the state");
-            // SAFETY: a live instance.
-            let after = unsafe { &*(c as *const Instance<Relax>) }.time();
+            let after = crate::functions::with_instance::<Relax, _>(c, |i| i.time()).unwrap();
             assert_eq!(before.to_bits(), after.to_bits());
             let log = messages(&name);
             assert!(
