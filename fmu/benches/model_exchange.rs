@@ -2,7 +2,9 @@
 //! the exported symbols forward to, so the same code a master's dlopen reaches, without the
 //! PLT): one fmi2GetDerivatives, and one directional-derivative column (∂ẏ/∂x_C, eight
 //! unknowns, one known) by forward-mode AD, at a state of the gust run. Figures:
-//! docs/performance.md.
+//! docs/performance.md. And what every call pays for its handle check (docs/reliability.md,
+//! Handles): a Co-Simulation fmi2DoStep of 10 ms in the gust, a cheap fmi2GetReal of one VR,
+//! and the bare check (registry lookup, downcast, try_lock) through `with_instance`.
 
 use std::ffi::{c_char, c_void, CString};
 use std::hint::black_box;
@@ -125,9 +127,84 @@ fn bench(c: &mut Criterion) {
     }
 }
 
+fn bench_cs(c: &mut Criterion) {
+    let name = CString::new("bench-cs").unwrap();
+    let guid = CString::new(model_guid::<Crane>()).unwrap();
+    // SAFETY: valid C strings; no callbacks; every later call passes this live instance and
+    // arrays of the lengths given.
+    unsafe {
+        let inst = fmi2Instantiate::<Crane>(
+            name.as_ptr(),
+            FMI2_CO_SIMULATION,
+            guid.as_ptr(),
+            std::ptr::null::<c_char>(),
+            std::ptr::null(),
+            0,
+            0,
+        );
+        assert!(!inst.is_null());
+        assert_eq!(
+            fmi2SetupExperiment::<Crane>(inst, 0, 0.0, 0.0, 0, 0.0),
+            fmi2Status::fmi2OK
+        );
+        assert_eq!(
+            fmi2EnterInitializationMode::<Crane>(inst),
+            fmi2Status::fmi2OK
+        );
+        assert_eq!(
+            fmi2ExitInitializationMode::<Crane>(inst),
+            fmi2Status::fmi2OK
+        );
+        // Into the gust (t = 20 s), where every step is restarted from.
+        const H: f64 = 0.01;
+        for k in 0..2000 {
+            assert_eq!(
+                fmi2DoStep::<Crane>(inst, k as f64 * H, H, 1),
+                fmi2Status::fmi2OK
+            );
+        }
+        let mut at20: fmi2FMUstate = std::ptr::null_mut();
+        assert_eq!(
+            fmi2GetFMUstate::<Crane>(inst, &mut at20),
+            fmi2Status::fmi2OK
+        );
+        c.bench_function("fmi2DoStep_10ms", |b| {
+            b.iter_custom(|iters| {
+                let mut total = std::time::Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    // The gust's next 5 s, again and again (the restore is not timed).
+                    assert_eq!(fmi2SetFMUstate::<Crane>(inst, at20), fmi2Status::fmi2OK);
+                    let n = (iters - done).min(500);
+                    let mut ok = true;
+                    let start = std::time::Instant::now();
+                    for k in 0..n {
+                        ok &= fmi2DoStep::<Crane>(inst, black_box(20.0 + k as f64 * H), H, 1)
+                            == fmi2Status::fmi2OK;
+                    }
+                    total += start.elapsed();
+                    assert!(ok, "every timed step succeeded");
+                    done += n;
+                }
+                total
+            })
+        });
+        let x = vr("airship.x");
+        let mut out = 0.0;
+        c.bench_function("fmi2GetReal_one_vr", |b| {
+            b.iter(|| fmi2GetReal::<Crane>(inst, black_box(&x), 1, &mut out))
+        });
+        c.bench_function("handle_check (lookup + downcast + try_lock)", |b| {
+            b.iter(|| fmi2::functions::with_instance::<Crane, _>(black_box(inst), |_| ()))
+        });
+        fmi2FreeFMUstate::<Crane>(inst, &mut at20);
+        fmi2FreeInstance::<Crane>(inst);
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
-    targets = bench
+    targets = bench, bench_cs
 }
 criterion_main!(benches);
