@@ -316,13 +316,13 @@ fn stale_freed_foreign_and_random_components_are_refused_and_the_live_instance_k
     // SAFETY: a freed handle, which the layer must ignore.
     unsafe { fmi2FreeInstance(stale) };
     // The generations before and after B's in its slot (A's, if B took A's slot, is one of
-    // them), and B's handle with a bit flipped.
+    // them), and B's handle with a generation bit flipped. (Not a flipped index bit: that may
+    // be the live instance of a test running in parallel.)
     let raw = b.c as usize;
     for (k, c) in [
         raw + (1 << 24),
         raw - (1 << 24),
         raw + (2 << 24),
-        raw ^ 1,
         raw ^ (1 << 40),
     ]
     .into_iter()
@@ -510,13 +510,10 @@ fn gust_run_step(c: fmi2Component, step: usize, out: &mut Vec<u64>) {
 
 fn gust_instance(k: usize) -> Fmu2 {
     let f = Fmu2::new(&format!("gust{k}"));
-    // SAFETY: a live instance; the gust amplitude is tunable.
-    assert_eq!(
-        unsafe { fmi2SetReal(f.c, &vr("gust.A"), 1, &(1.0 + 0.05 * k as f64)) },
-        fmi2OK,
-        "{}",
-        f.last_error()
-    );
+    let amplitude = 1.0 + 0.05 * k as f64;
+    // SAFETY: a live instance, one vr and one value; the gust amplitude is tunable.
+    let status = unsafe { fmi2SetReal(f.c, &vr("gust.A"), 1, &amplitude) };
+    assert_eq!(status, fmi2OK, "{}", f.last_error());
     f
 }
 

@@ -75,7 +75,7 @@ def test_freed_double_freed_and_foreign_components_are_errors(fmu_path):
     c.start()
     refused_everywhere(lib, stale, vr_x, vr_in)
     rng = random.Random(17)
-    for value in [1, 0x1234, 0xDEADBEEF, 2**64 - 1, b.fmu.component ^ 1, b.fmu.component + (1 << 24)] \
+    for value in [1, 0x1234, 0xDEADBEEF, 2**64 - 1, b.fmu.component ^ (1 << 40), b.fmu.component + (1 << 24)] \
             + [rng.randrange(1, 2**64) for _ in range(50)]:
         refused_everywhere(lib, c_void_p(value), vr_x, vr_in)
     # Memory that was never an instance, filled with the magic numbers the FMU used to trust.
@@ -129,10 +129,12 @@ def test_freed_foreign_and_orphaned_fmu_states_are_errors_with_a_message(fmu_pat
     b.free()
 
 
-def fmi3_slave(fmu3, name):
+def fmi3_slave(fmu3, unzipped, library, name):
+    """An initialised FMU3Slave of `library`: every instance of these tests lives in one copy of
+    the binary (an extracted archive's copy is another library, with tables of its own)."""
     md = read_model_description(fmu3)
-    f = FMU3Slave(guid=md.instantiationToken, unzipDirectory=extract(fmu3),
-                  modelIdentifier="CraneAirship", instanceName=name)
+    f = FMU3Slave(guid=md.instantiationToken, unzipDirectory=unzipped,
+                  modelIdentifier="CraneAirship", instanceName=name, libraryPath=library)
     f.instantiate()
     f.enterInitializationMode()
     f.exitInitializationMode()
@@ -141,8 +143,11 @@ def fmi3_slave(fmu3, name):
 
 def test_fmi3_instances_and_states_are_handles_too(fmu_path):
     fmu3 = os.environ.get("CRANE_FMU3", re.sub(r"\.fmu$", "-fmi3.fmu", fmu_path))
-    f, vrs = fmi3_slave(fmu3, "three")
-    g, _ = fmi3_slave(fmu3, "gone")
+    # The FMI 2 archive's binary (byte for byte the FMI 3 archive's) serves both standards here.
+    unzipped2, unzipped3 = extract(fmu_path), extract(fmu3)
+    library = f"{unzipped2}/binaries/linux64/CraneAirship.so"
+    f, vrs = fmi3_slave(fmu3, unzipped3, library, "three")
+    g, _ = fmi3_slave(fmu3, unzipped3, library, "gone")
     lib = ctypes.CDLL(f.dll._name)
     vp = c_void_p
     lib.fmi3GetFloat64.argtypes = [vp, vp, c_size_t, vp, c_size_t]
@@ -174,7 +179,7 @@ def test_fmi3_instances_and_states_are_handles_too(fmu_path):
     for value in [0x1234, 2**64 - 1, ctypes.addressof(buffer)] + [rng.randrange(1, 2**64) for _ in range(20)]:
         refused(vp(value))
     # An FMI 2 instance of the same binary is foreign to the fmi3 functions, and vice versa.
-    two = Crane(fmu_path, "two")
+    two = Crane(fmu_path, "two", unzipdir=unzipped2)
     two.start()
     refused(vp(two.fmu.component))
     lib2 = fmi2(two.fmu.dll._name)

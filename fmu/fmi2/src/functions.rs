@@ -114,11 +114,6 @@ pub fn with_instance<M: FmuModel, R>(
     Some(f(&guard))
 }
 
-/// The number of live instances of this layer (every model).
-pub fn live_instances() -> usize {
-    INSTANCES.len()
-}
-
 /// Runs `f` on a checked instance in an allowed state, catching any panic.
 fn call<M: FmuModel>(
     c: fmi2Component,

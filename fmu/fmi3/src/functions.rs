@@ -123,11 +123,6 @@ pub fn with_instance<M: Fmi3Model, R>(
     Some(f(&guard))
 }
 
-/// The number of live instances of this layer (every model).
-pub fn live_instances() -> usize {
-    INSTANCES.len()
-}
-
 /// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi3Instance.
 fn register<M: Fmi3Model>(mut inst: Instance<M>) -> Option<fmi3Instance> {
     let handle = INSTANCES.insert_with(|h| {

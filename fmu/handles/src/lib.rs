@@ -125,12 +125,10 @@ impl<T: Clone> Registry<T> {
     /// The slot index and generation a raw value names in this table, if it is shaped like one
     /// of its handles (right tag).
     fn decode(&self, raw: usize) -> Option<(usize, u64)> {
-        (raw >> TAG_SHIFT == self.tag).then(|| {
-            (
-                raw & INDEX_MASK,
-                ((raw >> INDEX_BITS) as u64) & GENERATION_MAX,
-            )
-        })
+        (raw >> TAG_SHIFT == self.tag).then_some((
+            raw & INDEX_MASK,
+            ((raw >> INDEX_BITS) as u64) & GENERATION_MAX,
+        ))
     }
 
     /// Stores the value `make` builds from its own handle; `None` when the table is full.
