@@ -36,8 +36,8 @@ echo "== packaging the FMU (binary for glibc 2.17; --portable: no silent native 
 cargo run --release --locked -q -p bridge --bin crane-package -- --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 
-echo "== the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run"
-bash tests/native/valgrind.sh
+echo "== the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
+bash tests/native/valgrind.sh --stale-handles
 
 echo "== Rust tests"
 cargo test --workspace --locked

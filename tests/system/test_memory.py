@@ -27,7 +27,9 @@ def memcheck(fmu_path, *flags):
 
 
 def test_a_short_run_passes(fmu_path):
-    status, out = memcheck(fmu_path)
+    # With the stale-handle calls (freed, reused, never-allocated handles): each must be fmi2Error
+    # without memcheck seeing a read of freed memory.
+    status, out = memcheck(fmu_path, "--stale-handles")
     assert status == 0, out
     assert "ERROR SUMMARY: 0 errors" in out
     assert "valgrind.sh: ok (10 scenario rows bit-identical" in out

@@ -100,7 +100,7 @@ impl Signer {
         let mut s = Signer {
             key,
             link_id: c.link_id,
-            timestamp: now_timestamp().max(saved + RESTART_MARGIN),
+            timestamp: now_timestamp().max(saved.saturating_add(RESTART_MARGIN)),
             file,
             saved_at: Instant::now(),
             saved: 0,
