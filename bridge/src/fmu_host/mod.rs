@@ -145,6 +145,74 @@ fn unzip(archive: &Path, into: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// What a modelDescription.xml says the host needs: the description (an FMI 3 one as its
+/// scalar view), the binaries' platform folder, the Co-Simulation model identifier, and for
+/// FMI 3 the view's slots, aliases and instantiation token.
+type Described = (
+    ModelDescription,
+    &'static str,
+    Option<String>,
+    Option<(
+        std::collections::HashMap<u32, Slot>,
+        std::collections::HashMap<String, String>,
+        String,
+    )>,
+);
+
+/// Reads a modelDescription.xml of either version (by its `fmiVersion` attribute).
+fn describe(xml: &str) -> Result<Described, String> {
+    #[derive(serde::Deserialize)]
+    struct Version {
+        #[serde(rename = "@fmiVersion", default)]
+        fmi_version: Option<String>,
+    }
+    let version = quick_xml::de::from_str::<Version>(xml)
+        .map_err(|e| e.to_string())?
+        .fmi_version;
+    let described = match version.as_deref() {
+        Some("2.0") => {
+            let d = ModelDescription::from_xml(xml).map_err(|e| e.to_string())?;
+            let id = d.co_simulation.as_ref().map(|c| c.model_identifier.clone());
+            (d, "linux64", id, None)
+        }
+        Some(v) if v.starts_with("3.") => {
+            let m: fmi3_view::Md3 = quick_xml::de::from_str(xml)
+                .map_err(|e| format!("modelDescription.xml (FMI 3.0): {e}"))?;
+            let view = fmi3_view::View::of(&m, &m.instantiation_token)
+                .map_err(|e| format!("modelDescription.xml (FMI 3.0): {e}"))?;
+            let id = m.co_simulation.as_ref().map(|c| c.model_identifier.clone());
+            (
+                view.description,
+                "x86_64-linux",
+                id,
+                Some((view.slots, view.aliases, m.instantiation_token)),
+            )
+        }
+        other => {
+            return Err(format!(
+                "fmiVersion {} is not supported: this host serves FMI 2.0 and FMI 3.0 \
+                 Co-Simulation archives",
+                other.map_or_else(|| "(missing)".into(), |v| format!("\"{v}\""))
+            ))
+        }
+    };
+    Ok(described)
+}
+
+/// The description an archive's modelDescription.xml gives the host, and its FMI version: the
+/// reader [`Fmu::load`] uses, without the archive and the binary. Public (hidden) for the fuzz
+/// target of the modelDescription reader.
+#[doc(hidden)]
+pub fn read_model_description(xml: &str) -> Result<(ModelDescription, FmiVersion), String> {
+    let (description, _, _, v3) = describe(xml)?;
+    let version = if v3.is_some() {
+        FmiVersion::V3
+    } else {
+        FmiVersion::V2
+    };
+    Ok((description, version))
+}
+
 impl Fmu {
     /// Loads a `.fmu` archive.
     pub fn load(path: &Path) -> Result<Fmu, HostError> {
@@ -161,53 +229,8 @@ impl Fmu {
         unzip(path, &dir.0).map_err(|e| err("unpacking", format!("{}: {e}", path.display())))?;
         let xml = std::fs::read_to_string(dir.0.join("modelDescription.xml"))
             .map_err(|e| err("reading modelDescription.xml", e.to_string()))?;
-        #[derive(serde::Deserialize)]
-        struct Version {
-            #[serde(rename = "@fmiVersion", default)]
-            fmi_version: Option<String>,
-        }
-        let version = quick_xml::de::from_str::<Version>(&xml)
-            .map_err(|e| err("reading modelDescription.xml", e.to_string()))?
-            .fmi_version;
-        let (description, platform, id, v3) = match version.as_deref() {
-            Some("2.0") => {
-                let d = ModelDescription::from_xml(&xml)
-                    .map_err(|e| err("reading modelDescription.xml", e.to_string()))?;
-                let id = d.co_simulation.as_ref().map(|c| c.model_identifier.clone());
-                (d, "linux64", id, None)
-            }
-            Some(v) if v.starts_with("3.") => {
-                let m: fmi3_view::Md3 = quick_xml::de::from_str(&xml).map_err(|e| {
-                    err(
-                        "reading modelDescription.xml",
-                        format!("modelDescription.xml (FMI 3.0): {e}"),
-                    )
-                })?;
-                let view = fmi3_view::View::of(&m, &m.instantiation_token).map_err(|e| {
-                    err(
-                        "reading modelDescription.xml",
-                        format!("modelDescription.xml (FMI 3.0): {e}"),
-                    )
-                })?;
-                let id = m.co_simulation.as_ref().map(|c| c.model_identifier.clone());
-                (
-                    view.description,
-                    "x86_64-linux",
-                    id,
-                    Some((view.slots, view.aliases, m.instantiation_token)),
-                )
-            }
-            other => {
-                return Err(err(
-                    "reading modelDescription.xml",
-                    format!(
-                        "fmiVersion {} is not supported: this host serves FMI 2.0 and FMI 3.0 \
-                         Co-Simulation archives",
-                        other.map_or_else(|| "(missing)".into(), |v| format!("\"{v}\""))
-                    ),
-                ))
-            }
-        };
+        let (description, platform, id, v3) =
+            describe(&xml).map_err(|e| err("reading modelDescription.xml", e))?;
         let id = id.ok_or_else(|| {
             err(
                 "reading modelDescription.xml",

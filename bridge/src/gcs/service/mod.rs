@@ -165,21 +165,35 @@ impl Service {
                     return;
                 }
             };
-            let st = &mut self.endpoints[k].stats;
-            st.datagrams += 1;
-            st.bytes += n as u64;
-            let frames = datagram_frames(&buf[..n], &mut st.dropped);
-            if frames.is_empty() {
-                st.dropped.bad_datagrams += 1;
-            }
-            for f in frames {
-                self.endpoints[k].stats.frames += 1;
-                if catch_unwind(AssertUnwindSafe(|| self.frame(k, from, &f))).is_err() {
-                    self.endpoints[k].stats.internal_errors += 1;
-                    log::error!("ground-station thread: a frame from {from} could not be handled");
-                }
+            self.receive(k, from, &buf[..n]);
+        }
+    }
+
+    /// One datagram that endpoint `k` received from `from`: its frames, each through the
+    /// signing policy to its protocol. Public (hidden) for the fuzz target of the request
+    /// handlers, which drives a live service with it instead of through a socket.
+    #[doc(hidden)]
+    pub fn receive(&mut self, k: usize, from: SocketAddr, datagram: &[u8]) {
+        let st = &mut self.endpoints[k].stats;
+        st.datagrams += 1;
+        st.bytes += datagram.len() as u64;
+        let frames = datagram_frames(datagram, &mut st.dropped);
+        if frames.is_empty() {
+            st.dropped.bad_datagrams += 1;
+        }
+        for f in frames {
+            self.endpoints[k].stats.frames += 1;
+            if catch_unwind(AssertUnwindSafe(|| self.frame(k, from, &f))).is_err() {
+                self.endpoints[k].stats.internal_errors += 1;
+                log::error!("ground-station thread: a frame from {from} could not be handled");
             }
         }
+    }
+
+    /// The counters of endpoint `k` (hidden: for the fuzz target, which checks them).
+    #[doc(hidden)]
+    pub fn stats(&self, k: usize) -> &EndpointStats {
+        &self.endpoints[k].stats
     }
 
     /// One frame with a valid CRC: the signing policy, then the content.
