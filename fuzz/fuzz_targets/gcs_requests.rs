@@ -365,7 +365,12 @@ fuzz_target!(|input: Input| {
             let frames = crane_bridge::wire::framer::datagram_frames(&buf[..n], &mut dropped);
             assert_eq!(frames.len(), 1, "a reply is one frame");
             assert_eq!(dropped.skipped_bytes, 0);
-            frames[0].decode().expect("a reply decodes");
+            // A COMMAND_ACK of a command id the dialect does not know carries that id (the
+            // MAVLink rule: every command gets its ACK): rust-mavlink's typed decoder refuses
+            // it, so only the other replies must decode.
+            if frames[0].message_id() != 77 {
+                frames[0].decode().expect("a reply decodes");
+            }
         }
     }
 });

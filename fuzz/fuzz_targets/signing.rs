@@ -65,7 +65,12 @@ fuzz_target!(|input: Input| {
     let mut last: HashMap<(u8, u8, u8), u64> = HashMap::new();
     for f in input.frames.iter().take(64) {
         if let Some(raw) = &f.raw {
-            let _ = signer.check(&RawFrame { bytes: raw.clone() });
+            // Through the frame reader, as every frame the bridge checks comes (a RawFrame is
+            // the reader's: a CRC-valid frame of a known id).
+            let mut dropped = Default::default();
+            for f in crane_bridge::wire::framer::datagram_frames(raw, &mut dropped) {
+                let _ = signer.check(&f);
+            }
             continue;
         }
         let now = now_timestamp();
