@@ -39,6 +39,10 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 echo "== the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
 bash tests/native/valgrind.sh --stale-handles
 
+echo "== fuzz smoke run: every cargo-fuzz target 10 s (nightly; docs/reliability.md)"
+# Keeps the targets building and running; the long runs are `bash fuzz/run.sh 1800` by hand.
+CRANE_FUZZ_SANITIZER=none bash fuzz/run.sh 10
+
 echo "== Rust tests"
 cargo test --workspace --locked
 

@@ -88,12 +88,19 @@ impl Signer {
             PathBuf::from(&c.timestamp_file)
         };
         let saved = match std::fs::read_to_string(&file) {
-            Ok(t) => t.trim().parse::<u64>().map_err(|_| {
-                format!(
-                    "{}: not a signing timestamp (a whole number)",
-                    file.display()
-                )
-            })?,
+            // A signing timestamp has 48 bits (MAVLink 2 signing); anything larger is a damaged
+            // file, and would overflow the restart margin below.
+            Ok(t) => t
+                .trim()
+                .parse::<u64>()
+                .ok()
+                .filter(|&v| v < 1 << 48)
+                .ok_or_else(|| {
+                    format!(
+                        "{}: not a signing timestamp (a whole number below 2^48)",
+                        file.display()
+                    )
+                })?,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
             Err(e) => return Err(format!("{}: {e}", file.display())),
         };
@@ -231,6 +238,22 @@ mod tests {
             key_file: key_file.display().to_string(),
             ..Signing::default()
         }
+    }
+
+    /// A timestamp file holding more than 48 bits (found reading the `signing` fuzz target: it
+    /// overflowed the restart margin) is refused with the file's name, and the file is kept.
+    #[test]
+    fn a_timestamp_file_beyond_48_bits_is_refused() {
+        let dir = scratch("huge");
+        let c = config(&dir, &[7; 32]);
+        let ts = dir.join("key.timestamp");
+        std::fs::write(&ts, u64::MAX.to_string()).unwrap();
+        let e = Signer::from_config(&c).err().expect("refused");
+        assert!(e.contains("key.timestamp") && e.contains("2^48"), "{e}");
+        assert_eq!(std::fs::read_to_string(&ts).unwrap(), u64::MAX.to_string());
+        std::fs::write(&ts, ((1u64 << 48) - 1).to_string()).unwrap();
+        assert!(Signer::from_config(&c).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
