@@ -24,9 +24,11 @@
  * --stale-handles   calls with a freed instance, a freed FMU state, a second free and a pointer
  *                   that was never an instance; each must return fmi2Error. Undefined behaviour
  *                   until the FMU checks handles against a registry, so off by default.
- * --leak-one-instance, --invalid-read
- *                   deliberate defects (an instance never freed; a read one byte past a buffer)
- *                   with which the check must fail: they prove it can.
+ * --leak-one-instance, --leak-host-buffer, --invalid-read
+ *                   deliberate defects: an instance never freed (the FMU's handle registry still
+ *                   holds it, so memcheck counts it reachable, not lost); a block the host
+ *                   allocates and drops (definitely lost); a read one byte past a buffer. With
+ *                   the last two the check must fail: they prove it can.
  *
  * Exit status: 0 when every check passed, 1 with a message naming the failed check. */
 #define _GNU_SOURCE
@@ -560,14 +562,18 @@ static void load(const char *path) {
 static void usage(void) {
     fprintf(stderr, "usage: host FMU_DIR [--fmi3 FMI3_DIR] [--reference CSV] [--cycles N] "
                     "[--keep-loaded] [--reloads N] [--stale-handles] [--leak-one-instance] "
-                    "[--invalid-read] [--verbose]\n");
+                    "[--leak-host-buffer] [--invalid-read] [--verbose]\n");
     exit(2);
 }
+
+/* Where --leak-host-buffer drops its block (global and volatile: the store cannot be removed). */
+void *volatile leak_sink;
 
 int main(int argc, char **argv) {
     const char *dir = NULL, *dir3 = NULL, *reference = NULL;
     long cycles = 1000, reloads = 0;
     bool stale = false, leak = false, invalid_read = false, keep_loaded = false;
+    bool leak_buffer = false;
     for (int i = 1; i < argc; i++) {
         if (!strcmp(argv[i], "--fmi3") && i + 1 < argc) dir3 = argv[++i];
         else if (!strcmp(argv[i], "--reference") && i + 1 < argc) reference = argv[++i];
@@ -576,6 +582,7 @@ int main(int argc, char **argv) {
         else if (!strcmp(argv[i], "--stale-handles")) stale = true;
         else if (!strcmp(argv[i], "--leak-one-instance")) leak = true;
         else if (!strcmp(argv[i], "--invalid-read")) invalid_read = true;
+        else if (!strcmp(argv[i], "--leak-host-buffer")) leak_buffer = true;
         else if (!strcmp(argv[i], "--verbose")) verbose = true;
         else if (!strcmp(argv[i], "--keep-loaded")) keep_loaded = true;
         else if (argv[i][0] != '-' && !dir) dir = argv[i];
@@ -622,6 +629,12 @@ int main(int argc, char **argv) {
         if (!(leak && i == 0)) fmi2FreeInstance(c);
     }
     fprintf(stderr, "host: %ld Co-Simulation cycles\n", cycles);
+    if (leak_buffer) {
+        /* --leak-host-buffer: 4096 bytes whose only pointer is overwritten (a volatile store, so
+         * the compiler keeps the allocation): definitely lost. */
+        leak_sink = malloc(4096);
+        leak_sink = NULL;
+    }
     me_cycle();
     fprintf(stderr, "host: Model Exchange cycle\n");
     if (dir3) {

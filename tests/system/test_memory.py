@@ -35,13 +35,32 @@ def test_a_short_run_passes(fmu_path):
     assert "valgrind.sh: ok (10 scenario rows bit-identical" in out
 
 
-def test_a_leaked_instance_fails(fmu_path):
-    status, out = memcheck(fmu_path, "--leak-one-instance")
+def heap_in_use(out):
+    """Bytes memcheck still finds in use at exit: possibly lost plus still reachable."""
+    total = 0
+    for kind in ("possibly lost:", "still reachable:"):
+        line = next(l for l in out.splitlines() if kind in l)
+        total += int(line.split(kind)[1].split("bytes")[0].replace(",", ""))
+    return total
+
+
+def test_a_definite_leak_fails(fmu_path):
+    status, out = memcheck(fmu_path, "--leak-host-buffer")
     assert status != 0, out
-    # The instance's memory (allocated by the FMU) is lost, and what it owned with it.
-    assert "definitely lost" in out and "in use at exit" in out
     lost = [line for line in out.splitlines() if "definitely lost:" in line]
-    assert lost and " 0 bytes" not in lost[0], out
+    assert lost and "4,096 bytes in 1 blocks" in lost[0], out
+
+
+def test_a_forgotten_instance_stays_held_by_the_registry(fmu_path):
+    # An instance the master never frees is not lost memory: the handle registry (docs/
+    # reliability.md, "Handles") keeps it, reachable, until the process ends. memcheck shows it
+    # as memory in use at exit, more than the clean run's (the process-wide tables).
+    clean_status, clean = memcheck(fmu_path)
+    status, out = memcheck(fmu_path, "--leak-one-instance")
+    assert clean_status == 0 and status == 0, out
+    grown = heap_in_use(out) - heap_in_use(clean)
+    # An instance holds its model, variable index and logger name: well over 10 KB.
+    assert grown > 10_000, (grown, out)
 
 
 def test_an_invalid_read_fails(fmu_path):
