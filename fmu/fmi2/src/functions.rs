@@ -16,10 +16,9 @@
 #![allow(clippy::missing_safety_doc)]
 
 use std::any::Any;
-use std::cell::Cell;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::{Arc, Mutex, MutexGuard, TryLockError};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use handles::Registry;
 
@@ -58,13 +57,6 @@ unsafe impl<M: FmuModel> Sync for Entry<M> {}
 /// a handle of another model's instance fails the downcast like any foreign value.
 static INSTANCES: Registry<Arc<dyn Any + Send + Sync>> = Registry::new(1);
 
-thread_local! {
-    /// Set while this thread tells a master its instance is busy: a logger that calls back
-    /// into the instance from that message gets fmi2Error without another message (no
-    /// endless recursion).
-    static REPORTING_BUSY: Cell<bool> = const { Cell::new(false) };
-}
-
 /// The live instance of model M a component names, if any (nothing is dereferenced).
 fn entry<M: FmuModel>(c: fmi2Component) -> Option<Arc<Entry<M>>> {
     INSTANCES.get_ptr(c)?.downcast::<Entry<M>>().ok()
@@ -76,31 +68,18 @@ fn lock<'a, M: FmuModel>(
     entry: &'a Entry<M>,
     function: &str,
 ) -> Option<MutexGuard<'a, Instance<M>>> {
-    match entry.instance.try_lock() {
-        Ok(guard) => Some(guard),
-        // A panic is caught inside the lock, so poisoning means nothing was left half-done by
-        // a panic of this layer's; the instance stays usable as before.
-        Err(TryLockError::Poisoned(p)) => Some(p.into_inner()),
-        Err(TryLockError::WouldBlock) => {
-            REPORTING_BUSY.with(|busy| {
-                if !busy.replace(true) {
-                    log_to(
-                        entry.callbacks.as_ref(),
-                        &entry.name,
-                        fmi2Error,
-                        "logStatusError",
-                        &format!(
-                            "{function}: the instance is busy with another call (a concurrent \
-                             call, or a callback calling back into it); FMI allows one call \
-                             at a time per instance"
-                        ),
-                    );
-                    busy.set(false);
-                }
-            });
-            None
-        }
-    }
+    handles::lock_or_report(&entry.instance, || {
+        log_to(
+            entry.callbacks.as_ref(),
+            &entry.name,
+            fmi2Error,
+            "logStatusError",
+            &format!(
+                "{function}: the instance is busy with another call (a concurrent call, or a \
+                 callback calling back into it); FMI allows one call at a time per instance"
+            ),
+        )
+    })
 }
 
 /// Runs `f` on a registered instance and tells what it returns; None if `c` names no live

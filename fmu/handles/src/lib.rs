@@ -24,9 +24,10 @@
 
 #![forbid(unsafe_code)]
 
+use std::cell::Cell;
 use std::ffi::c_void;
 use std::num::NonZeroUsize;
-use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::sync::{Mutex, MutexGuard, RwLock, RwLockReadGuard, RwLockWriteGuard, TryLockError};
 
 const WIDE: bool = usize::BITS == 64;
 /// Bits of the slot index.
@@ -315,5 +316,33 @@ mod tests {
             R.remove(h.raw());
         }
         assert!(R.is_empty());
+    }
+}
+
+thread_local! {
+    /// Set while this thread reports a busy object: a report that calls back into a busy
+    /// object (a master's logger calling the FMU from the message) is not reported again, so
+    /// the recursion ends.
+    static REPORTING_BUSY: Cell<bool> = const { Cell::new(false) };
+}
+
+/// The object's lock, or None while another call holds it (a concurrent call from another
+/// thread, or a re-entrant one from a callback of this thread), after `report` has told the
+/// caller so — once: a `report` that runs into a busy object again gets None silently. A
+/// poisoned lock is taken as it is: the layers catch panics inside the lock, so nothing was
+/// left half-done.
+pub fn lock_or_report<T>(m: &Mutex<T>, report: impl FnOnce()) -> Option<MutexGuard<'_, T>> {
+    match m.try_lock() {
+        Ok(guard) => Some(guard),
+        Err(TryLockError::Poisoned(p)) => Some(p.into_inner()),
+        Err(TryLockError::WouldBlock) => {
+            REPORTING_BUSY.with(|busy| {
+                if !busy.replace(true) {
+                    report();
+                    busy.set(false);
+                }
+            });
+            None
+        }
     }
 }
