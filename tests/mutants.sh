@@ -47,10 +47,15 @@ fi
 files=("$@")
 [ ${#files[@]} -gt 0 ] || files=("${MODULES[@]}")
 file_args=()
+packages=()
 for f in "${files[@]}"; do
   [ -f "$f" ] || { echo "no such file: $f" >&2; exit 2; }
-  file_args+=(--file "$f" --package "$(package_of "$f")")
+  file_args+=(--file "$f")
+  packages+=("$(package_of "$f")")
 done
+# Each package once: cargo-mutants lists a file's mutants once per --package given, so two
+# files of one crate with --package twice would test every mutant twice.
+while read -r p; do file_args+=(--package "$p"); done < <(printf '%s\n' "${packages[@]}" | sort -u)
 
 test_args=()
 case "${MUTANTS_TESTS:-lib}" in
