@@ -524,4 +524,184 @@ mod tests {
         let (n, e) = site.local(f64::from(gps.lat) * 1e-7, f64::from(gps.lon) * 1e-7);
         assert!((site.along_axis(n, e) - s.x).abs() < 0.012);
     }
+
+    /// The site of the hand-computed checks below: home 47° N 8° E at 500 m, axis 30° east of
+    /// north (cos 30° = 0.8660254, sin 30° = 0.5), a field of (0.2, 0.05, 0.4) G NED.
+    fn hand_site() -> Site {
+        Site {
+            home_lat: 47.0,
+            home_lon: 8.0,
+            altitude: 500.0,
+            heading: 30.0,
+            mag_field: [0.2, 0.05, 0.4],
+        }
+    }
+
+    /// x = 10 m, ẋ = 2 m/s, ẍ = 0.5 m/s² under g = 9.81: moving and accelerating.
+    const MOVING: AxisState = AxisState {
+        x: 10.0,
+        v: 2.0,
+        a: 0.5,
+        g: 9.81,
+    };
+
+    fn hand_sensors() -> Sensors {
+        Sensors {
+            gps_eph: 30,
+            gps_epv: 50,
+            satellites: 11,
+            ..Sensors::default()
+        }
+    }
+
+    fn close(got: f32, want: f64, tol: f64, what: &str) {
+        assert!(
+            (f64::from(got) - want).abs() <= tol,
+            "{what}: {got}, want {want}"
+        );
+    }
+
+    // Every value below is written out from the MAVLink message definitions (units, frames)
+    // and the geometry, not computed with this module's functions or their inverses:
+    // north = 10·cos 30° = 8.660254 m, east = 10·sin 30° = 5 m; latitude 47° + north/R in
+    // degrees = 47.00007779638567°, longitude 8° + east/(R·cos 47°) = 8.00006585905016° (R =
+    // 6 378 137 m); vn = 173.205 cm/s, ve = 100 cm/s.
+
+    #[test]
+    fn hil_sensor_while_accelerating_is_written_out_by_hand() {
+        let m = hil_sensor(&hand_site(), &MOVING, 1234);
+        assert_eq!(m.time_usec, 1234);
+        // Specific force, body FRD (x forward along the axis, z down): +ẍ forward, −g down.
+        assert_eq!((m.xacc, m.yacc, m.zacc), (0.5, 0.0, -9.81));
+        assert_eq!((m.xgyro, m.ygyro, m.zgyro), (0.0, 0.0, 0.0));
+        // The NED field seen from a body yawed 30°: x = 0.2·cos + 0.05·sin, y = −0.2·sin +
+        // 0.05·cos, z = down.
+        close(m.xmag, 0.198_205_08, 1e-7, "xmag");
+        close(m.ymag, -0.056_698_73, 1e-7, "ymag");
+        close(m.zmag, 0.4, 1e-7, "zmag");
+        // ICAO standard atmosphere at 500 m: 954.61 hPa, 11.75 °C.
+        close(m.abs_pressure, 954.61, 0.005, "abs_pressure");
+        close(m.temperature, 11.75, 1e-5, "temperature");
+        close(m.pressure_alt, 500.0, 0.0, "pressure_alt");
+        assert_eq!(m.diff_pressure, 0.0);
+    }
+
+    #[test]
+    fn noisy_hil_sensor_adds_each_error_to_its_own_field() {
+        let e = ImuError {
+            accel: [0.1, -0.2, 0.3],
+            gyro: [0.01, -0.02, 0.03],
+            mag: [0.001, -0.002, 0.003],
+            // 954.61 − 55.86 = 898.75 hPa: the ICAO table's pressure at 1000 m.
+            baro: -55.86,
+        };
+        let m = noisy_hil_sensor(&hand_site(), &MOVING, 77, &e);
+        assert_eq!(m.time_usec, 77);
+        close(m.xacc, 0.6, 1e-6, "xacc");
+        close(m.yacc, -0.2, 1e-6, "yacc");
+        close(m.zacc, -9.51, 1e-6, "zacc");
+        close(m.xgyro, 0.01, 1e-9, "xgyro");
+        close(m.ygyro, -0.02, 1e-9, "ygyro");
+        close(m.zgyro, 0.03, 1e-9, "zgyro");
+        close(m.xmag, 0.199_205_08, 1e-7, "xmag");
+        close(m.ymag, -0.058_698_73, 1e-7, "ymag");
+        close(m.zmag, 0.403, 1e-7, "zmag");
+        close(m.abs_pressure, 898.75, 0.01, "abs_pressure");
+        // The table's 0.01 hPa is 0.09 m at 8.7 m/hPa.
+        close(m.pressure_alt, 1000.0, 0.2, "pressure_alt");
+        assert_eq!(m.fields_updated.bits(), 0x1BFF);
+    }
+
+    #[test]
+    fn hil_gps_while_moving_is_written_out_by_hand() {
+        let site = hand_site();
+        let g = hil_gps(&site, &hand_sensors(), &MOVING, 99);
+        assert_eq!(g.time_usec, 99);
+        assert_eq!((g.lat, g.lon, g.alt), (470_000_778, 80_000_659, 500_000));
+        assert_eq!((g.eph, g.epv, g.satellites_visible), (30, 50, 11));
+        assert_eq!((g.vel, g.vn, g.ve, g.vd), (200, 173, 100, 0));
+        assert_eq!((g.cog, g.fix_type, g.id, g.yaw), (3000, 3, 0, 0));
+        // Backwards the velocity turns round and the course with it: 210°.
+        let back = AxisState { v: -2.0, ..MOVING };
+        let g = hil_gps(&site, &hand_sensors(), &back, 99);
+        assert_eq!((g.vel, g.vn, g.ve, g.cog), (200, -173, -100, 21_000));
+        // At rest the course is the heading; on a 330° axis backwards it wraps to 150°.
+        let rest = AxisState { v: 0.0, ..MOVING };
+        assert_eq!(hil_gps(&site, &hand_sensors(), &rest, 1).cog, 3000);
+        let north_west = Site {
+            heading: 330.0,
+            ..hand_site()
+        };
+        assert_eq!(hil_gps(&north_west, &hand_sensors(), &back, 1).cog, 15_000);
+    }
+
+    #[test]
+    fn noisy_hil_gps_puts_the_error_in_position_height_and_velocity() {
+        let e = GpsError {
+            position: [1.0, -2.0, 0.5],
+            velocity: [0.5, -0.6, 0.3],
+        };
+        let g = noisy_hil_gps(&hand_site(), &hand_sensors(), &MOVING, 5, &e);
+        assert_eq!(g.time_usec, 5);
+        // north 9.660254 m, east 3 m: 47.0000867795°, 8.0000395154°; height 500 − 0.5 m (the
+        // error is down).
+        assert_eq!((g.lat, g.lon, g.alt), (470_000_868, 80_000_395, 499_500));
+        // vn 1.732 + 0.5, ve 1 − 0.6, vd 0.3 m/s; ground speed √(2.232² + 0.4²) = 2.2676 m/s;
+        // course atan2(0.4, 2.232) = 10.16°.
+        assert_eq!((g.vn, g.ve, g.vd), (223, 40, 30));
+        assert_eq!((g.vel, g.cog), (227, 1016));
+        assert_eq!((g.fix_type, g.eph, g.satellites_visible), (3, 30, 11));
+    }
+
+    #[test]
+    fn ground_truth_and_odometry_while_moving_are_written_out_by_hand() {
+        let site = hand_site();
+        let s = hil_state(&site, &MOVING, 42);
+        assert_eq!(s.time_usec, 42);
+        // Level, yawed 30°: (cos 15°, 0, 0, sin 15°).
+        let [w, qx, qy, qz] = s.attitude_quaternion;
+        close(w, 0.965_925_83, 1e-7, "q.w");
+        close(qz, 0.258_819_05, 1e-7, "q.z");
+        assert_eq!((qx, qy), (0.0, 0.0));
+        assert_eq!((s.lat, s.lon, s.alt), (470_000_778, 80_000_659, 500_000));
+        assert_eq!((s.vx, s.vy, s.vz), (173, 100, 0));
+        assert_eq!((s.ind_airspeed, s.true_airspeed), (0, 0));
+        // mG of standard gravity: 0.5/9.80665 = 50.99 mG; −9.81/9.80665 = −1000.34 mG.
+        assert_eq!((s.xacc, s.yacc, s.zacc), (51, 0, -1000));
+        let o = odometry(&site, &MOVING, 43);
+        assert_eq!(o.time_usec, 43);
+        close(o.x, 8.660_254, 1e-6, "x");
+        close(o.y, 5.0, 1e-6, "y");
+        assert_eq!((o.z, o.vx, o.vy, o.vz), (0.0, 2.0, 0.0, 0.0));
+        assert_eq!(o.q, s.attitude_quaternion);
+        assert!(o.pose_covariance[0].is_nan() && o.velocity_covariance[0].is_nan());
+        assert_eq!(o.frame_id, MavFrame::MAV_FRAME_LOCAL_NED);
+        assert_eq!(o.child_frame_id, MavFrame::MAV_FRAME_BODY_FRD);
+    }
+
+    #[test]
+    fn messages_built_by_hand_decode_to_the_axis_state() {
+        let site = hand_site();
+        // ODOMETRY at north 8.660254, east 5 (10 m along a 30° axis), 2 m/s forward.
+        let o = ODOMETRY_DATA {
+            x: 8.660_254,
+            y: 5.0,
+            vx: 2.0,
+            ..Default::default()
+        };
+        let (x, v) = axis_from_odometry(&site, &o);
+        assert!((x - 10.0).abs() < 1e-6 && (v - 2.0).abs() < 1e-9, "{x} {v}");
+        // HIL_STATE_QUATERNION with the integers above: back to 10 m within its 1e-7° (1.1 cm
+        // of latitude, 0.76 cm of longitude here), and 1.73·cos 30° + 1·sin 30° = 1.9982 m/s.
+        let s = HIL_STATE_QUATERNION_DATA {
+            lat: 470_000_778,
+            lon: 80_000_659,
+            vx: 173,
+            vy: 100,
+            ..Default::default()
+        };
+        let (x, v) = axis_from_state(&site, &s);
+        assert!((x - 10.0).abs() < 0.01, "{x}");
+        assert!((v - 1.998_224).abs() < 1e-6, "{v}");
+    }
 }
