@@ -616,4 +616,158 @@ mod tests {
         assert_eq!(back[0], 321.5, "a refused value leaves the old one");
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// Replaces the declaration of `var` in `md`.
+    fn redeclare(md: &mut ModelDescription, var: &str, f: impl FnOnce(&mut VariableKind)) {
+        let v = md
+            .model_variables
+            .variables
+            .iter_mut()
+            .find(|v| v.name == var)
+            .unwrap();
+        f(&mut v.kind);
+    }
+
+    #[test]
+    fn a_declared_type_gives_the_unit_the_bounds_and_whole_numbers() {
+        use model_description::{IntegerAttributes, IntegerVariable, RealAttributes};
+        let mut md = crane();
+        let types = md
+            .type_definitions
+            .get_or_insert_with(TypeDefinitions::default);
+        types.simple_types.push(SimpleType {
+            name: "Gain".into(),
+            description: None,
+            kind: SimpleTypeKind::Real(RealAttributes {
+                unit: Some("N/rad".into()),
+                min: Some(50.0),
+                max: Some(1200.0),
+                ..Default::default()
+            }),
+        });
+        types.simple_types.push(SimpleType {
+            name: "Count".into(),
+            description: None,
+            kind: SimpleTypeKind::Integer(IntegerAttributes {
+                min: Some(3),
+                max: Some(40),
+                ..Default::default()
+            }),
+        });
+        // ctrl.kpTheta with nothing of its own: the type's unit and [50, 1200] within the
+        // tuning range [0, 2000].
+        redeclare(&mut md, "ctrl.kpTheta", |k| {
+            if let VariableKind::Real(r) = k {
+                r.declared_type = Some("Gain".into());
+                (r.unit, r.min, r.max) = (None, None, None);
+            }
+        });
+        // ctrl.kvTheta an Integer of type Count [3, 40] with its own max 30: [3, 30] of the
+        // tuning range [0, 1500], whole numbers only.
+        redeclare(&mut md, "ctrl.kvTheta", |k| {
+            *k = VariableKind::Integer(IntegerVariable {
+                declared_type: Some("Count".into()),
+                max: Some(30),
+                ..Default::default()
+            });
+        });
+        let t = table(&Config::default(), &md).unwrap();
+        let kp = t.iter().find(|p| p.name == "CTRL_KP_THETA").unwrap();
+        assert_eq!(
+            (kp.min, kp.max, kp.unit.as_str(), kp.whole),
+            (50.0, 1200.0, "N/rad", false)
+        );
+        let kv = t.iter().find(|p| p.name == "CTRL_KV_THETA").unwrap();
+        assert_eq!(
+            (kv.min, kv.max, kv.unit.as_str(), kv.whole),
+            (3.0, 30.0, "", true)
+        );
+        assert!(kv.refuse(3.0).is_none() && kv.refuse(30.0).is_none());
+        assert!(kv.refuse(3.5).unwrap().contains("whole"));
+        assert!(kv.refuse(31.0).is_some() && kv.refuse(2.0).is_some());
+    }
+
+    #[test]
+    fn an_enumeration_s_own_min_and_max_narrow_its_codes_down_to_one() {
+        let mut md = crane();
+        md.type_definitions
+            .get_or_insert_with(TypeDefinitions::default)
+            .simple_types
+            .push(SimpleType {
+                name: "Gappy".into(),
+                description: None,
+                kind: SimpleTypeKind::Enumeration(EnumerationType {
+                    quantity: None,
+                    items: [(2, "two"), (4, "four"), (7, "seven")]
+                        .map(|(value, name)| Item {
+                            name: name.into(),
+                            value,
+                            description: None,
+                        })
+                        .to_vec(),
+                }),
+            });
+        // Codes 2, 4, 7; the variable allows 3…6: only 4, a range of one value, which is
+        // still a range (min = max is no empty intersection).
+        redeclare(&mut md, "cdpm.method", |k| {
+            if let VariableKind::Enumeration(e) = k {
+                e.declared_type = "Gappy".into();
+                (e.min, e.max) = (Some(3), Some(6));
+            }
+        });
+        let t = table(&Config::default(), &md).unwrap();
+        let m = t.iter().find(|p| p.name == "CDPM_METHOD").unwrap();
+        assert_eq!((m.min, m.max, m.codes.as_slice()), (4.0, 4.0, &[4][..]));
+        assert!(m.refuse(4.0).is_none());
+        for bad in [2.0, 3.0, 7.0] {
+            assert!(m.refuse(bad).is_some(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_missing_file_is_no_saved_values_and_an_unreadable_one_an_error() {
+        let t = crane_table();
+        let dir = std::env::temp_dir().join(format!("crane-params-read-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut values = vec![1.0; t.len()];
+        let none = load(&dir.join("never-saved.toml"), &t, &mut values).unwrap();
+        assert!(none.indices.is_empty() && none.problems.is_empty());
+        assert!(values.iter().all(|&v| v == 1.0));
+        // A directory where the file should be: reading fails, and says where.
+        let e = load(&dir, &t, &mut values).unwrap_err();
+        assert!(e.starts_with(&dir.display().to_string()), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn each_bridge_field_sets_and_reads_its_own_config_entry() {
+        let mut c = Config::default();
+        let fields = [
+            (Field::ChannelNewtons(0), 1.5),
+            (Field::PwmCentre, 1400.0),
+            (Field::PwmMax, 2100.0),
+            (Field::StaleAfter, 0.75),
+            (Field::AirDensity, 1.1),
+            (Field::DragCoefficient, 0.45),
+            (Field::ReferenceArea, 88.0),
+        ];
+        for (f, v) in fields {
+            f.set(&mut c, v);
+        }
+        // Read back from the config's own fields, not through `get`.
+        assert_eq!(c.thrust.channels[0].newtons, 1.5);
+        assert_eq!((c.thrust.pwm_centre, c.thrust.pwm_max), (1400.0, 2100.0));
+        assert_eq!(c.thrust.stale_after, 0.75);
+        assert_eq!(
+            (
+                c.weather.air_density,
+                c.weather.drag_coefficient,
+                c.weather.reference_area
+            ),
+            (1.1, 0.45, 88.0)
+        );
+        for (f, v) in fields {
+            assert_eq!(f.get(&c), v, "{f:?}");
+        }
+    }
 }
