@@ -345,3 +345,91 @@ fn fmu_host_errors_are_clear_messages_and_exit_code_3() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("sim.step"), "{err}");
 }
+
+/// One WIND frame (ardupilotmega: the direction the wind comes from, its speed), as a
+/// weather station would send it: no time, so it applies at once.
+fn wind_datagram(direction: f32, speed: f32) -> Vec<u8> {
+    use mavlink::dialects::ardupilotmega::{MavMessage, WIND_DATA};
+    let msg = MavMessage::WIND(WIND_DATA {
+        direction,
+        speed,
+        speed_z: 0.0,
+    });
+    let mut bytes = Vec::new();
+    let h = mavlink::MavHeader {
+        system_id: 1,
+        component_id: 1,
+        sequence: 0,
+    };
+    mavlink::write_v2_msg(&mut bytes, h, &msg).unwrap();
+    bytes
+}
+
+/// docs/bridge.md, "Gust telemetry": samples belong to a run; each run starts from calm with
+/// the samples that arrived since the previous one ended. Three runs of 50 steps in force mode
+/// (the axis component of the wind is the force in N) on a 30° heading: a WIND sent before run 1
+/// holds through run 1; run 2, with nothing sent, is calm (0 N exactly: with a weather source
+/// the FMU's own gust is off); a WIND sent between runs 2 and 3 holds through run 3.
+/// The axis component, written out: the wind blows towards direction + 180°, so along a heading
+/// ψ it is −speed·cos(direction − ψ): from 150° at 7 m/s, −7·cos 120° = +3.5; from 0° at 4
+/// m/s, −4·cos(−30°) = −2√3 = −3.4641.
+#[test]
+fn wind_samples_belong_to_the_run_they_arrived_before() {
+    let scratch = Scratch::new("wind-runs");
+    let config = scratch.file(
+        "wind.toml",
+        concat!(
+            "[sim]\nstartup_wait = 2.0\nduration = 0.2\n[autopilot]\nlisten = \"127.0.0.1:0\"\n",
+            "[site]\nheading = 30.0\n",
+            "[weather]\nlisten = \"127.0.0.1:0\"\nmode = \"force\"\n"
+        ),
+    );
+    let (mut bridge, stats) = start_bridge(&config, &scratch.0, &[]);
+    let weather = bridge.address("weather endpoint listening on udp");
+    let autopilot = bridge
+        .address("autopilot link listening on tcp")
+        .to_string();
+    let station = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let fly = || {
+        let (code, err) = run_standin(
+            AUTOPILOT,
+            &[
+                os("--connect"),
+                os(&autopilot),
+                os("--config"),
+                config.as_os_str(),
+            ],
+        );
+        assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
+    };
+    // On loopback the datagram is in the bridge's socket before the autopilot connects; the
+    // bridge drains the socket before every step.
+    station
+        .send_to(&wind_datagram(150.0, 7.0), weather)
+        .unwrap();
+    fly();
+    // Run 1 ended (the event, not a pause) before anything else is sent.
+    bridge.line("run 1 completed");
+    fly();
+    bridge.line("run 2 completed");
+    station.send_to(&wind_datagram(0.0, 4.0), weather).unwrap();
+    fly();
+    bridge.line("run 3 completed");
+    bridge.signal(libc::SIGTERM);
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    assert_eq!(read_stats(&stats)["messages_in"]["WIND"], 2);
+    for (run, want) in [(1, 3.5), (2, 0.0), (3, -2.0 * 3f64.sqrt())] {
+        let (header, rows) = read_csv(&scratch.0.join(format!("run_{run}.csv")));
+        assert_eq!(rows.len(), 51, "run {run}");
+        let gust = column(&header, "force.gust");
+        // Row k holds the input of step k − 1; f32 speed and direction: relative 1e-6.
+        for (k, r) in rows.iter().enumerate().skip(1) {
+            assert!(
+                (r[gust] - want).abs() <= 1e-6 * 7.0,
+                "run {run}, row {k}: F_gust {} N, want {want} N",
+                r[gust]
+            );
+        }
+    }
+}
