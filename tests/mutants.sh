@@ -27,7 +27,7 @@ cd "$(dirname "$0")/.."
 VERSION=27.1.0
 TOOL=target/tools/bin/cargo-mutants
 # The modules whose score docs/testing.md records.
-MODULES=(bridge/src/thrust.rs bridge/src/gust.rs bridge/src/noise.rs)
+MODULES=(bridge/src/thrust.rs bridge/src/gust.rs bridge/src/noise.rs bridge/src/sensors.rs bridge/src/gcs/params.rs)
 
 # The package a file belongs to.
 package_of() {
