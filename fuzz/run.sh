@@ -7,8 +7,10 @@
 # corpus size. docs/reliability.md, "Coverage-guided fuzzing".
 #   bash fuzz/run.sh 20              # every target 20 s
 #   bash fuzz/run.sh 600 framer      # one target
-#   CRANE_FUZZ_SANITIZER=none bash fuzz/run.sh 10   # the test command's smoke run: coverage
-#                                    # instrumentation only (no ASan), a cheaper build
+#   CRANE_FUZZ_SANITIZER=none CRANE_FUZZ_PROFILE=dev bash fuzz/run.sh 10
+#                                    # the test command's smoke run: coverage instrumentation
+#                                    # only (no ASan), the dev profile (unoptimised, a cheaper
+#                                    # build; the long runs use the default, release)
 set -euo pipefail
 cd "$(dirname "$0")"
 seconds="${1:?usage: fuzz/run.sh SECONDS [TARGET...]}"
@@ -19,7 +21,8 @@ if ! cargo +nightly --version >/dev/null 2>&1; then
   rustup toolchain install nightly --profile minimal
 fi
 if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $CARGO_FUZZ_VERSION" ]; then
-  cargo install cargo-fuzz --version "$CARGO_FUZZ_VERSION" --locked
+  # --debug: cargo-fuzz only drives cargo; an optimised build of it costs a minute for nothing.
+  cargo install cargo-fuzz --version "$CARGO_FUZZ_VERSION" --locked --debug
 fi
 
 targets=("$@")
@@ -30,7 +33,13 @@ fi
 # One cargo invocation builds every target (ASan unless CRANE_FUZZ_SANITIZER says otherwise;
 # debug assertions and overflow checks on).
 sanitizer="${CRANE_FUZZ_SANITIZER:-address}"
-cargo +nightly fuzz build --sanitizer "$sanitizer"
+profile=()
+case "${CRANE_FUZZ_PROFILE:-release}" in
+  release) ;;
+  dev) profile=(--dev) ;;
+  *) echo "CRANE_FUZZ_PROFILE must be release or dev" >&2; exit 2 ;;
+esac
+cargo +nightly fuzz build "${profile[@]}" --sanitizer "$sanitizer"
 
 failed=()
 printf '%-18s %12s %8s %8s %8s\n' target executions exec/s cov corpus
@@ -39,7 +48,7 @@ for t in "${targets[@]}"; do
   mkdir -p "$work" "corpus/$t"
   log="target/fuzz-$t.log"
   status=0
-  cargo +nightly fuzz run --sanitizer "$sanitizer" "$t" "$work" "corpus/$t" -- \
+  cargo +nightly fuzz run "${profile[@]}" --sanitizer "$sanitizer" "$t" "$work" "corpus/$t" -- \
     -max_total_time="$seconds" -timeout=10 -print_final_stats=1 >"$log" 2>&1 || status=$?
   runs=$(sed -n 's/^Done \([0-9]*\) runs in.*/\1/p' "$log" | tail -1)
   last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
