@@ -27,7 +27,8 @@ fi
 
 if ! "$TOOLS/bin/cargo-zigbuild" --version 2>/dev/null | grep -qx "cargo-zigbuild $CARGO_ZIGBUILD_VERSION"; then
   echo "== cargo-zigbuild $CARGO_ZIGBUILD_VERSION (crates.io) into $TOOLS"
-  cargo install -q --locked --root "$TOOLS" "cargo-zigbuild@$CARGO_ZIGBUILD_VERSION"
+  # --debug: it only drives cargo and zig; an optimised build of it is CPU spent for nothing.
+  cargo install -q --locked --debug --root "$TOOLS" "cargo-zigbuild@$CARGO_ZIGBUILD_VERSION"
 fi
 
 echo "portable toolchain: $("$VENV/bin/python" -m ziglang version | sed 's/^/zig /'), $("$TOOLS/bin/cargo-zigbuild" --version)"

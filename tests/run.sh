@@ -12,6 +12,9 @@
 #      tests/.venv with the pinned tests/requirements.txt.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Every stage's heading carries the time since the start, so a CI log shows where the time goes.
+start=$SECONDS
+stage() { printf '== [%2dm%02ds] %s\n' $(((SECONDS - start) / 60)) $(((SECONDS - start) % 60)) "$*"; }
 
 # binutils (nm, readelf) check the FMU binary's symbols and libraries.
 if ! command -v readelf >/dev/null || ! command -v nm >/dev/null; then
@@ -25,28 +28,33 @@ if ! python3 -c 'import venv, ensurepip' 2>/dev/null; then
   apt-get update -qq && apt-get install -y -qq python3-venv
 fi
 
-echo "== formatting and lints (rustfmt, clippy with warnings as errors)"
+stage "formatting and lints (rustfmt, clippy with warnings as errors)"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -q -- -D warnings
 
-echo "== portable toolchain (zig from PyPI, cargo-zigbuild from crates.io) into target/"
+stage "portable toolchain (zig from PyPI, cargo-zigbuild from crates.io) into target/"
 bash bridge/portable-toolchain.sh
 
-echo "== packaging the FMU (binary for glibc 2.17; --portable: no silent native fallback)"
-cargo run --release --locked -q -p bridge --bin crane-package -- --portable
+stage "packaging the FMU (binary for glibc 2.17; --portable: no silent native fallback)"
+# The packager itself in the dev profile: it only drives cargo-zigbuild and writes the zip, and the
+# dev build of the bridge is the one `cargo test` needs below anyway. (A release packager would be a
+# second, fat-LTO build of the whole bridge for nothing; the FMU binary is always built in release.)
+cargo run --locked -q -p bridge --bin crane-package -- --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 
-echo "== the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
+stage "the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
 bash tests/native/valgrind.sh --stale-handles
 
-echo "== fuzz smoke run: every cargo-fuzz target 10 s (nightly; docs/reliability.md)"
+stage "fuzz smoke run: every cargo-fuzz target 10 s (nightly; docs/reliability.md)"
 # Keeps the targets building and running; the long runs are `bash fuzz/run.sh 1800` by hand.
-CRANE_FUZZ_SANITIZER=none bash fuzz/run.sh 10
+# The smoke run builds in the dev profile (CRANE_FUZZ_PROFILE=dev): unoptimised, a cheaper build,
+# and 10 s per target is about building and starting, not about executions per second.
+CRANE_FUZZ_SANITIZER=none CRANE_FUZZ_PROFILE=dev bash fuzz/run.sh 10
 
-echo "== Rust tests"
+stage "Rust tests"
 cargo test --workspace --locked
 
-echo "== system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, PX4 SITL, crane-sweep on Dask)"
+stage "system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, PX4 SITL, crane-sweep on Dask)"
 # The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
 export CRANE_BRIDGE="$PWD/target/debug/crane-bridge"
 if [ ! -x tests/.venv/bin/python ]; then
@@ -58,4 +66,7 @@ tests/.venv/bin/python -m pip install -q --disable-pip-version-check -r tests/re
 tests/.venv/bin/python -m pip install -q --disable-pip-version-check --no-deps MAVProxy==1.8.75
 # The sweep tool as users install it (its dependencies are pinned above).
 tests/.venv/bin/python -m pip install -q --disable-pip-version-check --force-reinstall --no-deps ./sweep
-tests/.venv/bin/python -m pytest -q tests/system
+# --durations: the slowest tests in the log, to see where the run's time goes.
+tests/.venv/bin/python -m pytest -q --durations=25 tests/system
+
+stage "done"

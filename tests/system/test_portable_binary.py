@@ -88,14 +88,16 @@ def native_fmu(tmp_path_factory):
     if os.environ.get("CRANE_NATIVE_FMU"):
         return os.environ["CRANE_NATIVE_FMU"]
     out = tmp_path_factory.mktemp("native") / "CraneAirship.fmu"
-    # The packager tests/run.sh has just built, else cargo run (which builds it).
-    packager = ROOT / "target" / "release" / "crane-package"
-    if packager.is_file():
+    # The packager tests/run.sh has just built (dev profile; a release one if that is all there
+    # is), else cargo run (which builds it). The FMU binary it builds is a release build either way.
+    built = [ROOT / "target" / p / "crane-package" for p in ("debug", "release")]
+    packager = next((p for p in built if p.is_file()), None)
+    if packager:
         cmd = [str(packager)]
     else:
         cargo = shutil.which("cargo")
         assert cargo, "cargo is needed to build the native FMU"
-        cmd = [cargo, "run", "--release", "--locked", "-q", "-p", "bridge", "--bin", "crane-package", "--"]
+        cmd = [cargo, "run", "--locked", "-q", "-p", "bridge", "--bin", "crane-package", "--"]
     run = subprocess.run(cmd + ["--native", str(out)], cwd=ROOT, capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
     assert "native build" in run.stdout, run.stdout
