@@ -11,6 +11,7 @@
 //! - [`outputs`]: what is reported at each instant;
 //! - [`statistics`]: running extrema, settling time and worst tensions of a run (`stats.*`);
 //! - [`linear`]: the linearisation at the origin (§6);
+//! - [`spatial`]: the 3-D model: x and y motion, swing in θ and φ, bending in δ1, δ2 (docs/spatial.md);
 //! - [`dual`], [`tangent`]: exact directional derivatives and Jacobians of the right-hand side and the
 //!   smooth outputs by forward-mode automatic differentiation (docs/derivatives.md);
 //! - [`control`]: the stabilisers: laws, limits, LQR and MPC design (docs/control.md).
@@ -29,6 +30,7 @@ pub mod linear;
 pub mod outputs;
 pub mod params;
 pub mod simulation;
+pub mod spatial;
 pub mod statistics;
 pub mod tangent;
 

@@ -1,0 +1,488 @@
+//! The spatial (3-D) crane model of docs/spatial.md: the airship and the cuboid translate in x
+//! and y, the cable swings in θ (in the X–Z plane) and φ (out of it) and bends in δ1, δ2 along
+//! the chord frame's transverse directions b1, b2. Knows nothing of FMI.
+//!
+//! X = (x_A, y_A, x_C, y_C, θ, φ, δ1, δ2) at the fixed hanging length `cable.length`. T, V and the
+//! Rayleigh function are closed forms in the coefficients of docs/model-equations.md §4 (the
+//! derivation fmu/model/derivation/spatial.py proves them equal to the kinematics truncated to
+//! degree 2 in the deflection); the Lagrange terms Ṁ Ẋ − ∂T/∂X and ∂V/∂X come from one pass of a
+//! dual number with four tangents (θ, φ, δ1, δ2: M and V depend on nothing else).
+
+use std::f64::consts::PI;
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::actuation::ricker;
+use crate::coefficients::Coefficients;
+use crate::dual::{Dual, Scalar};
+use crate::error::ModelError;
+use crate::params::{Params, Variant};
+
+pub mod simulation;
+pub mod swing;
+
+pub use simulation::SpatialSimulation;
+
+/// X or Ẋ: (x_A, y_A, x_C, y_C, θ, φ, δ1, δ2).
+pub type Vec8 = SVector<f64, 8>;
+/// M(X).
+pub type Mat8 = SMatrix<f64, 8, 8>;
+/// y = (X, Ẋ).
+pub type State16 = SVector<f64, 16>;
+
+/// Indices of X (and, plus 8, of Ẋ in the state).
+pub mod ix {
+    pub const XA: usize = 0;
+    pub const YA: usize = 1;
+    pub const XC: usize = 2;
+    pub const YC: usize = 3;
+    pub const THETA: usize = 4;
+    pub const PHI: usize = 5;
+    pub const D1: usize = 6;
+    pub const D2: usize = 7;
+}
+
+/// The spatial model's parameters: the planar set (everything it names keeps its meaning, the
+/// x components) and what the y axis adds (docs/spatial.md §6).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpatialParams {
+    pub base: Params,
+    /// m_Ay, the airship's sway mass (`airship.mY`), kg.
+    pub airship_mass_y: f64,
+    /// ψ_g, the direction the Ricker gust pushes along, from +X towards +Y (`gust.direction`), rad.
+    pub gust_direction: f64,
+    /// The airship's set point in y (`ctrl.yAd`), m.
+    pub ya_d: f64,
+    /// The cuboid's set point in y (`ctrl.yCd`), m.
+    pub yc_d: f64,
+    /// y(0) = (X, Ẋ) in the order of [`ix`].
+    pub initial: [f64; 16],
+    /// The fixed internal step of the integrator, s (docs/spatial.md §6).
+    pub step: f64,
+}
+
+impl Default for SpatialParams {
+    /// The planar defaults with the full model (the only variant in 3-D), m_Ay = 500 kg, the gust
+    /// along +X, rest at the origin, a 10 ms step.
+    fn default() -> Self {
+        SpatialParams {
+            base: Params {
+                variant: Variant::Full,
+                ..Params::default()
+            },
+            airship_mass_y: 500.0,
+            gust_direction: 0.0,
+            ya_d: 0.0,
+            yc_d: 0.0,
+            initial: [0.0; 16],
+            step: 0.01,
+        }
+    }
+}
+
+impl SpatialParams {
+    /// The planar parameters with the planar part of `initial` (x components, θ, δ1) as theirs.
+    pub fn planar_initial(base: Params) -> SpatialParams {
+        let y = base.initial;
+        let mut initial = [0.0; 16];
+        for (k, &i) in [ix::XA, ix::XC, ix::THETA, ix::D1].iter().enumerate() {
+            initial[i] = y[k];
+            initial[i + 8] = y[k + 4];
+        }
+        SpatialParams {
+            base,
+            initial,
+            ..SpatialParams::default()
+        }
+    }
+}
+
+/// The entries of M(X) that vary (docs/spatial.md §4): W = the cable and load's horizontal
+/// coupling rows (x and y) over (θ̇, φ̇, δ̇1, δ̇2), and N, the 4×4 block of those rates.
+#[derive(Clone, Copy, Debug)]
+pub struct MassTerms<T> {
+    pub wx: [T; 4],
+    pub wy: [T; 4],
+    pub n: [[T; 4]; 4],
+}
+
+/// Horizontal forces on the two bodies and the gust, N: (x, y) each.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialForces {
+    pub fa: [f64; 2],
+    pub fc: [f64; 2],
+    pub gust: [f64; 2],
+}
+
+/// Inputs held between steps: used when the internal laws are off (`in.FA`, `in.FAy`, …); the
+/// external gust is always added to the wavelet.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SpatialInputs {
+    pub fa: [f64; 2],
+    pub fc: [f64; 2],
+    pub fgust: [f64; 2],
+}
+
+/// A validated spatial parameter set with its coefficients.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpatialModel {
+    params: SpatialParams,
+    c: Coefficients,
+}
+
+impl SpatialModel {
+    /// Validates the planar parameters, refuses the reduced variants (docs/spatial.md §4: the
+    /// paper's reduction has no unique 3-D analogue) and checks m_Ay, the step and M(X0).
+    pub fn new(params: SpatialParams) -> Result<SpatialModel, ModelError> {
+        params.base.validate()?;
+        if params.base.variant != Variant::Full {
+            return Err(ModelError::Parameter {
+                name: "model",
+                value: params.base.variant as i32 as f64,
+                reason: "motion = spatial supports only model = full: the reduced models have \
+                         no unique 3-D analogue (docs/spatial.md §4)"
+                    .into(),
+            });
+        }
+        for (name, value) in [
+            ("airship.mY", params.airship_mass_y),
+            ("spatial.step", params.step),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ModelError::Parameter {
+                    name,
+                    value,
+                    reason: "must be a finite number > 0".into(),
+                });
+            }
+        }
+        for (name, value) in [
+            ("gust.direction", params.gust_direction),
+            ("ctrl.yAd", params.ya_d),
+            ("ctrl.yCd", params.yc_d),
+        ] {
+            if !value.is_finite() {
+                return Err(ModelError::Parameter {
+                    name,
+                    value,
+                    reason: "must be a finite number".into(),
+                });
+            }
+        }
+        let model = SpatialModel {
+            c: Coefficients::new(&params.base),
+            params,
+        };
+        let x0 = Vec8::from_fn(|i, _| params.initial[i]);
+        if model.mass_matrix(&x0).cholesky().is_none() {
+            return Err(ModelError::MassMatrix {
+                t: 0.0,
+                theta: x0[ix::THETA],
+                delta: x0[ix::D1].hypot(x0[ix::D2]),
+            });
+        }
+        Ok(model)
+    }
+
+    pub fn params(&self) -> &SpatialParams {
+        &self.params
+    }
+
+    pub fn coefficients(&self) -> &Coefficients {
+        &self.c
+    }
+
+    /// a0 for the sway axis: the surge mass m_Ax replaced by m_Ay.
+    fn a0y(&self) -> f64 {
+        self.c.a0 - self.params.base.airship_mass + self.params.airship_mass_y
+    }
+
+    /// W and N at (θ, φ, δ1, δ2), generic over the scalar. With Ω1 = θ̇ cos φ, Ω2 = φ̇,
+    /// Ω3 = θ̇ sin φ, c = (δ̇1 − δ2 Ω3, δ̇2 + δ1 Ω3), e = δ1 Ω1 + δ2 Ω2, D = δ1² + δ2²:
+    /// T_rel = ½ A |Ω|² + ½ a11 (e² + |c|²) + ½ a7 Ω·c with A = a3 − (a11 − a4) D, and
+    /// T_cross = U·[a (a9 Ḋ/2 − a5 e/2) + b_i (½(a8 + a9 D) Ω_i + a5 c_i / 2)] (docs/spatial.md §4).
+    pub fn mass_terms<T: Scalar>(&self, q: [T; 4]) -> MassTerms<T> {
+        let c = &self.c;
+        let [th, ph, d1, d2] = q;
+        let (st, ct) = th.sin_cos();
+        let (sp, cp) = ph.sin_cos();
+        let dd = d1 * d1 + d2 * d2;
+        let big_a = T::cst(c.a3) - dd * (c.a11 - c.a4);
+        let (h5, h7) = (0.5 * c.a5, 0.5 * c.a7);
+        let e = (dd * c.a9 + c.a8) * 0.5;
+        let zero = T::cst(0.0);
+        // The horizontal parts of a (a9 Dh − h5 e) + b1 (E Ω1 + h5 c1) + b2 (E Ω2 + h5 c2) per
+        // rate, Dh = Ḋ/2, with a = (st cp, sp, −ct cp), b1 = (ct, 0, st), b2 = (−st sp, cp, ct sp),
+        // and cp² + sp² = 1 used so that what vanishes is an exact zero (y row of θ̇).
+        let wx = [
+            e * ct * cp - (d1 * st + d2 * ct * sp) * h5,
+            -(d2 * st * cp * h5 + e * st * sp),
+            d1 * st * cp * c.a9 + ct * h5,
+            d2 * st * cp * c.a9 - st * sp * h5,
+        ];
+        let wy = [
+            zero,
+            e * cp - d2 * sp * h5,
+            d1 * sp * c.a9,
+            d2 * sp * c.a9 + cp * h5,
+        ];
+        let n00 = big_a * cp * cp + (d1 * d1 + d2 * d2 * sp * sp) * c.a11 - d2 * sp * cp * c.a7;
+        let n01 = d1 * d2 * cp * c.a11 + d1 * sp * h7;
+        let n02 = cp * h7 - d2 * sp * c.a11;
+        let n03 = d1 * sp * c.a11;
+        let n11 = big_a + d2 * d2 * c.a11;
+        let a11 = T::cst(c.a11);
+        let n = [
+            [n00, n01, n02, n03],
+            [n01, n11, zero, T::cst(h7)],
+            [n02, zero, a11, zero],
+            [n03, T::cst(h7), zero, a11],
+        ];
+        MassTerms { wx, wy, n }
+    }
+
+    /// M(X) from its terms.
+    fn assemble(&self, m: &MassTerms<f64>) -> Mat8 {
+        let c = &self.c;
+        let h2 = 0.5 * c.a2;
+        let mut mass = Mat8::zeros();
+        mass[(0, 0)] = c.a0;
+        mass[(1, 1)] = self.a0y();
+        mass[(2, 2)] = c.a1;
+        mass[(3, 3)] = c.a1;
+        for (i, j) in [(0, 2), (1, 3)] {
+            mass[(i, j)] = h2;
+            mass[(j, i)] = h2;
+        }
+        for k in 0..4 {
+            for (row, w) in [(0, m.wx[k]), (2, m.wx[k]), (1, m.wy[k]), (3, m.wy[k])] {
+                mass[(row, 4 + k)] = w;
+                mass[(4 + k, row)] = w;
+            }
+            for j in 0..4 {
+                mass[(4 + k, 4 + j)] = m.n[k][j];
+            }
+        }
+        mass
+    }
+
+    /// M(X).
+    pub fn mass_matrix(&self, x: &Vec8) -> Mat8 {
+        self.assemble(&self.mass_terms([x[4], x[5], x[6], x[7]]))
+    }
+
+    /// M(X) Ẋ, generic over the scalar (the angles' and deflections' scalar; Ẋ a constant).
+    fn momenta_t<T: Scalar>(&self, m: &MassTerms<T>, v: &[f64; 8]) -> [T; 8] {
+        let c = &self.c;
+        let h2 = 0.5 * c.a2;
+        let r = [v[4], v[5], v[6], v[7]];
+        let dot = |w: &[T; 4]| w[0] * r[0] + w[1] * r[1] + w[2] * r[2] + w[3] * r[3];
+        let (wxr, wyr) = (dot(&m.wx), dot(&m.wy));
+        let (ux, uy) = (v[0] + v[2], v[1] + v[3]);
+        let mut p = [
+            wxr + (v[0] * c.a0 + v[2] * h2),
+            wyr + (v[1] * self.a0y() + v[3] * h2),
+            wxr + (v[0] * h2 + v[2] * c.a1),
+            wyr + (v[1] * h2 + v[3] * c.a1),
+            T::cst(0.0),
+            T::cst(0.0),
+            T::cst(0.0),
+            T::cst(0.0),
+        ];
+        for k in 0..4 {
+            p[4 + k] = m.wx[k] * ux + m.wy[k] * uy + dot(&m.n[k]);
+        }
+        p
+    }
+
+    /// Generalised momenta M(X) Ẋ; components 0–3 are p_Ax, p_Ay, p_Cx, p_Cy.
+    pub fn momenta(&self, x: &Vec8, v: &Vec8) -> Vec8 {
+        let m = self.mass_terms([x[4], x[5], x[6], x[7]]);
+        Vec8::from(self.momenta_t(&m, &arr(v)))
+    }
+
+    /// T = ½ Ẋᵀ M(X) Ẋ.
+    pub fn kinetic(&self, x: &Vec8, v: &Vec8) -> f64 {
+        0.5 * v.dot(&self.momenta(x, v))
+    }
+
+    /// V(X) = ½ K_ff D + cos θ cos φ (G_rr + ½ G_rf D) + G_ff d_z, d_z = δ1 sin θ + δ2 cos θ sin φ
+    /// (bending, and the weight of cable and load; docs/spatial.md §4), generic over the scalar.
+    pub fn potential_t<T: Scalar>(&self, q: [T; 4]) -> T {
+        let c = &self.c;
+        let [th, ph, d1, d2] = q;
+        let (st, ct) = th.sin_cos();
+        let (sp, cp) = ph.sin_cos();
+        let dd = d1 * d1 + d2 * d2;
+        dd * (0.5 * c.k_ff)
+            + ct * cp * (dd * (0.5 * c.g_rf) + c.g_rr)
+            + (d1 * st + d2 * ct * sp) * c.g_ff
+    }
+
+    pub fn potential(&self, x: &Vec8) -> f64 {
+        self.potential_t([x[4], x[5], x[6], x[7]])
+    }
+
+    /// The deflection's rate within the chord frame, c = (δ̇1 − δ2 θ̇ sin φ, δ̇2 + δ1 θ̇ sin φ):
+    /// (ẇ_zz)_⊥ = 2 (c1 b1 + c2 b2), so F_R = ½ B44 |c|² (docs/spatial.md §2.3).
+    fn frame_rate(x: &Vec8, v: &Vec8) -> (f64, f64, f64) {
+        let sp = x[5].sin();
+        let o3 = v[4] * sp;
+        (v[6] - x[7] * o3, v[7] + x[6] * o3, sp)
+    }
+
+    /// The Rayleigh function F_R = ½ B44 |c|².
+    pub fn rayleigh(&self, x: &Vec8, v: &Vec8) -> f64 {
+        let (c1, c2, _) = SpatialModel::frame_rate(x, v);
+        0.5 * self.c.b44 * (c1 * c1 + c2 * c2)
+    }
+
+    /// The bias b = Ṁ Ẋ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ, so that M Ẍ = τ − b, with M(X).
+    pub fn bias(&self, x: &Vec8, v: &Vec8) -> (Mat8, Vec8) {
+        type D = Dual<4>;
+        let q: [D; 4] = std::array::from_fn(|k| D::seed(x[4 + k], k));
+        let m = self.mass_terms(q);
+        let va = arr(v);
+        let p = self.momenta_t(&m, &va);
+        let dv = self.potential_t(q);
+        let r = [v[4], v[5], v[6], v[7]];
+        let mut b = Vec8::zeros();
+        for i in 0..8 {
+            // Ṁ Ẋ: the momenta's rate along the motion at Ẍ = 0.
+            b[i] =
+                p[i].eps[0] * r[0] + p[i].eps[1] * r[1] + p[i].eps[2] * r[2] + p[i].eps[3] * r[3];
+        }
+        for k in 0..4 {
+            // ∂T/∂q_k = ½ Ẋᵀ (∂M/∂q_k) Ẋ.
+            let dt: f64 = (0..8).map(|i| va[i] * p[i].eps[k]).sum::<f64>() * 0.5;
+            b[4 + k] += dv.eps[k] - dt;
+        }
+        let (c1, c2, sp) = SpatialModel::frame_rate(x, v);
+        let b44 = self.c.b44;
+        b[4] += b44 * sp * (x[6] * c2 - x[7] * c1);
+        b[6] += b44 * c1;
+        b[7] += b44 * c2;
+        let re = MassTerms {
+            wx: m.wx.map(|d| d.re),
+            wy: m.wy.map(|d| d.re),
+            n: m.n.map(|row| row.map(|d| d.re)),
+        };
+        (self.assemble(&re), b)
+    }
+
+    /// Ẍ = M⁻¹(τ − b) for generalised forces τ; `None` where M(X) is not positive definite.
+    pub fn accelerations(&self, x: &Vec8, v: &Vec8, tau: &Vec8) -> Option<Vec8> {
+        let (m, b) = self.bias(x, v);
+        Some(m.cholesky()?.solve(&(tau - b)))
+    }
+
+    /// The horizontal position (x, y) of the load centre p_L = G + S_L a + P d, with
+    /// S_L = l + r_L − ½ Q D, P = l² + 2 r_L l, Q = 4l²(l + 3 r_L)/3 (docs/spatial.md §2.1), and its
+    /// height z from the suspension point.
+    pub fn load_position(&self, x: &Vec8) -> [f64; 3] {
+        let p = &self.params.base;
+        let (l, r) = (p.cable_length, p.load_radius);
+        let (st, ct) = x[4].sin_cos();
+        let (sp, cp) = x[5].sin_cos();
+        let (d1, d2) = (x[6], x[7]);
+        let big_p = l * (l + 2.0 * r);
+        let big_q = 4.0 * l * l * (l + 3.0 * r) / 3.0;
+        let s_l = l + r - 0.5 * big_q * (d1 * d1 + d2 * d2);
+        let a = [st * cp, sp, -ct * cp];
+        let d = [d1 * ct - d2 * st * sp, d2 * cp, d1 * st + d2 * ct * sp];
+        [
+            x[0] + x[2] + s_l * a[0] + big_p * d[0],
+            x[1] + x[3] + s_l * a[1] + big_p * d[1],
+            s_l * a[2] + big_p * d[2],
+        ]
+    }
+
+    /// The forces at time t and state y: the airship's PD per axis (or the inputs), the crane's
+    /// rotation-invariant stabiliser (docs/spatial.md §3, or the inputs) and the Ricker gust along
+    /// ψ_g plus the external gust.
+    pub fn forces(&self, inputs: &SpatialInputs, t: f64, y: &State16) -> SpatialForces {
+        let p = &self.params;
+        let ctl = &p.base.control;
+        let fa = if ctl.airship_internal {
+            [
+                -(y[ix::XA] - ctl.xa_d) * ctl.kp_a - y[8 + ix::XA] * ctl.kv_a,
+                -(y[ix::YA] - p.ya_d) * ctl.kp_a - y[8 + ix::YA] * ctl.kv_a,
+            ]
+        } else {
+            inputs.fa
+        };
+        let fc = if ctl.crane_internal {
+            let sw = swing::Swing::of(y);
+            let set = [ctl.xc_d, p.yc_d];
+            std::array::from_fn(|k| {
+                (sw.s[k] * ctl.kp_theta
+                    + sw.s_dot[k] * ctl.kv_theta
+                    + sw.d_h[k] * ctl.kp_delta
+                    + sw.d_h_dot[k] * ctl.kv_delta)
+                    * ctl.sign
+                    - (y[ix::XC + k] - set[k]) * ctl.kp_c
+                    - y[8 + ix::XC + k] * ctl.kv_c
+            })
+        } else {
+            inputs.fc
+        };
+        let g = ricker(&p.base.gust, t);
+        let (s, c) = p.gust_direction.sin_cos();
+        // ψ_g = 0 exactly: the wavelet along +X with no rounding of cos 0 = 1, sin 0 = 0.
+        SpatialForces {
+            fa,
+            fc,
+            gust: [inputs.fgust[0] + g * c, inputs.fgust[1] + g * s],
+        }
+    }
+
+    /// ẏ = (Ẋ, Ẍ) at time t.
+    pub fn derivative(
+        &self,
+        inputs: &SpatialInputs,
+        t: f64,
+        y: &State16,
+    ) -> Result<State16, ModelError> {
+        let f = self.forces(inputs, t, y);
+        let x = Vec8::from_fn(|i, _| y[i]);
+        let v = Vec8::from_fn(|i, _| y[8 + i]);
+        let tau = Vec8::from([
+            f.fa[0] + f.gust[0],
+            f.fa[1] + f.gust[1],
+            f.fc[0],
+            f.fc[1],
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ]);
+        let acc = self
+            .accelerations(&x, &v, &tau)
+            .ok_or(ModelError::MassMatrix {
+                t,
+                theta: x[4],
+                delta: x[6].hypot(x[7]),
+            })?;
+        Ok(State16::from_fn(
+            |i, _| if i < 8 { v[i] } else { acc[i - 8] },
+        ))
+    }
+
+    /// E = T + V.
+    pub fn energy(&self, y: &State16) -> f64 {
+        let x = Vec8::from_fn(|i, _| y[i]);
+        let v = Vec8::from_fn(|i, _| y[8 + i]);
+        self.kinetic(&x, &v) + self.potential(&x)
+    }
+}
+
+/// The components of a Vec8.
+#[inline(always)]
+fn arr(x: &Vec8) -> [f64; 8] {
+    std::array::from_fn(|i| x[i])
+}
+
+/// Degrees to radians, for tests and docs.
+pub fn deg(d: f64) -> f64 {
+    d * PI / 180.0
+}

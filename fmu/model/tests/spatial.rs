@@ -1,0 +1,445 @@
+//! The spatial model (docs/spatial.md) against independent numbers: the sympy derivation's terms,
+//! the planar model, conservation laws, rotations, the planar linearisation and a quadrature of
+//! the untruncated kinematics. Each tolerance is derived in its test.
+
+use std::path::PathBuf;
+
+use crane_model::dual::{Dual, Scalar};
+use crane_model::linear;
+use crane_model::spatial::{deg, SpatialModel, SpatialParams, SpatialSimulation, State16, Vec8};
+use crane_model::{CuboidEnergy, Model, Params, Simulation, Variant};
+use nalgebra::SMatrix;
+
+fn spatial(energy: CuboidEnergy) -> SpatialParams {
+    let mut p = SpatialParams::default();
+    p.base.cuboid_energy = energy;
+    p
+}
+
+/// The rows of tests/data/spatial/terms.csv: (convention, numbers).
+fn terms() -> (Vec<String>, Vec<(String, Vec<f64>)>) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/spatial/terms.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_owned)
+        .collect();
+    let rows = lines
+        .map(|l| {
+            let mut it = l.split(',');
+            let conv = it.next().unwrap().to_owned();
+            (conv, it.map(|v| v.parse().unwrap()).collect())
+        })
+        .collect();
+    (header, rows)
+}
+
+/// M(X), T, V, F_R and the bias b = ṀẊ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ (so M Ẍ = τ − b) at the
+/// derivation's 200 random states (fmu/model/derivation/spatial.py, 30 digits, sway mass 650 kg).
+/// The code evaluates in f64 with cancellations between terms of the size of the column's largest
+/// entry, so each output is held to 1e-12 of its column's largest magnitude (≈ 4500 ulp: the
+/// bias sums some 100 products).
+#[test]
+fn terms_equal_the_sympy_derivation() {
+    let (header, rows) = terms();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap() - 1;
+    assert_eq!(rows.len(), 200);
+    let mut outputs: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let names: Vec<String> = header[17..].to_vec();
+    for n in &names {
+        outputs.push((n.clone(), Vec::new()));
+    }
+    for (conv, r) in &rows {
+        let energy = match conv.as_str() {
+            "paper" => CuboidEnergy::Paper,
+            _ => CuboidEnergy::Consistent,
+        };
+        let mut p = spatial(energy);
+        p.airship_mass_y = 650.0;
+        let model = SpatialModel::new(p).unwrap();
+        let x = Vec8::from_fn(|i, _| r[i]);
+        let v = Vec8::from_fn(|i, _| r[8 + i]);
+        let (m, b) = model.bias(&x, &v);
+        let mut ours = vec![
+            model.kinetic(&x, &v),
+            model.potential(&x),
+            model.rayleigh(&x, &v),
+        ];
+        ours.extend(b.iter());
+        for i in 0..8 {
+            for j in i..8 {
+                ours.push(m[(i, j)]);
+            }
+        }
+        assert_eq!(ours.len(), names.len());
+        for (k, o) in ours.iter().enumerate() {
+            outputs[k].1.push((*o, r[col(&names[k])]));
+        }
+    }
+    for (name, pairs) in outputs {
+        let scale = pairs.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
+        for (ours, theirs) in pairs {
+            assert!(
+                (ours - theirs).abs() <= 1e-12 * scale + 1e-300,
+                "{name}: {ours} vs {theirs} (scale {scale})"
+            );
+        }
+    }
+}
+
+/// The planar quantities of a spatial state: (x_A, x_C, θ, δ1, rates) and the load's x.
+fn planar_part(model: &SpatialModel, y: &State16) -> [f64; 9] {
+    let x = Vec8::from_fn(|i, _| y[i]);
+    [
+        y[0],
+        y[2],
+        y[4],
+        y[6],
+        y[8],
+        y[10],
+        y[12],
+        y[14],
+        model.load_position(&x)[0],
+    ]
+}
+
+/// §7.1: the default gust along +X from rest, 100 s, full model, both cuboid energies. y, φ, δ2
+/// and their rates stay exactly 0, and every planar quantity equals the planar model's (its own
+/// adaptive Dormand–Prince at tolerance 1e-13, so its error is far below the bound) to 1e-9 of
+/// its peak, δ̇ to 5e-9. The spatial run uses its default 10 ms fixed step (measured: δ̇ within
+/// 3e-11 of its peak, the rest within 2e-12; docs/spatial.md §7).
+#[test]
+fn planar_reduction_equals_the_planar_model() {
+    for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
+        let mut base = Params {
+            variant: Variant::Full,
+            cuboid_energy: energy,
+            ..Params::default()
+        };
+        base.solver.tolerance = 1e-13;
+        base.solver.max_step = 0.01;
+        let mut planar = Simulation::new(base).unwrap();
+        let sp = SpatialParams::planar_initial(base);
+        let mut sim = SpatialSimulation::new(sp).unwrap();
+        let pm = Model::new(base).unwrap();
+        let mut peak = [0.0f64; 9];
+        let mut err = [0.0f64; 9];
+        for _ in 0..10_000 {
+            planar.advance(0.01).unwrap();
+            sim.advance(0.01).unwrap();
+            let y = sim.state();
+            for i in [1, 3, 5, 7, 9, 11, 13, 15] {
+                assert_eq!(y[i], 0.0, "component {i} at t = {}", sim.time());
+            }
+            let yp = planar.state();
+            let xp = crane_model::dynamics::Vec4::new(yp[0], yp[1], yp[2], yp[3]);
+            let mut theirs = [0.0; 9];
+            theirs[..8].copy_from_slice(yp.as_slice());
+            theirs[8] = pm.load_position(&xp, base.cable_length).0;
+            let ours = planar_part(sim.model(), y);
+            for k in 0..9 {
+                peak[k] = peak[k].max(theirs[k].abs());
+                err[k] = err[k].max((ours[k] - theirs[k]).abs());
+            }
+        }
+        let names = [
+            "xA", "xC", "theta", "delta", "vA", "vC", "omega", "deltaDot", "loadX",
+        ];
+        for k in 0..9 {
+            let bound = if k == 7 { 5e-9 } else { 1e-9 };
+            let rel = err[k] / peak[k];
+            println!("{energy:?} {}: {rel:.2e} of peak {:.3e}", names[k], peak[k]);
+            assert!(rel <= bound, "{energy:?} {}: {rel:e}", names[k]);
+        }
+    }
+}
+
+/// A generic 3-D state: out of the plane in every coordinate, deflections within the model's range.
+fn generic_state() -> [f64; 16] {
+    [
+        0.4, -0.3, 0.2, -0.1, 0.15, -0.12, 1.0e-3, -6e-4, 0.3, -0.2, 0.05, 0.08, 0.04, -0.06,
+        -2e-4, 3e-4,
+    ]
+}
+
+/// §7.2: no forces (laws off, zero inputs), k_e = 0, no gust, 100 s from a generic 3-D state:
+/// E = T + V drifts by ≤ 1e-10 of (E0 − E_eq), E_eq = V(0) = G_rr the rest energy; the four
+/// horizontal momenta (x_A, y_A, x_C, y_C are cyclic) stay within 1e-10 of the largest. With the
+/// default 10 ms step the drift is 1.4e-10 of (E0 − E_eq) (measured), over the bound, so this test
+/// uses a 2 ms step (drift 4e-14 to 5e-14; docs/spatial.md §7).
+#[test]
+fn energy_and_momenta_are_conserved() {
+    for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
+        let mut p = spatial(energy);
+        p.airship_mass_y = 650.0;
+        p.base.damping = 0.0;
+        p.base.gust.amplitude = 0.0;
+        p.base.control.airship_internal = false;
+        p.base.control.crane_internal = false;
+        p.initial = generic_state();
+        p.step = 0.002;
+        let mut sim = SpatialSimulation::new(p).unwrap();
+        let model = sim.model().clone();
+        let e_eq = model.coefficients().g_rr;
+        let y0 = *sim.state();
+        let e0 = model.energy(&y0);
+        let mom = |y: &State16| {
+            model.momenta(&Vec8::from_fn(|i, _| y[i]), &Vec8::from_fn(|i, _| y[8 + i]))
+        };
+        let p0 = mom(&y0);
+        let p_scale = (0..4).map(|i| p0[i].abs()).fold(0.0, f64::max);
+        let (mut drift, mut pdrift) = (0.0f64, 0.0f64);
+        for _ in 0..10_000 {
+            sim.advance(0.01).unwrap();
+            let y = sim.state();
+            drift = drift.max((model.energy(y) - e0).abs());
+            let pn = mom(y);
+            for i in 0..4 {
+                pdrift = pdrift.max((pn[i] - p0[i]).abs());
+            }
+        }
+        let rel = drift / (e0 - e_eq);
+        println!(
+            "{energy:?}: energy drift {rel:.2e} of E0 − E_eq = {:.4} J; momenta {:.2e}",
+            e0 - e_eq,
+            pdrift / p_scale
+        );
+        assert!(rel <= 1e-10, "{energy:?}: {rel:e}");
+        assert!(
+            pdrift <= 1e-10 * p_scale,
+            "{energy:?}: {:e}",
+            pdrift / p_scale
+        );
+    }
+}
+
+/// The positions (airship, cuboid, load) of a run, every 10 ms, as (x, y) pairs.
+fn positions(p: SpatialParams, steps: usize) -> Vec<[[f64; 2]; 3]> {
+    let mut sim = SpatialSimulation::new(p).unwrap();
+    let mut out = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        sim.advance(0.01).unwrap();
+        let y = sim.state();
+        let load = sim.model().load_position(&Vec8::from_fn(|i, _| y[i]));
+        out.push([[y[0], y[1]], [y[0] + y[2], y[1] + y[3]], [load[0], load[1]]]);
+    }
+    out
+}
+
+/// §7.3: m_Ay = m_Ax, the default gust with the stabiliser of §3 and the airship's PD on, 60 s;
+/// at ψ_g = 30°, 45°, 90° the positions are the ψ_g = 0 run's rotated by ψ_g to ≤ 1e-9 of their
+/// peak, for both cuboid energies. The fixed step makes the two runs the same computation up to
+/// rounding (docs/spatial.md §3).
+#[test]
+fn an_oblique_gust_gives_the_rotated_response() {
+    for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
+        let p = spatial(energy);
+        let reference = positions(p, 6000);
+        for psi in [30.0, 45.0, 90.0] {
+            let run = positions(
+                SpatialParams {
+                    gust_direction: deg(psi),
+                    ..p
+                },
+                6000,
+            );
+            let (s, c) = deg(psi).sin_cos();
+            for body in 0..3 {
+                let peak = reference
+                    .iter()
+                    .map(|r| r[body][0].hypot(r[body][1]))
+                    .fold(0.0, f64::max);
+                let err = reference
+                    .iter()
+                    .zip(&run)
+                    .map(|(r, q)| {
+                        let [x, y] = r[body];
+                        (q[body][0] - (c * x - s * y)).hypot(q[body][1] - (s * x + c * y))
+                    })
+                    .fold(0.0, f64::max);
+                println!(
+                    "{energy:?} {psi}° body {body}: {:.2e} of peak {peak:.3}",
+                    err / peak
+                );
+                assert!(
+                    err <= 1e-9 * peak,
+                    "{energy:?} {psi}° body {body}: {:e}",
+                    err / peak
+                );
+            }
+        }
+    }
+}
+
+/// §7.4: the Jacobian of the spatial right-hand side at rest at the origin (central differences,
+/// no gust, the internal PD laws on, m_Ay = m_Ax) has the planar linearisation's eigenvalues
+/// (crane_model::linear, exact by dual numbers) each twice, and no coupling between the planar
+/// and the out-of-plane coordinates. The differences' error is ≈ h² |f'''| + ε |f| / h ≈ 1e-9
+/// relative, so the eigenvalues are held to 1e-6 of the largest |λ|.
+#[test]
+fn linearisation_is_two_copies_of_the_planar_one() {
+    for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
+        let mut p = spatial(energy);
+        p.base.gust.amplitude = 0.0;
+        let model = SpatialModel::new(p).unwrap();
+        let inputs = Default::default();
+        let steps: [f64; 16] = std::array::from_fn(|i| if i % 8 >= 6 { 1e-8 } else { 1e-5 });
+        let mut a = SMatrix::<f64, 16, 16>::zeros();
+        for j in 0..16 {
+            let mut yp = State16::zeros();
+            let mut ym = State16::zeros();
+            yp[j] = steps[j];
+            ym[j] = -steps[j];
+            let fp = model.derivative(&inputs, 0.0, &yp).unwrap();
+            let fm = model.derivative(&inputs, 0.0, &ym).unwrap();
+            for i in 0..16 {
+                a[(i, j)] = (fp[i] - fm[i]) / (2.0 * steps[j]);
+            }
+        }
+        let planar_idx = [0, 2, 4, 6, 8, 10, 12, 14];
+        let out_idx = [1, 3, 5, 7, 9, 11, 13, 15];
+        let amax = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for &i in &planar_idx {
+            for &j in &out_idx {
+                assert!(a[(i, j)].abs() <= 1e-9 * amax && a[(j, i)].abs() <= 1e-9 * amax);
+            }
+        }
+        let mut ev: Vec<_> = a.complex_eigenvalues().iter().copied().collect();
+        linear::sort_eigenvalues(&mut ev);
+        let planar = linear::eigenvalues(&Model::new(p.base).unwrap()).unwrap();
+        let lmax = planar.iter().map(|l| l.norm()).fold(0.0, f64::max);
+        // Each planar eigenvalue (with its planar multiplicity m) appears 2m times.
+        let tol = 1e-6 * lmax;
+        assert_eq!(ev.len(), 2 * planar.len());
+        for l in &planar {
+            let m = planar.iter().filter(|k| (*k - l).norm() <= tol).count();
+            let n = ev.iter().filter(|k| (*k - l).norm() <= tol).count();
+            assert_eq!(
+                n,
+                2 * m,
+                "{energy:?}: {l} appears {n} times, planar {m}: {ev:?}"
+            );
+        }
+        println!("{energy:?}: {} eigenvalues, |λ|max {lmax:.3}", ev.len());
+    }
+}
+
+/// The untruncated kinetic energy by quadrature: the cable points p(z) = G + s(z) a + z² d with
+/// s(z) = z − (2/3) z³ |d|², their velocities exactly by a dual number along Ẋ, 8-point
+/// Gauss–Legendre in z (exact for the degree-12 polynomial |ṗ|²); the load at p(l) + r_L p_z(l)
+/// and its rotation ½ I_L |ṫ|² with t = p_z(l)/|p_z(l)| normalised; the airship and the cuboid.
+fn quadrature_kinetic(p: &SpatialParams, x: &Vec8, v: &Vec8) -> f64 {
+    type D = Dual<1>;
+    let b = &p.base;
+    let q: [D; 8] = std::array::from_fn(|i| D::new(x[i], [v[i]]));
+    let (st, ct) = q[4].sin_cos();
+    let (sp, cp) = q[5].sin_cos();
+    let a = [st * cp, sp, -(ct * cp)];
+    let b1 = [ct, D::cst(0.0), st];
+    let b2 = [-(st * sp), cp, ct * sp];
+    let d: [D; 3] = std::array::from_fn(|k| q[6] * b1[k] + q[7] * b2[k]);
+    let dd = q[6] * q[6] + q[7] * q[7];
+    let g = [q[0] + q[2], q[1] + q[3], D::cst(0.0)];
+    let point = |z: f64| -> [D; 3] {
+        let s = dd * (-2.0 / 3.0 * z * z * z) + z;
+        std::array::from_fn(|k| g[k] + a[k] * s + d[k] * (z * z))
+    };
+    let tangent = |z: f64| -> [D; 3] {
+        let s1 = dd * (-2.0 * z * z) + 1.0;
+        std::array::from_fn(|k| a[k] * s1 + d[k] * (2.0 * z))
+    };
+    let sq = |w: [D; 3]| w.iter().map(|c| c.eps[0] * c.eps[0]).sum::<f64>();
+    // 8-point Gauss–Legendre on [−1, 1].
+    const GL: [(f64, f64); 4] = [
+        (0.183_434_642_495_649_8, 0.362_683_783_378_362),
+        (0.525_532_409_916_329, 0.313_706_645_877_887_3),
+        (0.796_666_477_413_626_7, 0.222_381_034_453_374_5),
+        (0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
+    ];
+    let l = b.cable_length;
+    let mut cable = 0.0;
+    for (xi, w) in GL {
+        for z in [0.5 * l * (1.0 - xi), 0.5 * l * (1.0 + xi)] {
+            cable += w * 0.5 * l * sq(point(z));
+        }
+    }
+    let end = point(l);
+    let pz = tangent(l);
+    let load: [D; 3] = std::array::from_fn(|k| end[k] + pz[k] * b.load_radius);
+    let norm = (pz[0] * pz[0] + pz[1] * pz[1] + pz[2] * pz[2]).sqrt();
+    let t: [D; 3] = std::array::from_fn(|k| pz[k] / norm);
+    let cuboid = match b.cuboid_energy {
+        CuboidEnergy::Paper => v[2] * v[2] + v[3] * v[3],
+        CuboidEnergy::Consistent => (v[0] + v[2]).powi(2) + (v[1] + v[3]).powi(2),
+    };
+    0.5 * (b.airship_mass * v[0] * v[0] + p.airship_mass_y * v[1] * v[1])
+        + 0.5 * b.cuboid_mass * cuboid
+        + 0.5 * b.cable_rho * cable
+        + 0.5 * b.load_mass * sq(load)
+        + 0.5 * b.load_inertia() * sq(t)
+}
+
+/// §7.5: at random states the quadrature of the kinematics equals ½ẊᵀMẊ up to the truncated
+/// terms, which are of degree ≥ 3 in (δ, δ̇): halving every deflection and its rate divides the
+/// difference by 8 (between 7 and 9: the degree-4 terms shift the ratio by O(δ)).
+#[test]
+fn kinetic_energy_equals_a_quadrature_of_the_kinematics_to_third_order() {
+    let mut seed = 11u64;
+    let mut rnd = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
+        let mut p = spatial(energy);
+        p.airship_mass_y = 650.0;
+        let model = SpatialModel::new(p).unwrap();
+        for _ in 0..20 {
+            let mut x = Vec8::from_fn(|_, _| rnd());
+            let mut v = Vec8::from_fn(|_, _| rnd());
+            for i in [4, 5] {
+                x[i] *= 0.5;
+                v[i] *= 0.5;
+            }
+            let mut errs = Vec::new();
+            for k in 0..4 {
+                let scale = 5e-4 / f64::powi(2.0, k);
+                for i in [6, 7] {
+                    x[i] = x[i].signum() * x[i].abs().max(0.3) * scale;
+                    v[i] = v[i].signum() * v[i].abs().max(0.3) * scale;
+                }
+                let ours = model.kinetic(&x, &v);
+                let quad = quadrature_kinetic(&p, &x, &v);
+                errs.push((ours - quad).abs());
+                // Restore the unit-scaled deflections for the next scale.
+                for i in [6, 7] {
+                    x[i] /= scale;
+                    v[i] /= scale;
+                }
+            }
+            for w in errs.windows(2) {
+                let ratio = w[0] / w[1];
+                assert!((7.0..=9.0).contains(&ratio), "{energy:?}: {errs:?}");
+            }
+        }
+    }
+}
+
+/// docs/spatial.md §4: the reduced variants are refused with a clear error, not a panic.
+#[test]
+fn reduced_is_refused_with_spatial() {
+    for variant in [Variant::Reduced, Variant::ReducedConsistent] {
+        let mut p = SpatialParams::default();
+        p.base.variant = variant;
+        let err = SpatialModel::new(p).unwrap_err().to_string();
+        assert!(
+            err.contains("motion = spatial") && err.contains("full"),
+            "{err}"
+        );
+        assert!(SpatialSimulation::new(p).is_err());
+    }
+}
