@@ -1,0 +1,41 @@
+//! Criterion benchmarks of the spatial model (docs/spatial.md): one right-hand side of the 16
+//! states and one 10 ms advance (one fixed Dormand–Prince step, six right-hand sides), in the
+//! middle of a 40° gust's response where every term is non-zero. Figures: docs/spatial.md §8.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use std::hint::black_box;
+
+use crane_model::spatial::{deg, SpatialParams, SpatialSimulation};
+
+fn bench(c: &mut Criterion) {
+    let mut p = SpatialParams::default();
+    p.gust_direction = deg(40.0);
+    p.airship_mass_y = 650.0;
+    let mut sim = SpatialSimulation::new(p).unwrap();
+    for _ in 0..2500 {
+        sim.advance(0.01).unwrap();
+    }
+    let y = *sim.state();
+    let inputs = Default::default();
+    c.bench_function("spatial/rhs", |b| {
+        b.iter(|| {
+            sim.model()
+                .derivative(black_box(&inputs), black_box(25.0), black_box(&y))
+                .unwrap()
+        })
+    });
+    c.bench_function("spatial/advance_10ms", |b| {
+        b.iter_batched_ref(
+            || sim.clone(),
+            |s| s.advance(black_box(0.01)).unwrap(),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_millis(500)).measurement_time(std::time::Duration::from_secs(2));
+    targets = bench
+}
+criterion_main!(benches);
