@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the spatial model (docs/spatial.md): one right-hand side of the 16
 //! states and one 10 ms advance (one fixed Dormand–Prince step, six right-hand sides), in the
-//! middle of a 40° gust's response where every term is non-zero. Figures: docs/spatial.md §8.
+//! middle of a 40° gust's response where every term is non-zero. Figures: docs/spatial.md §7.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
@@ -8,9 +8,11 @@ use std::hint::black_box;
 use crane_model::spatial::{deg, SpatialParams, SpatialSimulation};
 
 fn bench(c: &mut Criterion) {
-    let mut p = SpatialParams::default();
-    p.gust_direction = deg(40.0);
-    p.airship_mass_y = 650.0;
+    let p = SpatialParams {
+        gust_direction: deg(40.0),
+        airship_mass_y: 650.0,
+        ..SpatialParams::default()
+    };
     let mut sim = SpatialSimulation::new(p).unwrap();
     for _ in 0..2500 {
         sim.advance(0.01).unwrap();

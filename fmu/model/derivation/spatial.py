@@ -8,8 +8,9 @@ This script
    points, the load centre p(l) + r_L p_z(l) and the load's rotation 1/2 I_L |t'|^2 with the end
    tangent t; T is truncated to total degree <= 2 in (delta1, delta2, delta1', delta2'); V and the
    Rayleigh function F_R = 1/2 k_e EI int |(w_zz')_perp|^2 follow;
-2. checks that the closed forms the code uses (fmu/model/src/spatial/mod.rs, written with the
-   coefficients a0 ... a11, K_ff, G_ff, G_rf, G_rr, B44 of docs/model-equations.md §4) are T, V, F_R
+2. checks that the closed forms the code uses (fmu/model/src/spatial/mod.rs, docs/spatial.md §3,
+   written with the coefficients a0 ... a11, K_ff, G_ff, G_rf, G_rr, B44 of docs/model-equations.md
+   §4) are T, V, F_R
    exactly: the mass matrix M(X) = d^2 T / dX' dX' entry by entry, V and F_R (symbolically where
    sympy simplifies quickly, and at random states in 30-digit arithmetic);
 3. checks the planar reduction: at phi = delta2 = y_A = y_C = 0 (with their rates and accelerations)
@@ -48,7 +49,7 @@ SMALL = {d1: eps * d1, d2: eps * d2, dd1: eps * dd1, dd2: eps * dd2}
 
 
 def truncate(expr, order=2):
-    """Keeps total degree <= order in (delta1, delta2, delta1', delta2') (docs/spatial.md §2.4)."""
+    """Keeps total degree <= order in (delta1, delta2, delta1', delta2') (docs/spatial.md §2)."""
     e = sp.expand(expr.subs(SMALL, simultaneous=True))
     poly = sp.Poly(e, eps)
     return sp.expand(sum(poly.coeff_monomial(eps**k) for k in range(order + 1)))
@@ -145,7 +146,7 @@ def coefficients(convention):
 
 
 def code_forms(convention):
-    """The closed forms of the code (docs/spatial.md §4): with Omega1 = theta' cos phi,
+    """The closed forms of the code (docs/spatial.md §3): with Omega1 = theta' cos phi,
     Omega2 = phi', Omega3 = theta' sin phi the chord frame's rates, c = (delta1' - delta2 Omega3,
     delta2' + delta1 Omega3) the deflection's rate within the frame, e = delta1 Omega1 + delta2 Omega2
     its rate along the chord, D = |d|^2 and U = u_A + u_C:

@@ -110,7 +110,7 @@ fn planar_part(model: &SpatialModel, y: &State16) -> [f64; 9] {
 /// and their rates stay exactly 0, and every planar quantity equals the planar model's (its own
 /// adaptive Dormand–Prince at tolerance 1e-13, so its error is far below the bound) to 1e-9 of
 /// its peak, δ̇ to 5e-9. The spatial run uses its default 10 ms fixed step (measured: δ̇ within
-/// 3e-11 of its peak, the rest within 2e-12; docs/spatial.md §7).
+/// 3e-11 of its peak, the rest within 2e-12; docs/spatial.md §6).
 #[test]
 fn planar_reduction_equals_the_planar_model() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -169,7 +169,7 @@ fn generic_state() -> [f64; 16] {
 /// E = T + V drifts by ≤ 1e-10 of (E0 − E_eq), E_eq = V(0) = G_rr the rest energy; the four
 /// horizontal momenta (x_A, y_A, x_C, y_C are cyclic) stay within 1e-10 of the largest. With the
 /// default 10 ms step the drift is 1.4e-10 of (E0 − E_eq) (measured), over the bound, so this test
-/// uses a 2 ms step (drift 4e-14 to 5e-14; docs/spatial.md §7).
+/// uses a 2 ms step (drift 4e-14 to 5e-14; docs/spatial.md §6).
 #[test]
 fn energy_and_momenta_are_conserved() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -232,7 +232,7 @@ fn positions(p: SpatialParams, steps: usize) -> Vec<[[f64; 2]; 3]> {
 /// §7.3: m_Ay = m_Ax, the default gust with the stabiliser of §3 and the airship's PD on, 60 s;
 /// at ψ_g = 30°, 45°, 90° the positions are the ψ_g = 0 run's rotated by ψ_g to ≤ 1e-9 of their
 /// peak, for both cuboid energies. The fixed step makes the two runs the same computation up to
-/// rounding (docs/spatial.md §3).
+/// rounding (docs/spatial.md §4).
 #[test]
 fn an_oblique_gust_gives_the_rotated_response() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {

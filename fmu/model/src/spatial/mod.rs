@@ -43,7 +43,7 @@ pub mod ix {
 }
 
 /// The spatial model's parameters: the planar set (everything it names keeps its meaning, the
-/// x components) and what the y axis adds (docs/spatial.md §6).
+/// x components) and what the y axis adds (docs/spatial.md §1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SpatialParams {
     pub base: Params,
@@ -57,7 +57,7 @@ pub struct SpatialParams {
     pub yc_d: f64,
     /// y(0) = (X, Ẋ) in the order of [`ix`].
     pub initial: [f64; 16],
-    /// The fixed internal step of the integrator, s (docs/spatial.md §6).
+    /// The fixed internal step of the integrator, s (docs/spatial.md §4).
     pub step: f64,
 }
 
@@ -97,7 +97,7 @@ impl SpatialParams {
     }
 }
 
-/// The entries of M(X) that vary (docs/spatial.md §4): W = the cable and load's horizontal
+/// The entries of M(X) that vary (docs/spatial.md §3): W = the cable and load's horizontal
 /// coupling rows (x and y) over (θ̇, φ̇, δ̇1, δ̇2), and N, the 4×4 block of those rates.
 #[derive(Clone, Copy, Debug)]
 pub struct MassTerms<T> {
@@ -200,7 +200,7 @@ impl SpatialModel {
     /// W and N at (θ, φ, δ1, δ2), generic over the scalar. With Ω1 = θ̇ cos φ, Ω2 = φ̇,
     /// Ω3 = θ̇ sin φ, c = (δ̇1 − δ2 Ω3, δ̇2 + δ1 Ω3), e = δ1 Ω1 + δ2 Ω2, D = δ1² + δ2²:
     /// T_rel = ½ A |Ω|² + ½ a11 (e² + |c|²) + ½ a7 Ω·c with A = a3 − (a11 − a4) D, and
-    /// T_cross = U·[a (a9 Ḋ/2 − a5 e/2) + b_i (½(a8 + a9 D) Ω_i + a5 c_i / 2)] (docs/spatial.md §4).
+    /// T_cross = U·[a (a9 Ḋ/2 − a5 e/2) + b_i (½(a8 + a9 D) Ω_i + a5 c_i / 2)] (docs/spatial.md §3).
     pub fn mass_terms<T: Scalar>(&self, q: [T; 4]) -> MassTerms<T> {
         let c = &self.c;
         let [th, ph, d1, d2] = q;
@@ -307,7 +307,7 @@ impl SpatialModel {
     }
 
     /// V(X) = ½ K_ff D + cos θ cos φ (G_rr + ½ G_rf D) + G_ff d_z, d_z = δ1 sin θ + δ2 cos θ sin φ
-    /// (bending, and the weight of cable and load; docs/spatial.md §4), generic over the scalar.
+    /// (bending, and the weight of cable and load; docs/spatial.md §3), generic over the scalar.
     pub fn potential_t<T: Scalar>(&self, q: [T; 4]) -> T {
         let c = &self.c;
         let [th, ph, d1, d2] = q;
@@ -324,7 +324,7 @@ impl SpatialModel {
     }
 
     /// The deflection's rate within the chord frame, c = (δ̇1 − δ2 θ̇ sin φ, δ̇2 + δ1 θ̇ sin φ):
-    /// (ẇ_zz)_⊥ = 2 (c1 b1 + c2 b2), so F_R = ½ B44 |c|² (docs/spatial.md §2.3).
+    /// (ẇ_zz)_⊥ = 2 (c1 b1 + c2 b2), so F_R = ½ B44 |c|² (docs/spatial.md §2).
     fn frame_rate(x: &Vec8, v: &Vec8) -> (f64, f64, f64) {
         let sp = x[5].sin();
         let o3 = v[4] * sp;
@@ -377,7 +377,7 @@ impl SpatialModel {
     }
 
     /// The horizontal position (x, y) of the load centre p_L = G + S_L a + P d, with
-    /// S_L = l + r_L − ½ Q D, P = l² + 2 r_L l, Q = 4l²(l + 3 r_L)/3 (docs/spatial.md §2.1), and its
+    /// S_L = l + r_L − ½ Q D, P = l² + 2 r_L l, Q = 4l²(l + 3 r_L)/3 (docs/spatial.md §1), and its
     /// height z from the suspension point.
     pub fn load_position(&self, x: &Vec8) -> [f64; 3] {
         let p = &self.params.base;
@@ -398,7 +398,7 @@ impl SpatialModel {
     }
 
     /// The forces at time t and state y: the airship's PD per axis (or the inputs), the crane's
-    /// rotation-invariant stabiliser (docs/spatial.md §3, or the inputs) and the Ricker gust along
+    /// rotation-invariant stabiliser (docs/spatial.md §5, or the inputs) and the Ricker gust along
     /// ψ_g plus the external gust.
     pub fn forces(&self, inputs: &SpatialInputs, t: f64, y: &State16) -> SpatialForces {
         let p = &self.params;

@@ -1,6 +1,6 @@
 //! A running spatial simulation: the state, the drift-free clock of the planar model and the
 //! held inputs, advanced by the planar model's Dormand–Prince 5th-order scheme at a fixed
-//! internal step (docs/spatial.md §6). A fixed step keeps a rotated run's step sequence the
+//! internal step (docs/spatial.md §4). A fixed step keeps a rotated run's step sequence the
 //! unrotated one's, so rotation invariance holds to rounding rather than to the tolerance.
 
 use super::{SpatialInputs, SpatialModel, SpatialParams, State16};

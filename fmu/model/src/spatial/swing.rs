@@ -1,4 +1,4 @@
-//! The rotation-invariant feedback quantities of docs/spatial.md §3: the swing vector s, the
+//! The rotation-invariant feedback quantities of docs/spatial.md §5: the swing vector s, the
 //! deflection vector d_h and their exact time derivatives. θ, φ are not the components of a
 //! horizontal vector (a rotation about Z mixes them nonlinearly); s and d_h are, so a law of them
 //! with the same gains per axis turns with the gust.
