@@ -11,8 +11,8 @@ This script
 2. checks that the closed forms the code uses (fmu/model/src/spatial/mod.rs, docs/spatial.md §3,
    written with the coefficients a0 ... a11, K_ff, G_ff, G_rf, G_rr, B44 of docs/model-equations.md
    §4) are T, V, F_R
-   exactly: the mass matrix M(X) = d^2 T / dX' dX' entry by entry, V and F_R (symbolically where
-   sympy simplifies quickly, and at random states in 30-digit arithmetic);
+   exactly: the mass matrix M(X) = d^2 T / dX' dX' entry by entry, V and F_R (symbolically, by exact
+   reduction modulo sin^2 + cos^2 = 1, and at random states in 30-digit arithmetic);
 3. checks the planar reduction: at phi = delta2 = y_A = y_C = 0 (with their rates and accelerations)
    the rows of y_A, y_C, phi, delta2 of Lagrange's equations vanish identically, and the rows of
    x_A, x_C, theta, delta1 are the planar full model's (docs/model-equations.md §5: its M, V and
