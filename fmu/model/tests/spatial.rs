@@ -40,8 +40,9 @@ fn terms() -> (Vec<String>, Vec<(String, Vec<f64>)>) {
 /// M(X), T, V, F_R and the bias b = ṀẊ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ (so M Ẍ = τ − b) at the
 /// derivation's 200 random states (fmu/model/derivation/spatial.py, 30 digits, sway mass 650 kg).
 /// The code evaluates in f64 with cancellations between terms of the size of the column's largest
-/// entry, so each output is held to 1e-12 of its column's largest magnitude (≈ 4500 ulp: the
-/// bias sums some 100 products).
+/// entry, so each output is held to 1e-12 of its column's largest magnitude: a wrong coefficient
+/// or sign moves an entry by far more; measured 3.5e-16, the bound leaves room for another
+/// libm's sin and cos.
 #[test]
 fn terms_equal_the_sympy_derivation() {
     let (header, rows) = terms();
@@ -79,15 +80,20 @@ fn terms_equal_the_sympy_derivation() {
             outputs[k].1.push((*o, r[col(&names[k])]));
         }
     }
+    let mut worst = 0.0f64;
     for (name, pairs) in outputs {
         let scale = pairs.iter().map(|p| p.1.abs()).fold(0.0, f64::max);
         for (ours, theirs) in pairs {
+            if scale > 0.0 {
+                worst = worst.max((ours - theirs).abs() / scale);
+            }
             assert!(
                 (ours - theirs).abs() <= 1e-12 * scale + 1e-300,
                 "{name}: {ours} vs {theirs} (scale {scale})"
             );
         }
     }
+    println!("worst difference: {worst:.2e} of the column's largest");
 }
 
 /// The planar quantities of a spatial state: (x_A, x_C, θ, δ1, rates) and the load's x.
