@@ -4,6 +4,7 @@
 //! saving state). Built as a cdylib, this crate is `CraneAirship.so`, exporting the fmi2 C
 //! functions.
 
+mod unload;
 mod variables;
 
 use std::path::PathBuf;
@@ -12,8 +13,8 @@ use fmi2::state::ByteWriter;
 use fmi2::{
     ByteReader, ContinuousState, EnumerationType, EventUpdate, FmuModel, StepError, Variable,
 };
+use handles::unload::Resident;
 use model_description::DefaultExperiment;
-use std::sync::OnceLock;
 
 use crane_model::cdpm::Geometry;
 use crane_model::control::limits::Limited;
@@ -189,15 +190,21 @@ impl Crane {
     }
 }
 
-/// The model's enumerations (declared once, in crane_model::enumeration) as FMI types.
+/// The model's enumerations (declared once, in crane_model::enumeration) as FMI types: a
+/// compile-time constant, so nothing is built at run time and nothing is left at unload.
 fn enumerations() -> &'static [EnumerationType] {
-    static TYPES: OnceLock<Vec<EnumerationType>> = OnceLock::new();
-    TYPES.get_or_init(|| {
-        crane_model::enumeration::all()
-            .into_iter()
-            .map(|e| (e.type_name, e.description, e.items))
-            .collect()
-    })
+    const ALL: [crane_model::EnumInfo; N] = crane_model::enumeration::all();
+    const N: usize = crane_model::enumeration::all().len();
+    static TYPES: [EnumerationType; N] = {
+        let mut t: [EnumerationType; N] = [("", "", &[]); N];
+        let mut i = 0;
+        while i < N {
+            t[i] = (ALL[i].type_name, ALL[i].description, ALL[i].items);
+            i += 1;
+        }
+        t
+    };
+    &TYPES
 }
 
 impl FmuModel for Crane {
@@ -692,62 +699,63 @@ enum Role {
 /// Every Real variable's name and [`Role`], indexed by value reference (the table's are dense:
 /// fmu/value_references.txt), built once from the table.
 fn roles() -> &'static [Option<(&'static str, Role)>] {
-    static ROLES: OnceLock<Vec<Option<(&'static str, Role)>>> = OnceLock::new();
-    ROLES.get_or_init(|| {
-        let mut roles = Vec::new();
-        let output = |of: fn(&Tangent) -> f64| Role::Output(of);
-        Crane::table()
-            .iter()
-            .filter(|v| matches!(v.value, fmi2::Value::Real { .. }))
-            .map(|v| {
-                let name = v.name;
-                let role = if let Some(k) = STATES.iter().position(|s| s.name == name) {
-                    Role::State(k)
-                } else if let Some(k) = STATES.iter().position(|s| s.derivative == name) {
-                    Role::Derivative(k)
-                } else {
-                    match name {
-                        "in.FA" => Role::Input(Some(|d| &mut d.fa)),
-                        "in.FC" => Role::Input(Some(|d| &mut d.fc)),
-                        "in.Fgust" => Role::Input(Some(|d| &mut d.fgust)),
-                        "in.hoistRate" => Role::Input(None),
-                        "force.FA" => output(|t| t.forces.fa),
-                        "force.FC" => output(|t| t.forces.fc),
-                        "force.gust" => output(|t| t.forces.gust),
-                        "energy.T" => output(|t| t.kinetic),
-                        "energy.V" => output(|t| t.potential),
-                        "momentum.pA" => output(|t| t.p_a),
-                        "momentum.pC" => output(|t| t.p_c),
-                        "load.x" => output(|t| t.load_x),
-                        "load.z" => output(|t| t.load_z),
-                        "cable.tip" => output(|t| t.tip),
-                        "cable.tension" => output(|t| t.cable_tension),
-                        "hoist.force" => output(|t| t.hoist_force),
-                        "hoist.power" => output(|t| t.hoist_power),
-                        "cable.l" | "cable.lDot" | "cable.lDdot" | "cuboid.mass" => Role::Constant,
-                        _ if name.starts_with("winch[") || name.starts_with("cdpm.") => {
-                            Role::Refused(
-                                "the crane's tension distribution is an optimisation with \
-                                 active-set switches, not a smooth function of the states",
-                            )
-                        }
-                        _ => Role::Refused(
-                            "it is not a function of the current states and inputs (a \
-                             parameter, a held sample, a counter or a run statistic)",
-                        ),
-                    }
-                };
-                (v.value_reference as usize, (name, role))
-            })
-            .for_each(|(vr, entry)| {
-                if roles.len() <= vr {
-                    roles.resize(vr + 1, None);
-                }
-                roles[vr] = Some(entry);
-            });
-        roles
-    })
+    ROLES.get()
 }
+
+/// Built from the variable table at the first directional derivative; freed with it at unload
+/// (crate::unload).
+static ROLES: Resident<Vec<Option<(&'static str, Role)>>> = Resident::new(|| {
+    let mut roles = Vec::new();
+    let output = |of: fn(&Tangent) -> f64| Role::Output(of);
+    Crane::table()
+        .iter()
+        .filter(|v| matches!(v.value, fmi2::Value::Real { .. }))
+        .map(|v| {
+            let name = v.name;
+            let role = if let Some(k) = STATES.iter().position(|s| s.name == name) {
+                Role::State(k)
+            } else if let Some(k) = STATES.iter().position(|s| s.derivative == name) {
+                Role::Derivative(k)
+            } else {
+                match name {
+                    "in.FA" => Role::Input(Some(|d| &mut d.fa)),
+                    "in.FC" => Role::Input(Some(|d| &mut d.fc)),
+                    "in.Fgust" => Role::Input(Some(|d| &mut d.fgust)),
+                    "in.hoistRate" => Role::Input(None),
+                    "force.FA" => output(|t| t.forces.fa),
+                    "force.FC" => output(|t| t.forces.fc),
+                    "force.gust" => output(|t| t.forces.gust),
+                    "energy.T" => output(|t| t.kinetic),
+                    "energy.V" => output(|t| t.potential),
+                    "momentum.pA" => output(|t| t.p_a),
+                    "momentum.pC" => output(|t| t.p_c),
+                    "load.x" => output(|t| t.load_x),
+                    "load.z" => output(|t| t.load_z),
+                    "cable.tip" => output(|t| t.tip),
+                    "cable.tension" => output(|t| t.cable_tension),
+                    "hoist.force" => output(|t| t.hoist_force),
+                    "hoist.power" => output(|t| t.hoist_power),
+                    "cable.l" | "cable.lDot" | "cable.lDdot" | "cuboid.mass" => Role::Constant,
+                    _ if name.starts_with("winch[") || name.starts_with("cdpm.") => Role::Refused(
+                        "the crane's tension distribution is an optimisation with \
+                                 active-set switches, not a smooth function of the states",
+                    ),
+                    _ => Role::Refused(
+                        "it is not a function of the current states and inputs (a \
+                             parameter, a held sample, a counter or a run statistic)",
+                    ),
+                }
+            };
+            (v.value_reference as usize, (name, role))
+        })
+        .for_each(|(vr, entry)| {
+            if roles.len() <= vr {
+                roles.resize(vr + 1, None);
+            }
+            roles[vr] = Some(entry);
+        });
+    roles
+});
 
 /// The bytes [`write_event`] writes (layout 5).
 #[cfg(test)]

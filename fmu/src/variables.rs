@@ -1,7 +1,7 @@
 //! The FMU's variable table, built from the model's own tables (parameters, outputs), so that
 //! names, units, descriptions and defaults exist once, in the model library.
 
-use std::sync::OnceLock;
+use handles::unload::Resident;
 
 use model_description::{Causality, Initial, Variability};
 
@@ -11,10 +11,15 @@ use crane_model::params::{Kind, Param, Tunability, LOAD_INERTIA, LOAD_INERTIA_DE
 use crane_model::{all_outputs, Inputs, PARAMS};
 use fmi2::{Value, Variable};
 
-/// The table, built on first use and shared, immutable, by every instance.
+/// The table, built on first use and shared, immutable, by every instance. It holds boxed
+/// closures, so it cannot be a compile-time constant: it is a [`Resident`], freed when the
+/// library is unloaded with no instance alive (crate::unload; docs/reliability.md, Memory).
+pub(crate) static TABLE: Resident<Vec<Variable<Crane>>> = Resident::new(build);
+
+/// The table (see [`TABLE`]). The reference is valid while an instance exists, or for good in
+/// a process that never unloads the library (tests, the packager).
 pub fn table() -> &'static [Variable<Crane>] {
-    static TABLE: OnceLock<Vec<Variable<Crane>>> = OnceLock::new();
-    TABLE.get_or_init(build)
+    TABLE.get()
 }
 
 fn variability(t: Tunability) -> Variability {

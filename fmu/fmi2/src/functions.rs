@@ -20,6 +20,7 @@ use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use handles::unload::User;
 use handles::Registry;
 
 use libc::size_t;
@@ -44,6 +45,9 @@ struct Entry<M: FmuModel> {
     name: CString,
     callbacks: Option<fmi2CallbackFunctions>,
     instance: Mutex<Instance<M>>,
+    /// Keeps the model's process-wide tables while the instance lives (docs/reliability.md,
+    /// Memory): the library frees them at unload only when no instance holds one.
+    _user: User,
 }
 
 // SAFETY: Instance<M> is Send (see there) and behind a Mutex; `name` is plain data; the
@@ -263,6 +267,9 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
     logging_on: fmi2Boolean,
 ) -> fmi2Component {
     let result = catch_unwind(AssertUnwindSafe(|| {
+        // From here the model's tables may be built and used: they stay until this user (moved
+        // into the instance, or dropped on failure) is gone.
+        let user = User::enter();
         // SAFETY: null or the master's callback struct, valid for this call (FMI); copied, since
         // the standard lets the master free it after fmi2Instantiate returns.
         let callbacks = unsafe { functions.as_ref() }.copied();
@@ -319,7 +326,8 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated");
-                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
+                register(*inst, user)
+                    .unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }
@@ -328,16 +336,25 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
 }
 
 /// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi2Component.
-fn register<M: FmuModel>(mut inst: Instance<M>) -> Option<fmi2Component> {
+fn register<M: FmuModel>(mut inst: Instance<M>, user: User) -> Option<fmi2Component> {
     let handle = INSTANCES.insert_with(|h| {
         inst.set_handle(h.raw());
         Arc::new(Entry {
             name: inst.name().to_owned(),
             callbacks: inst.callbacks(),
             instance: Mutex::new(inst),
+            _user: user,
         })
     })?;
     Some(handle.as_ptr())
+}
+
+/// Frees the layer's handle tables if they are empty (no live instance, no live state), and
+/// tells whether both were: for the library's destructor at unload (docs/reliability.md,
+/// Memory). Safe at any time: a table is released under its own lock, and only when empty.
+pub fn release_handles() -> bool {
+    let instances = INSTANCES.release();
+    crate::instance::release_states() && instances
 }
 
 pub unsafe fn fmi2FreeInstance<M: FmuModel>(c: fmi2Component) {

@@ -20,6 +20,11 @@ use handles::Registry;
 /// outside the C API). The snapshot itself is in its instance's `states`.
 static STATES: Registry<usize> = Registry::new(2);
 
+/// Frees [`STATES`]'s memory if no state is live (see `functions::release_handles`).
+pub(crate) fn release_states() -> bool {
+    STATES.release()
+}
+
 /// The states of the FMI 2.0 state machines: those of Co-Simulation that a synchronous FMU can be
 /// in (FMI 2.0.4 §4.2.4; no doStep runs asynchronously, so stepInProgress and stepCanceled never
 /// occur) and those of Model Exchange (§3.2.3: eventMode, continuousTimeMode). Instantiated,

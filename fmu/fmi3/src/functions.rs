@@ -25,6 +25,7 @@ use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Mutex, MutexGuard};
 
+use handles::unload::User;
 use handles::Registry;
 
 use libc::size_t;
@@ -52,6 +53,9 @@ struct Entry<M: Fmi3Model> {
     logger: fmi3LogMessageCallback,
     environment: fmi3InstanceEnvironment,
     instance: Mutex<Instance<M>>,
+    /// Keeps the model's process-wide tables while the instance lives (docs/reliability.md,
+    /// Memory): the library frees them at unload only when no instance holds one.
+    _user: User,
 }
 
 // SAFETY: Instance<M> is Send (see there) and behind a Mutex; `name` is plain data; the logger
@@ -103,7 +107,7 @@ pub fn with_instance<M: Fmi3Model, R>(
 }
 
 /// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi3Instance.
-fn register<M: Fmi3Model>(mut inst: Instance<M>) -> Option<fmi3Instance> {
+fn register<M: Fmi3Model>(mut inst: Instance<M>, user: User) -> Option<fmi3Instance> {
     let handle = INSTANCES.insert_with(|h| {
         inst.set_handle(h.raw());
         let (logger, environment) = inst.logger();
@@ -112,9 +116,18 @@ fn register<M: Fmi3Model>(mut inst: Instance<M>) -> Option<fmi3Instance> {
             logger,
             environment,
             instance: Mutex::new(inst),
+            _user: user,
         })
     })?;
     Some(handle.as_ptr())
+}
+
+/// Frees the layer's handle tables if they are empty (no live instance, no live state), and
+/// tells whether both were: for the library's destructor at unload (docs/reliability.md,
+/// Memory). Safe at any time: a table is released under its own lock, and only when empty.
+pub fn release_handles() -> bool {
+    let instances = INSTANCES.release();
+    crate::instance::release_states() && instances
 }
 
 /// Runs `f` on a checked instance in an allowed state, catching any panic.
@@ -290,6 +303,9 @@ pub unsafe fn fmi3InstantiateModelExchange<M: Fmi3Model>(
 ) -> fmi3Instance {
     const F: &str = "fmi3InstantiateModelExchange";
     catch_unwind(AssertUnwindSafe(|| {
+        // From here the model's tables may be built and used: they stay until this user (moved
+        // into the instance, or dropped on failure) is gone.
+        let user = User::enter();
         // SAFETY: the master's arguments of this call (see the helper's contract).
         let name = unsafe { text(instance_name) }.unwrap_or("");
         let fail = |msg: &str| instantiation_failed(logger, environment, F, name, msg);
@@ -317,7 +333,8 @@ pub unsafe fn fmi3InstantiateModelExchange<M: Fmi3Model>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated (FMI 3.0 Model Exchange)");
-                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
+                register(*inst, user)
+                    .unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }
@@ -367,6 +384,9 @@ pub unsafe fn fmi3InstantiateCoSimulation<M: Fmi3Model>(
 ) -> fmi3Instance {
     const F: &str = "fmi3InstantiateCoSimulation";
     catch_unwind(AssertUnwindSafe(|| {
+        // From here the model's tables may be built and used: they stay until this user (moved
+        // into the instance, or dropped on failure) is gone.
+        let user = User::enter();
         // SAFETY: the master's arguments of this call (see the helper's contract).
         let name = unsafe { text(instance_name) }.unwrap_or("");
         let fail = |msg: &str| instantiation_failed(logger, environment, F, name, msg);
@@ -400,7 +420,8 @@ pub unsafe fn fmi3InstantiateCoSimulation<M: Fmi3Model>(
         ) {
             Ok(inst) => {
                 inst.log_event("instantiated (FMI 3.0 Co-Simulation)");
-                register(*inst).unwrap_or_else(|| fail("too many live instances in this process"))
+                register(*inst, user)
+                    .unwrap_or_else(|| fail("too many live instances in this process"))
             }
             Err(e) => fail(&e),
         }

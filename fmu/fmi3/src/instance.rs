@@ -24,6 +24,11 @@ use handles::Registry;
 /// the fmi2 layer's, so a state of one standard is refused by the other.
 static STATES: Registry<usize> = Registry::new(4);
 
+/// Frees [`STATES`]'s memory if no state is live (see `functions::release_handles`).
+pub(crate) fn release_states() -> bool {
+    STATES.release()
+}
+
 /// The log categories every FMU of this layer declares and honours.
 pub const LOG_CATEGORIES: [(&str, &str); 6] = [
     (

@@ -99,7 +99,7 @@ macro_rules! enumeration {
 }
 
 /// Every enumeration of the model, for the FMU's type definitions and the docs.
-pub fn all() -> [EnumInfo; 5] {
+pub const fn all() -> [EnumInfo; 5] {
     use crate::cdpm::{Method, TensionStatus};
     use crate::control::Law;
     use crate::params::{CuboidEnergy, Variant};

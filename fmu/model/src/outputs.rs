@@ -139,14 +139,92 @@ const GUST: &[&str] = &[INPUTS[2]];
 const RATE: &[&str] = &[INPUTS[3]];
 
 /// Whether an output comes from the crane's cables (computed by [`Outputs::with_crane`]). The
-/// FMU asks on every output read until the cables are computed: a set built once from the
-/// rows' `crane` flags, not a scan of the table.
+/// FMU asks on every output read until the cables are computed: a lookup in a hash set of the
+/// rows with the `crane` flag, not a scan of the table. The set is built at compile time (a
+/// `static` array, no heap), so a library that is loaded and unloaded many times (an FMU under
+/// fmpy) builds nothing and leaves nothing behind.
 pub fn needs_crane(name: &str) -> bool {
-    static CRANE: std::sync::OnceLock<std::collections::HashSet<&'static str>> =
-        std::sync::OnceLock::new();
-    CRANE
-        .get_or_init(|| all_outputs().filter(|o| o.crane).map(|o| o.name).collect())
-        .contains(name)
+    let name = name.as_bytes();
+    let mut i = fnv1a(name) as usize & (CRANE_SLOTS - 1);
+    loop {
+        let slot = CRANE_SET[i].as_bytes();
+        if slot.is_empty() {
+            return false;
+        }
+        if bytes_equal(slot, name) {
+            return true;
+        }
+        i = (i + 1) & (CRANE_SLOTS - 1);
+    }
+}
+
+/// Slots of [`CRANE_SET`]: a power of two, at least twice the crane outputs (so probes are
+/// short and an empty slot always ends one; `crane_set` refuses to compile otherwise).
+const CRANE_SLOTS: usize = 128;
+
+/// The names of the crane's outputs, by open addressing on [`fnv1a`] ("" = empty slot).
+static CRANE_SET: [&str; CRANE_SLOTS] = crane_set();
+
+/// FNV-1a, 64-bit: a hash a `const fn` can compute.
+const fn fnv1a(b: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut i = 0;
+    while i < b.len() {
+        h ^= b[i] as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+        i += 1;
+    }
+    h
+}
+
+const fn bytes_equal(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+const fn crane_set() -> [&'static str; CRANE_SLOTS] {
+    const fn put(set: &mut [&'static str; CRANE_SLOTS], name: &'static str, count: &mut usize) {
+        let mut i = fnv1a(name.as_bytes()) as usize & (CRANE_SLOTS - 1);
+        while !set[i].is_empty() {
+            if bytes_equal(set[i].as_bytes(), name.as_bytes()) {
+                return;
+            }
+            i = (i + 1) & (CRANE_SLOTS - 1);
+        }
+        set[i] = name;
+        *count += 1;
+        assert!(2 * *count <= CRANE_SLOTS, "CRANE_SLOTS is too small");
+    }
+    let mut set = [""; CRANE_SLOTS];
+    let mut count = 0;
+    let mut i = 0;
+    while i < OUTPUTS.len() {
+        if OUTPUTS[i].crane {
+            put(&mut set, OUTPUTS[i].name, &mut count);
+        }
+        i += 1;
+    }
+    let mut w = 0;
+    while w < WINCH_OUTPUTS.len() {
+        let mut j = 0;
+        while j < WINCH_OUTPUTS[w].len() {
+            if WINCH_OUTPUTS[w][j].crane {
+                put(&mut set, WINCH_OUTPUTS[w][j].name, &mut count);
+            }
+            j += 1;
+        }
+        w += 1;
+    }
+    set
 }
 
 /// What an output is read as.

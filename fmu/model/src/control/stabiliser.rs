@@ -20,6 +20,21 @@ use crate::simulation::State;
 /// Designs kept process-wide for reuse ([`Stabiliser::design_for`]).
 const RECENT_DESIGNS: usize = 4;
 
+/// The last [`RECENT_DESIGNS`] law designs made in this process, for reuse by the next
+/// instance with the same inputs.
+static RECENT: Mutex<Vec<Arc<LawDesign>>> = Mutex::new(Vec::new());
+
+/// Empties the cache of recent law designs and frees its memory. Safe at any time (the next
+/// design is made again); a library that is unloaded calls it so that nothing it built stays
+/// behind (the FMU: docs/reliability.md, Memory).
+pub fn release_design_cache() {
+    // A poisoned lock still guards a valid vector (a panic while it is held leaves at most
+    // a shorter list), so it is emptied all the same.
+    let mut recent = RECENT.lock().unwrap_or_else(|e| e.into_inner());
+    // The designs, and the vector's own buffer: Vec::new() does not allocate.
+    *recent = Vec::new();
+}
+
 /// Time constant of the disturbance estimate's low-pass filters (the force and its rate), s:
 /// measured on the 45 gusts, 0.05 s beat 0.2 s (9.9° against 11.0° worst swing).
 const ESTIMATE_TIME: f64 = 0.05;
@@ -276,8 +291,7 @@ impl Stabiliser {
         {
             return Ok(Some(d.clone()));
         }
-        // A study runs many cases with one design: the last few are kept process-wide.
-        static RECENT: Mutex<Vec<Arc<LawDesign>>> = Mutex::new(Vec::new());
+        // A study runs many cases with one design: the last few are kept process-wide (RECENT).
         let cached = |recent: &Vec<Arc<LawDesign>>| {
             recent
                 .iter()
