@@ -316,13 +316,16 @@ fn stale_freed_foreign_and_random_components_are_refused_and_the_live_instance_k
     // SAFETY: a freed handle, which the layer must ignore.
     unsafe { fmi2FreeInstance(stale) };
     // The generations before and after B's in its slot (A's, if B took A's slot, is one of
-    // them), and B's handle with a generation bit flipped. (Not a flipped index bit: that may
-    // be the live instance of a test running in parallel.)
+    // them), B's handle with a high generation bit flipped, and with a salt bit flipped (what
+    // another loaded copy's handle looks like). (Not a flipped index bit: that may be the live
+    // instance of a test running in parallel.) 64-bit layout: generation from bit 20, salt
+    // from bit 40 (fmu/handles).
     let raw = b.c as usize;
     for (k, c) in [
-        raw + (1 << 24),
-        raw - (1 << 24),
-        raw + (2 << 24),
+        raw + (1 << 20),
+        raw - (1 << 20),
+        raw + (2 << 20),
+        raw ^ (1 << 36),
         raw ^ (1 << 40),
     ]
     .into_iter()
@@ -380,7 +383,8 @@ fn a_handle_whose_slot_was_reused_is_refused() {
         let stale = a.c;
         drop(a);
         let b = Fmu2::new("B");
-        if (b.c as usize) & 0xFF_FFFF != (stale as usize) & 0xFF_FFFF {
+        // The slot index: the low 20 bits (fmu/handles).
+        if (b.c as usize) & 0xF_FFFF != (stale as usize) & 0xF_FFFF {
             continue;
         }
         assert_ne!(b.c, stale, "a reused slot has a new generation");
@@ -435,7 +439,7 @@ fn stale_and_foreign_fmu_states_are_refused_with_a_message() {
         for s in [
             std::ptr::without_provenance_mut(0xdead_beef),
             std::ptr::without_provenance_mut(usize::MAX),
-            std::ptr::without_provenance_mut((kept as usize) + (1 << 24)),
+            std::ptr::without_provenance_mut((kept as usize) + (1 << 20)),
             buffer.as_ptr() as *mut c_void,
             b.c,
         ] {
@@ -746,7 +750,7 @@ fn fmi3_and_fmi2_handles_are_foreign_to_each_other_and_stale_ones_are_refused() 
         1usize,
         0xdead_beef,
         usize::MAX,
-        (three.c as usize) ^ (1 << 24),
+        (three.c as usize) ^ (1 << 20),
     ] {
         every_fmi3_call_refuses(std::ptr::without_provenance_mut(c), &format!("{c:#x}"));
     }

@@ -16,10 +16,10 @@
  * What it prints on stdout is the scenario's values at every 10 s, in %a (exact bits), so that
  * the run under valgrind can be compared byte for byte with the run without it.
  *
- * --keep-loaded     no dlclose at the end. The FMU keeps process-wide tables (the variable
- *                   table and others, built once on first use) that nothing frees; unloaded, they
- *                   count as lost. valgrind.sh keeps the library loaded so that the leak check
- *                   sees what instances leak; --reloads measures the tables (docs/reliability.md).
+ * --keep-loaded     no dlclose at the end: the FMU's process-wide tables (the variable table
+ *                   and others) and anything an instance still holds stay reachable. Unloaded,
+ *                   the FMU frees its tables (docs/reliability.md, Memory), so valgrind.sh
+ *                   unloads by default and counts any byte the unload leaves as lost.
  * --reloads N       before the main run: N times load, one cycle, unload.
  * --stale-handles   calls with a freed instance, a freed FMU state, a second free and a pointer
  *                   that was never an instance; each must return fmi2Error. Undefined behaviour
@@ -656,7 +656,7 @@ int main(int argc, char **argv) {
     }
     int rows = scenario(reference);
     fprintf(stderr, "host: scenario %d rows, %lu log messages formatted\n", rows, messages);
-    /* --keep-loaded: the FMU's process-wide tables stay reachable for the leak check. */
+    /* Unloading runs the FMU's destructor, which frees its tables; --keep-loaded skips it. */
     if (!keep_loaded) CHECK(dlclose(lib) == 0);
     return 0;
 }

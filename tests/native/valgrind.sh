@@ -23,11 +23,18 @@ trap 'rm -rf "$tmp"' EXIT
 cc -std=c11 -O1 -g -Wall -Wextra -Werror -o "$tmp/host" tests/native/host.c -ldl -lm
 # python3's zipfile: unzip is not on every machine the test command runs on.
 python3 -m zipfile -e "$fmu" "$tmp/fmu"
-# --keep-loaded: the FMU's process-wide tables (built once, never freed) stay reachable, so that
-# a lost byte is one an instance lost. Unloading loses the tables, about 37 KB per load and
-# unload (docs/reliability.md; measured with --reloads N and VALGRIND_UNLOAD=1).
+# The host unloads the binary (dlclose) at the end, and --reloads 2 loads, runs one cycle of
+# and unloads it twice before the main run, as fmpy does in every freeInstance: the FMU must
+# free its process-wide tables at each unload (docs/reliability.md, Memory), so a byte lost
+# there counts like one an instance lost. VALGRIND_KEEP_LOADED=1 keeps the binary loaded
+# instead (no dlclose, no reloads): then the tables and whatever an instance still holds are
+# in use at exit, not lost.
 args=("$tmp/fmu" --reference "$root/tests/data/default_reduced.csv")
-[ -n "${VALGRIND_UNLOAD:-}" ] || args+=(--keep-loaded)
+if [ -n "${VALGRIND_KEEP_LOADED:-}" ]; then
+  args+=(--keep-loaded)
+else
+  args+=(--reloads "${VALGRIND_RELOADS:-2}")
+fi
 if [ -f "$fmu3" ]; then
   python3 -m zipfile -e "$fmu3" "$tmp/fmu3"
   args+=(--fmi3 "$tmp/fmu3")

@@ -1,6 +1,7 @@
 """The memory check can fail: tests/native/valgrind.sh (the FMU under valgrind's memcheck, run in
-full by tests/run.sh) exits non-zero when the host leaks an instance the FMU allocated or reads a
-byte past a buffer, and passes on the same short run without the defect (docs/reliability.md)."""
+full by tests/run.sh) exits non-zero when the host leaks a buffer, reads a byte past a buffer or
+unloads the FMU with an instance still alive, and passes on the same short run without the
+defect, loads and unloads of the binary included (docs/reliability.md)."""
 
 import os
 import pathlib
@@ -51,10 +52,11 @@ def test_a_definite_leak_fails(fmu_path):
     assert lost and "4,096 bytes in 1 blocks" in lost[0], out
 
 
-def test_a_forgotten_instance_stays_held_by_the_registry(fmu_path):
-    # An instance the master never frees is not lost memory: the handle registry (docs/
-    # reliability.md, "Handles") keeps it, reachable, until the process ends. memcheck shows it
-    # as memory in use at exit, more than the clean run's (the process-wide tables).
+def test_a_forgotten_instance_stays_held_by_the_registry(fmu_path, monkeypatch):
+    # With the binary kept loaded, an instance the master never frees is not lost memory: the
+    # handle registry (docs/reliability.md, "Handles") keeps it, reachable, until the process
+    # ends. memcheck shows it as memory in use at exit, more than the clean run's.
+    monkeypatch.setenv("VALGRIND_KEEP_LOADED", "1")
     clean_status, clean = memcheck(fmu_path)
     status, out = memcheck(fmu_path, "--leak-one-instance")
     assert clean_status == 0 and status == 0, out
@@ -63,17 +65,29 @@ def test_a_forgotten_instance_stays_held_by_the_registry(fmu_path):
     assert grown > 10_000, (grown, out)
 
 
+def test_a_forgotten_instance_is_lost_when_the_binary_is_unloaded(fmu_path):
+    # Unloaded with an instance alive (the master's error), the registry that held it goes with
+    # the library's memory: the instance is definitely lost, and with it the tables, which the
+    # FMU does not free while an instance may still use them. The check fails the run.
+    status, out = memcheck(fmu_path, "--leak-one-instance")
+    assert status != 0, out
+    lost = [line for line in out.splitlines() if "definitely lost:" in line]
+    assert lost and not lost[0].split("definitely lost:")[1].strip().startswith("0 bytes"), out
+
+
 def test_an_invalid_read_fails(fmu_path):
     status, out = memcheck(fmu_path, "--invalid-read")
     assert status != 0, out
     assert "Invalid read of size 1" in out, out
 
 
-@pytest.mark.xfail(strict=True, reason="known: unloading the FMU loses its process-wide tables "
-                   "(the variable table and others, built once and never freed), about 37 KB per "
-                   "load and unload (docs/reliability.md); strict: passing means it was fixed, "
-                   "and this marker must go")
 def test_unloading_loses_nothing(fmu_path, monkeypatch):
-    monkeypatch.setenv("VALGRIND_UNLOAD", "1")
-    status, out = memcheck(fmu_path, "--reloads", "2")
+    # Four loads, cycles and unloads before the main run (which unloads too): before the FMU
+    # freed its tables at unload, each one lost about 37 KB (docs/reliability.md, Memory).
+    monkeypatch.setenv("VALGRIND_RELOADS", "4")
+    status, out = memcheck(fmu_path)
     assert status == 0, out
+    assert "host: 4 loads and unloads" in out, out
+    for kind in ("definitely lost:", "indirectly lost:"):
+        line = next(l for l in out.splitlines() if kind in l)
+        assert line.split(kind)[1].strip().startswith("0 bytes in 0 blocks"), out
