@@ -183,7 +183,12 @@ def test_do_winch_drives_the_hoist_and_winch_status_follows_it(loop):
     assert record.at("cablelDot", t_h) == pytest.approx(V_MAX, abs=EXACT)
     stop = record.at("cablel", np.round((t_h + 2.0) / STEP) * STEP)
     assert stop == pytest.approx(l_h + V_MAX**2 / (2 * A_MAX), abs=EXACT)
-    assert record.at("cablelDot", np.round((t_h + 2.0) / STEP) * STEP) == 0.0
+    # At the sample nearest the switch l̇ is 0 to the profile's rounding (the switch instant is
+    # t_h + 2 computed in floating point, and may fall an ulp after the sample); one step later
+    # the drive holds, and the hold is exactly 0.
+    t_stop = np.round((t_h + 2.0) / STEP) * STEP
+    assert record.at("cablelDot", t_stop) == pytest.approx(0.0, abs=EXACT)
+    assert record.at("cablelDot", t_stop + STEP) == 0.0
     assert held.line_length == pytest.approx(stop, rel=F32)
     # RETRACT: at the drive's speed down to lMin, and held there.
     assert np.min(d["cablelDot"]) == pytest.approx(-V_MAX, abs=EXACT)
