@@ -45,7 +45,7 @@ def test_the_spatial_derivation_reproduces_the_committed_terms(tmp_path):
     closed forms of T, V, F_R against the 3-D kinematics truncated to degree 2, the planar
     reduction of Lagrange's equations), then its 200 states in 30-digit arithmetic against
     tests/data/spatial/terms.csv, which fmu/model/tests/spatial.rs holds the Rust terms to.
-    About 3 min of CPU."""
+    About 70 s of CPU."""
     out = tmp_path / "terms.csv"
     done = subprocess.run([sys.executable, str(SPATIAL_SCRIPT), str(out)], capture_output=True,
                           text=True, timeout=3600, cwd=tmp_path)

@@ -11,8 +11,10 @@ This script
 2. checks that the closed forms the code uses (fmu/model/src/spatial/mod.rs, docs/spatial.md §3,
    written with the coefficients a0 ... a11, K_ff, G_ff, G_rf, G_rr, B44 of docs/model-equations.md
    §4) are T, V, F_R
-   exactly: the mass matrix M(X) = d^2 T / dX' dX' entry by entry, V and F_R (symbolically, by exact
-   reduction modulo sin^2 + cos^2 = 1, and at random states in 30-digit arithmetic);
+   exactly (symbolically, by exact reduction modulo sin^2 + cos^2 = 1; and at random states in
+   30-digit arithmetic, a guard on that reduction), and that T is exactly quadratic in X';
+   being the same functions, they give the same Lagrange equations, so steps 3 and 4 work on the
+   code's forms (far smaller than the kinematics' expansion, and what the Rust code evaluates);
 3. checks the planar reduction: at phi = delta2 = y_A = y_C = 0 (with their rates and accelerations)
    the rows of y_A, y_C, phi, delta2 of Lagrange's equations vanish identically, and the rows of
    x_A, x_C, theta, delta1 are the planar full model's (docs/model-equations.md §5: its M, V and
@@ -26,6 +28,7 @@ Run with sympy 1.14 (and its mpmath). tests/system/test_derivation.py reruns it 
 file it writes with the committed tests/data/spatial/terms.csv.
 """
 
+import functools
 import random
 import sys
 
@@ -76,7 +79,17 @@ def ddt(e):
 
 
 def energies(convention):
-    """T, V and F_R from the kinematics (step 1)."""
+    """T, V and F_R from the kinematics (step 1) for a cuboid-energy convention."""
+    T, V, F_R = cable_and_load()
+    uA = sp.Matrix([uAx, uAy, 0])
+    uC = sp.Matrix([uCx, uCy, 0])
+    vc = uC if convention == "paper" else uA + uC
+    return sp.expand(T + sp.Rational(1, 2) * mC * vc.dot(vc)), V, F_R
+
+
+@functools.cache
+def cable_and_load():
+    """T (all but the cuboid's, the only part that depends on the convention), V and F_R."""
     a = sp.Matrix([sp.sin(th) * sp.cos(ph), sp.sin(ph), -sp.cos(th) * sp.cos(ph)])
     b1 = sp.Matrix([sp.cos(th), 0, sp.sin(th)])
     b2 = a.diff(ph)
@@ -100,13 +113,7 @@ def energies(convention):
     t_load = sp.Rational(1, 2) * mL * truncate(v_l.dot(v_l))
     tdot = pz.subs(z, l).applyfunc(ddt)
     t_rot = sp.Rational(1, 2) * IL * truncate(tdot.dot(tdot))
-    uA = sp.Matrix([uAx, uAy, 0])
-    uC = sp.Matrix([uCx, uCy, 0])
-    vc = uC if convention == "paper" else uA + uC
-    t_cuboid = sp.Rational(1, 2) * mC * vc.dot(vc)
-    T = sp.expand(
-        sp.Rational(1, 2) * (mAx * uAx**2 + mAy * uAy**2) + t_cuboid + t_cable + t_load + t_rot
-    )
+    T = sp.expand(sp.Rational(1, 2) * (mAx * uAx**2 + mAy * uAy**2) + t_cable + t_load + t_rot)
     wzz = sp.diff(z**2 * d, z, 2)
     V = sp.expand(
         sp.Rational(1, 2) * EI * sp.integrate(wzz.dot(wzz), (z, 0, l))
@@ -244,16 +251,15 @@ def evaluator(exprs):
     return lambda st: f(*[mpmath.mpf(st[a].p) / st[a].q for a in ARGS])
 
 
-def outputs(T, V, F_R):
+def outputs(T, V, F_R, rows):
     """T, V, F_R, the bias b (the Lagrange rows at X'' = 0) and M's upper triangle."""
-    rows = lagrange(T, V, F_R, Q, QD, QDD)
     bias = [r.subs({a: 0 for a in QDD}) for r in rows]
     M = [sp.diff(T, QD[i], QD[j]) for i in range(8) for j in range(i, 8)]
     return [T, V, F_R] + bias + M
 
 
 def check(convention):
-    """Steps 2 and 3."""
+    """Steps 2 and 3; returns the outputs (step 4) of the code's forms."""
     T, V, F_R = energies(convention)
     Tc, Vc, Fc = code_forms(convention)
     qd = sp.Matrix(QD)
@@ -262,16 +268,17 @@ def check(convention):
     assert sp.expand(T - (qd.T * M * qd)[0] / 2) == 0
     for name, ea, eb in [("T", T, Tc), ("V", V, Vc), ("F_R", F_R, Fc)]:
         assert is_zero(ea - eb), (convention, name)
-    # And numerically, the whole set of outputs (bias included), from both forms.
-    fa, fb = (evaluator([e.subs(PARAMS) for e in outputs(*forms)])
-              for forms in ((T, V, F_R), (Tc, Vc, Fc)))
+    # And numerically, a guard on is_zero itself. The two forms are then the same functions, so
+    # everything derived from them (Lagrange's rows, M, the bias) is too: the rest works on the
+    # code's forms, which are far smaller than the kinematics' expansion.
+    fa, fb = (evaluator([e.subs(PARAMS) for e in forms]) for forms in ((T, V, F_R), (Tc, Vc, Fc)))
     for st in states(20, 1):
         for name, va, vb in zip(OUTPUTS, fa(st), fb(st)):
             assert abs(va - vb) <= 1e-25 * (abs(va) + 1), (convention, name, va, vb)
     # Planar reduction (step 3).
     plane = {yA: 0, yC: 0, ph: 0, d2: 0, uAy: 0, uCy: 0, pd: 0, dd2: 0,
              acc[1]: 0, acc[3]: 0, acc[5]: 0, acc[7]: 0}
-    rows = lagrange(T, V, F_R, Q, QD, QDD)
+    rows = lagrange(Tc, Vc, Fc, Q, QD, QDD)
     for i in (1, 3, 5, 7):
         assert is_zero(rows[i].subs(plane)), (convention, "out-of-plane row", i)
     Tp, Vp, Fp = planar_forms(convention)
@@ -279,14 +286,13 @@ def check(convention):
     planar = lagrange(Tp, Vp, Fp, qp, qdp, qddp)
     for k, i in enumerate((0, 2, 4, 6)):
         assert is_zero(rows[i].subs(plane) - planar[k]), (convention, "planar row", i)
-    return Tc, Vc, Fc
+    return outputs(Tc, Vc, Fc, rows)
 
 
 def main(out):
     lines = ["convention," + ",".join([str(a) for a in ARGS] + OUTPUTS)]
     for k, convention in enumerate(["paper", "consistent"]):
-        forms = check(convention)
-        f = evaluator([e.subs(PARAMS) for e in outputs(*forms)])
+        f = evaluator([e.subs(PARAMS) for e in check(convention)])
         for st in states(100, 2 + k):
             res = f(st)
             lines.append(
