@@ -36,10 +36,14 @@ stage "portable toolchain (zig from PyPI, cargo-zigbuild from crates.io) into ta
 bash bridge/portable-toolchain.sh
 
 stage "packaging the FMU (binary for glibc 2.17; --portable: no silent native fallback)"
-# The packager itself in the dev profile: it only drives cargo-zigbuild and writes the zip, and the
-# dev build of the bridge is the one `cargo test` needs below anyway. (A release packager would be a
-# second, fat-LTO build of the whole bridge for nothing; the FMU binary is always built in release.)
-cargo run --locked -q -p bridge --bin crane-package -- --portable
+# The packager itself in the dev profile: it only drives cargo-zigbuild and writes the zip. (A
+# release packager would be a second, fat-LTO build of the whole bridge for nothing; the FMU binary
+# is always built in release.) The whole workspace is built, not `-p bridge`: cargo resolves
+# features over the packages a command selects, and `cargo test --workspace` below, the oscillator
+# FMU of the system tests and this build then share one build of every crate (the serde and
+# zerocopy lines of the manifests keep `build` and `test` on one feature set).
+cargo build --workspace --locked -q
+target/debug/crane-package --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 
 stage "the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"

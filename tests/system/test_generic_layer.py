@@ -53,10 +53,12 @@ def logging_callbacks():
 def oscillator_fmu(tmp_path_factory):
     if shutil.which(CARGO) is None:
         pytest.skip("cargo is not on PATH: the oscillator FMU is built by this test")
-    subprocess.run([CARGO, "build", "-q", "--locked", "-p", "oscillator"], cwd=ROOT, check=True)
-    xml = subprocess.run([CARGO, "run", "-q", "--locked", "-p", "oscillator", "--bin", "oscillator-description"],
-                         cwd=ROOT, check=True, capture_output=True, text=True).stdout
+    # The whole workspace, as tests/run.sh builds it (then nothing is left to build): `-p oscillator`
+    # would resolve the dependencies' features for the oscillator alone and rebuild them.
+    subprocess.run([CARGO, "build", "-q", "--locked", "--workspace"], cwd=ROOT, check=True)
     target = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    xml = subprocess.run([str(target / "debug" / "oscillator-description")],
+                         cwd=ROOT, check=True, capture_output=True, text=True).stdout
     lib = target / "debug" / "liboscillator.so"
     path = tmp_path_factory.mktemp("oscillator") / "Oscillator.fmu"
     with zipfile.ZipFile(path, "w") as z:
