@@ -8,6 +8,8 @@ mod commands;
 mod ftp;
 mod parameters;
 mod status;
+#[cfg(test)]
+mod tests;
 
 use std::collections::BTreeSet;
 use std::net::SocketAddr;
