@@ -78,10 +78,7 @@ fn lock<'a, M: FmuModel>(
             &entry.name,
             fmi2Error,
             "logStatusError",
-            &format!(
-                "{function}: the instance is busy with another call (a concurrent call, or a \
-                 callback calling back into it); FMI allows one call at a time per instance"
-            ),
+            &handles::busy(function),
         )
     })
 }

@@ -87,10 +87,7 @@ fn lock<'a, M: Fmi3Model>(
             &entry.name,
             fmi3Error,
             "logStatusError",
-            &format!(
-                "{function}: the instance is busy with another call (a concurrent call, or a \
-                 callback calling back into it); FMI allows one call at a time per instance"
-            ),
+            &handles::busy(function),
         )
     })
 }

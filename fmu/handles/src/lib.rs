@@ -452,6 +452,15 @@ thread_local! {
     static REPORTING_BUSY: Cell<bool> = const { Cell::new(false) };
 }
 
+/// What `lock_or_report`'s report tells the master when `function` met a busy instance (FMI 2
+/// and 3 alike).
+pub fn busy(function: &str) -> String {
+    format!(
+        "{function}: the instance is busy with another call (a concurrent call, or a callback \
+         calling back into it); FMI allows one call at a time per instance"
+    )
+}
+
 /// The object's lock, or None while another call holds it (a concurrent call from another
 /// thread, or a re-entrant one from a callback of this thread), after `report` has told the
 /// caller so — once: a `report` that runs into a busy object again gets None silently. A

@@ -2,8 +2,9 @@
 //! the planar model, conservation laws, rotations, the planar linearisation and a quadrature of
 //! the untruncated kinematics. Each tolerance is derived in its test.
 
-use std::path::PathBuf;
+mod common;
 
+use common::Table;
 use crane_model::dual::{Dual, Scalar};
 use crane_model::linear;
 use crane_model::spatial::{deg, SpatialModel, SpatialParams, SpatialSimulation, State16, Vec8};
@@ -16,27 +17,6 @@ fn spatial(energy: CuboidEnergy) -> SpatialParams {
     p
 }
 
-/// The rows of tests/data/spatial/terms.csv: (convention, numbers).
-fn terms() -> (Vec<String>, Vec<(String, Vec<f64>)>) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/spatial/terms.csv");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let mut lines = text.lines();
-    let header = lines
-        .next()
-        .unwrap()
-        .split(',')
-        .map(str::to_owned)
-        .collect();
-    let rows = lines
-        .map(|l| {
-            let mut it = l.split(',');
-            let conv = it.next().unwrap().to_owned();
-            (conv, it.map(|v| v.parse().unwrap()).collect())
-        })
-        .collect();
-    (header, rows)
-}
-
 /// M(X), T, V, F_R and the bias b = ṀẊ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ (so M Ẍ = τ − b) at the
 /// derivation's 200 random states (fmu/model/derivation/spatial.py, 30 digits, sway mass 650 kg).
 /// The code evaluates in f64 with cancellations between terms of the size of the column's largest
@@ -45,16 +25,18 @@ fn terms() -> (Vec<String>, Vec<(String, Vec<f64>)>) {
 /// libm's sin and cos.
 #[test]
 fn terms_equal_the_sympy_derivation() {
-    let (header, rows) = terms();
-    let col = |name: &str| header.iter().position(|h| h == name).unwrap() - 1;
-    assert_eq!(rows.len(), 200);
+    // Each row: its cuboid-energy convention, the state X, Ẋ (16 numbers), then the outputs.
+    let (conventions, table) = Table::read_labelled("spatial/terms.csv", 1);
+    let header = &table.header;
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    assert_eq!(table.rows.len(), 200);
     let mut outputs: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    let names: Vec<String> = header[17..].to_vec();
+    let names: Vec<String> = header[16..].to_vec();
     for n in &names {
         outputs.push((n.clone(), Vec::new()));
     }
-    for (conv, r) in &rows {
-        let energy = match conv.as_str() {
+    for (conv, r) in conventions.iter().zip(&table.rows) {
+        let energy = match conv[0].as_str() {
             "paper" => CuboidEnergy::Paper,
             _ => CuboidEnergy::Consistent,
         };

@@ -113,7 +113,11 @@ impl Rig {
         let end = Instant::now() + Duration::from_secs(2);
         while let Ok(n) = s.recv(&mut buf) {
             let mut stats = Stats::default();
-            out.extend(decode_datagram(&buf[..n], &mut stats).into_iter().map(|(_, m)| m));
+            out.extend(
+                decode_datagram(&buf[..n], &mut stats)
+                    .into_iter()
+                    .map(|(_, m)| m),
+            );
             if Instant::now() > end {
                 break;
             }
@@ -299,7 +303,11 @@ fn set_values_are_saved_and_a_repeated_set_is_echoed_without_a_second_change() {
         (loaded.indices, values)
     };
     let (indices, values) = saved(&r);
-    assert_eq!(indices, BTreeSet::from([i]), "only the set parameter is saved");
+    assert_eq!(
+        indices,
+        BTreeSet::from([i]),
+        "only the set parameter is saved"
+    );
     assert_eq!(values[i], v);
     // The same value again (a retry whose echo was lost): echoed, nothing new applied.
     let before = r.values();

@@ -13,6 +13,12 @@ pub struct Table {
 
 impl Table {
     pub fn read(name: &str) -> Table {
+        Table::read_labelled(name, 0).1
+    }
+
+    /// A table whose first `labels` columns are text (a row's labels, returned apart; the
+    /// header keeps only the numeric columns' names).
+    pub fn read_labelled(name: &str, labels: usize) -> (Vec<Vec<String>>, Table) {
         let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../../tests/data")
             .join(name);
@@ -23,12 +29,17 @@ impl Table {
             .next()
             .unwrap()
             .split(',')
+            .skip(labels)
             .map(str::to_owned)
             .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
-            .collect();
-        Table { header, rows }
+        let (names, rows) = lines
+            .map(|l| {
+                let mut it = l.split(',');
+                let names = it.by_ref().take(labels).map(str::to_owned).collect();
+                (names, it.map(|v| v.parse().unwrap()).collect())
+            })
+            .unzip();
+        (names, Table { header, rows })
     }
 
     pub fn column(&self, name: &str) -> Vec<f64> {
