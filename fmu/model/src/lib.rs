@@ -8,6 +8,7 @@
 //! - [`hoisting`]: what a varying l adds: H, the drive force, energies (docs/hoisting.md §4–§5);
 //! - [`actuation`]: the PD stabiliser, external forces and the Ricker gust (§5.4);
 //! - [`simulation`]: state, clock and the adaptive Dormand–Prince 5(4) stepper (docs/solver.md);
+//! - [`dopri`]: that stepper's tableau, shared with the spatial model's fixed step;
 //! - [`outputs`]: what is reported at each instant;
 //! - [`statistics`]: running extrema, settling time and worst tensions of a run (`stats.*`);
 //! - [`linear`]: the linearisation at the origin (§6);
@@ -20,6 +21,7 @@ pub mod actuation;
 pub mod cdpm;
 pub mod coefficients;
 pub mod control;
+pub mod dopri;
 pub mod dual;
 pub mod dynamics;
 pub mod enumeration;

@@ -9,6 +9,7 @@ use super::coefficients::Coefficients;
 use super::control::limits::Limits as CraneLimits;
 use super::control::stabiliser::{Saved, Stabiliser};
 use super::control::Law;
+use super::dopri;
 use super::dynamics::{Model, Vec4};
 use super::error::ModelError;
 use super::hoist::{Command, Drive, Limits, Segment};
@@ -596,45 +597,9 @@ impl Simulation {
             }
             Ok(self.derivative_on(piece, t + dt, &y)?.0)
         };
-        let k2 = f(h / 5.0, y + k1 * (h / 5.0))?;
-        let k3 = f(0.3 * h, y + (k1 * (3.0 / 40.0) + k2 * (9.0 / 40.0)) * h)?;
-        let k4 = f(
-            0.8 * h,
-            y + (k1 * (44.0 / 45.0) + k2 * (-56.0 / 15.0) + k3 * (32.0 / 9.0)) * h,
-        )?;
-        let k5 = f(
-            8.0 / 9.0 * h,
-            y + (k1 * (19372.0 / 6561.0)
-                + k2 * (-25360.0 / 2187.0)
-                + k3 * (64448.0 / 6561.0)
-                + k4 * (-212.0 / 729.0))
-                * h,
-        )?;
-        let k6 = f(
-            h,
-            y + (k1 * (9017.0 / 3168.0)
-                + k2 * (-355.0 / 33.0)
-                + k3 * (46732.0 / 5247.0)
-                + k4 * (49.0 / 176.0)
-                + k5 * (-5103.0 / 18656.0))
-                * h,
-        )?;
-        let y_new = y
-            + (k1 * (35.0 / 384.0)
-                + k3 * (500.0 / 1113.0)
-                + k4 * (125.0 / 192.0)
-                + k5 * (-2187.0 / 6784.0)
-                + k6 * (11.0 / 84.0))
-                * h;
+        let (y_new, k) = dopri::step(y, k1, h, &f)?;
         let k7 = f(h, y_new)?;
-        // b − b̂: the 5th-order weights less the embedded 4th-order ones.
-        let err = (k1 * (71.0 / 57600.0)
-            + k3 * (-71.0 / 16695.0)
-            + k4 * (71.0 / 1920.0)
-            + k5 * (-17253.0 / 339200.0)
-            + k6 * (22.0 / 525.0)
-            + k7 * (-1.0 / 40.0))
-            * h;
+        let err = dopri::error(&k, &k7, h);
         Ok((y_new, k7, err))
     }
 

@@ -4,6 +4,7 @@
 //! unrotated one's, so rotation invariance holds to rounding rather than to the tolerance.
 
 use super::{SpatialInputs, SpatialModel, SpatialParams, State16};
+use crate::dopri;
 use crate::error::ModelError;
 use crate::simulation::Clock;
 
@@ -95,36 +96,7 @@ impl SpatialSimulation {
             self.model.derivative(&self.inputs, t + dt, &y)
         };
         let k1 = f(0.0, *y)?;
-        let k2 = f(h / 5.0, y + k1 * (h / 5.0))?;
-        let k3 = f(0.3 * h, y + (k1 * (3.0 / 40.0) + k2 * (9.0 / 40.0)) * h)?;
-        let k4 = f(
-            0.8 * h,
-            y + (k1 * (44.0 / 45.0) + k2 * (-56.0 / 15.0) + k3 * (32.0 / 9.0)) * h,
-        )?;
-        let k5 = f(
-            8.0 / 9.0 * h,
-            y + (k1 * (19372.0 / 6561.0)
-                + k2 * (-25360.0 / 2187.0)
-                + k3 * (64448.0 / 6561.0)
-                + k4 * (-212.0 / 729.0))
-                * h,
-        )?;
-        let k6 = f(
-            h,
-            y + (k1 * (9017.0 / 3168.0)
-                + k2 * (-355.0 / 33.0)
-                + k3 * (46732.0 / 5247.0)
-                + k4 * (49.0 / 176.0)
-                + k5 * (-5103.0 / 18656.0))
-                * h,
-        )?;
-        let y_new = y
-            + (k1 * (35.0 / 384.0)
-                + k3 * (500.0 / 1113.0)
-                + k4 * (125.0 / 192.0)
-                + k5 * (-2187.0 / 6784.0)
-                + k6 * (11.0 / 84.0))
-                * h;
+        let (y_new, _) = dopri::step(y, &k1, h, f)?;
         if !y_new.iter().all(|v| v.is_finite()) {
             return Err(ModelError::NonFinite { t });
         }
