@@ -236,6 +236,8 @@ fn a_read_by_index_or_by_name_answers_that_parameter_and_an_unknown_one_gets_no_
     r.send(&read(n as i16, &last));
     r.send(&read(-1, "NO_SUCH_PARAM"));
     assert!(param_values(&Rig::received(&r.asker)).is_empty());
+    // Refused by the handler, not by a panic it happened to catch.
+    assert_eq!(r.service.stats(0).internal_errors, 0);
 }
 
 #[test]
