@@ -23,7 +23,7 @@ fn scenario_steps(
     c: &mut Criterion,
     name: &str,
     inst: &mut Instance,
-    model: f64,
+    settings: &[(&str, f64)],
     mut after: impl FnMut(&mut Instance),
 ) {
     let mut k = 10_000u64;
@@ -34,7 +34,9 @@ fn scenario_steps(
             while left > 0 {
                 if k == 10_000 {
                     inst.reset().unwrap();
-                    inst.set_by_name("model", model).unwrap();
+                    for &(name, value) in settings {
+                        inst.set_by_name(name, value).unwrap();
+                    }
                     inst.setup_experiment(0.0, None).unwrap();
                     inst.enter_initialization_mode().unwrap();
                     inst.exit_initialization_mode().unwrap();
@@ -63,7 +65,7 @@ fn bench(c: &mut Criterion) {
             c,
             &format!("fmi2DoStep_10ms/{model}"),
             &mut inst,
-            code,
+            &[("model", code)],
             |_| {},
         );
         let vrs = inst
@@ -89,10 +91,28 @@ fn bench(c: &mut Criterion) {
             c,
             &format!("fmi2DoStep_10ms+fmi2GetReal_{name}/reduced"),
             &mut inst,
-            1.0,
+            &[("model", 1.0)],
             |inst| inst.get_real(&vrs, &mut out).unwrap(),
         );
     }
+    // motion = spatial (docs/spatial.md §8): the 3-D model in a 40° gust, and a read of the
+    // load's horizontal position after each step.
+    let mut inst = fmu.instantiate("bench-spatial", false).unwrap();
+    let spatial = [
+        ("model", 2.0),
+        ("motion", 2.0),
+        ("gust.direction", 40f64.to_radians()),
+    ];
+    scenario_steps(c, "fmi2DoStep_10ms/spatial", &mut inst, &spatial, |_| {});
+    let load = inst.real_refs(&["load.x", "load.y"]).unwrap();
+    let mut out = [0.0; 2];
+    scenario_steps(
+        c,
+        "fmi2DoStep_10ms+fmi2GetReal_load_xy/spatial",
+        &mut inst,
+        &spatial,
+        |inst| inst.get_real(&load, &mut out).unwrap(),
+    );
 }
 
 criterion_group! {

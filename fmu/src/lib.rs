@@ -22,11 +22,13 @@ use crane_model::control::stabiliser::{Counts, Memory, Sample, Saved};
 use crane_model::control::Law;
 use crane_model::hoist::Command;
 use crane_model::params::{
-    param, real_param, Domain, Tunability, CONTROL_LAW, DEFAULT_TOLERANCE, PARAMS, TOLERANCE,
+    param, real_param, Domain, Tunability, CONTROL_LAW, DEFAULT_TOLERANCE, MOTION, PARAMS,
+    TOLERANCE,
 };
+use crane_model::spatial::SpatialSimulation;
 use crane_model::{
-    needs_crane, Clock, Direction, Enumerated, Inputs, ModelError, Outputs, Params, Simulation,
-    State, Statistics, Tangent,
+    needs_crane, Clock, Direction, Enumerated, Inputs, ModelError, Motion, Outputs, Params,
+    Simulation, State, Statistics, Tangent,
 };
 
 /// The FMU's model: the parameters as set, the held inputs, and once initialised the running
@@ -37,6 +39,8 @@ pub struct Crane {
     inputs: Inputs,
     start_time: f64,
     sim: Option<Simulation>,
+    /// The running spatial simulation instead, with motion = spatial (docs/spatial.md §7).
+    spatial: Option<SpatialSimulation>,
     outputs: Option<Outputs>,
     /// Whether `outputs` holds the crane's cables too.
     crane_ready: bool,
@@ -127,6 +131,10 @@ impl Crane {
             (Some(sim), Tunability::Tunable) => sim.set_params(p).map_err(|e| e.to_string())?,
             _ => self.sim = None,
         }
+        match (&mut self.spatial, tunability) {
+            (Some(sim), Tunability::Tunable) => sim.set_params(p).map_err(|e| e.to_string())?,
+            _ => self.spatial = None,
+        }
         self.params = p;
         self.outputs = None;
         Ok(())
@@ -139,13 +147,29 @@ impl Crane {
         if let Some(sim) = &mut self.sim {
             sim.set_inputs(i).map_err(|e| e.to_string())?;
         }
+        if let Some(sim) = &mut self.spatial {
+            sim.set_inputs(i.spatial()).map_err(|e| e.to_string())?;
+        }
         self.inputs = i;
         self.outputs = None;
         Ok(())
     }
 
-    /// The simulation, built from the parameters at the start time if it does not exist yet.
+    fn spatial_motion(&self) -> bool {
+        self.params.spatial.motion == Motion::Spatial
+    }
+
+    /// The planar simulation, built from the parameters at the start time if it does not exist
+    /// yet. With motion = spatial only Co-Simulation's stepping and outputs exist: what needs
+    /// the planar simulation (Model Exchange, directional derivatives) is refused here.
     fn simulation(&mut self) -> Result<&mut Simulation, String> {
+        if self.spatial_motion() {
+            return Err(format!(
+                "{MOTION} = spatial supports Co-Simulation stepping and outputs only: Model \
+                 Exchange, directional derivatives and the hoist are planar in this release \
+                 (docs/spatial.md §7)"
+            ));
+        }
         if self.sim.is_none() {
             let mut sim =
                 Simulation::starting_at(self.params, self.start_time).map_err(|e| e.to_string())?;
@@ -153,6 +177,18 @@ impl Crane {
             self.sim = Some(sim);
         }
         Ok(self.sim.as_mut().expect("built above"))
+    }
+
+    /// The spatial simulation (motion = spatial), built like [`Crane::simulation`].
+    fn spatial_simulation(&mut self) -> Result<&mut SpatialSimulation, String> {
+        if self.spatial.is_none() {
+            let mut sim = SpatialSimulation::starting_at(self.params, self.start_time)
+                .map_err(|e| e.to_string())?;
+            sim.set_inputs(self.inputs.spatial())
+                .map_err(|e| e.to_string())?;
+            self.spatial = Some(sim);
+        }
+        Ok(self.spatial.as_mut().expect("built above"))
     }
 
     /// The outputs at the current time (valid after `prepare_outputs`).
@@ -215,20 +251,23 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
-    /// 5: Model Exchange's held event (the drive piece's time and the next time event reported),
+    /// 6: motion = spatial: the y inputs and the spatial simulation (clock and 16 states), after
+    /// everything else; the rows from `motion` on. 5: Model Exchange's held event (the drive piece's time and the next time event reported),
     /// after everything else. 4: the run statistics (stats.band, and the statistics after the sampled law's state).
     /// 3: the stabilisers (their parameters, from ctrl.law on, and the sampled law's held
     /// sample, counters and instants). 2: the hoist (its parameters, whether hoist.target and
     /// hoist.speed were set, the rate input, the drive's origin and command). 1: the release
     /// before hoisting.
-    const STATE_LAYOUT: u32 = 5;
+    const STATE_LAYOUT: u32 = 6;
     /// The release before hoisting (layout 1): its states load, with the hoist at rest at
     /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs). The release
     /// before Model Exchange (layout 4; its GUID was the table's alone): its Co-Simulation
-    /// states load, with no held event.
+    /// states load, with no held event. The release before the spatial model (layout 5): its
+    /// states load, planar.
     const EARLIER_STATES: &'static [&'static str] = &[
         "{1f885eb0-49fa-7cff-f69b-dda3b5888edc}",
         "{dd127fa1-a3ef-d671-5073-72b9b4904e66}",
+        "{7d10c67d-3016-4dea-133e-f3b65c6c8134}",
     ];
     const LICENSE: &'static str = "MIT OR Apache-2.0";
 
@@ -267,6 +306,7 @@ impl FmuModel for Crane {
             inputs: Inputs::default(),
             start_time: 0.0,
             sim: None,
+            spatial: None,
             outputs: None,
             crane_ready: false,
             tolerance_set: false,
@@ -284,6 +324,7 @@ impl FmuModel for Crane {
             .transpose()?;
         self.start_time = start_time;
         self.sim = None;
+        self.spatial = None;
         self.outputs = None;
         Ok(note)
     }
@@ -303,6 +344,20 @@ impl FmuModel for Crane {
     /// The planar outputs at the first read after a change; the crane's cables (≈ 5 µs) only
     /// when one of their outputs is read.
     fn prepare_outputs(&mut self, name: &str) -> Result<(), String> {
+        if self.spatial_motion() {
+            if self.outputs.is_none() {
+                let o = self.spatial_simulation()?.outputs();
+                self.outputs = Some(o.map_err(|e| e.to_string())?);
+                self.crane_ready = false;
+            }
+            if !self.crane_ready && needs_crane(name) {
+                if let Some(o) = self.outputs.as_mut() {
+                    *o = o.with_crane(&self.params);
+                    self.crane_ready = true;
+                }
+            }
+            return Ok(());
+        }
         if self.outputs.is_none() {
             let event = self.event;
             let sim = self.simulation()?;
@@ -318,7 +373,7 @@ impl FmuModel for Crane {
         if !self.crane_ready && needs_crane(name) {
             // The simulation exists: the planar outputs above came from it.
             if let (Some(sim), Some(o)) = (self.sim.as_ref(), self.outputs.as_mut()) {
-                *o = o.with_crane(sim.model());
+                *o = o.with_crane(sim.model().params());
                 self.crane_ready = true;
             }
         }
@@ -326,12 +381,20 @@ impl FmuModel for Crane {
     }
 
     fn time(&self) -> f64 {
-        self.sim.as_ref().map_or(self.start_time, |s| s.time())
+        match (&self.sim, &self.spatial) {
+            (Some(s), _) => s.time(),
+            (_, Some(s)) => s.time(),
+            _ => self.start_time,
+        }
     }
 
     fn do_step(&mut self, h: f64) -> Result<(), StepError> {
-        let sim = self.simulation()?;
-        sim.advance(h).map_err(|e| match e {
+        let done = if self.spatial_motion() {
+            self.spatial_simulation()?.advance(h)
+        } else {
+            self.simulation()?.advance(h)
+        };
+        done.map_err(|e| match e {
             // The work cap refuses the step before it changes anything (docs/solver.md): a
             // smaller step may succeed from the same point.
             ModelError::WorkCap { .. } => StepError::Discard(e.to_string()),
@@ -543,6 +606,7 @@ impl FmuModel for Crane {
             }
         }
         write_event(self.event, out);
+        write_spatial(&self.inputs, self.spatial.as_ref(), out);
     }
 
     fn load(&mut self, layout: u32, r: &mut ByteReader) -> Result<(), String> {
@@ -555,6 +619,7 @@ impl FmuModel for Crane {
         let stabilisers = layout >= 3;
         let statistics = layout >= 4;
         let model_exchange = layout >= 5;
+        let spatial = layout >= 6;
         let first_new = |name: &str| {
             PARAMS
                 .iter()
@@ -565,6 +630,7 @@ impl FmuModel for Crane {
             1 => first_new("cable.stored"),
             2 => first_new(CONTROL_LAW),
             3 => first_new(STATS_BAND),
+            4 | 5 => first_new(MOTION),
             _ => PARAMS.len(),
         };
         // The geometry's points come from this instance's resources, the rest from the state.
@@ -598,11 +664,12 @@ impl FmuModel for Crane {
             }
         }
         p.validate().map_err(|e| format!("serialized state: {e}"))?;
-        let inputs = Inputs {
+        let mut inputs = Inputs {
             fa: r.f64()?,
             fc: r.f64()?,
             fgust: r.f64()?,
             hoist_rate: if hoisting { r.f64()? } else { 0.0 },
+            ..Inputs::default()
         };
         let start_time = r.f64()?;
         if !start_time.is_finite() {
@@ -664,11 +731,21 @@ impl FmuModel for Crane {
             .check()
             .map_err(|e| format!("serialized state: {e}"))?;
         let event = if model_exchange { read_event(r)? } else { None };
+        let spatial_sim = if spatial {
+            read_spatial(r, &p, &mut inputs)?
+        } else {
+            None
+        };
+        let planar = p.spatial.motion == Motion::Planar;
+        if (planar && spatial_sim.is_some()) || (!planar && sim.is_some()) {
+            return Err("serialized state: its simulation is not of its motion".into());
+        }
         *self = Crane {
             params: p,
             inputs,
             start_time,
             sim,
+            spatial: spatial_sim,
             outputs: None,
             crane_ready: false,
             tolerance_set,
@@ -760,6 +837,68 @@ static ROLES: Resident<Vec<Option<(&'static str, Role)>>> = Resident::new(|| {
 /// The bytes [`write_event`] writes (layout 5).
 #[cfg(test)]
 const EVENT_BYTES: usize = 2 * (1 + 8);
+
+/// Layout 6: the y inputs, then the spatial simulation if one runs (its clock and y; its model
+/// follows from the parameters).
+fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec<u8>) {
+    for v in [inputs.fa_y, inputs.fc_y, inputs.fgust_y] {
+        out.put_f64(v);
+    }
+    match sim {
+        None => out.put_u8(0),
+        Some(sim) => {
+            out.put_u8(1);
+            let (hi, lo) = sim.clock().parts();
+            out.put_f64(hi);
+            out.put_f64(lo);
+            for v in sim.state().iter() {
+                out.put_f64(*v);
+            }
+        }
+    }
+}
+
+fn read_spatial(
+    r: &mut ByteReader,
+    p: &Params,
+    inputs: &mut Inputs,
+) -> Result<Option<SpatialSimulation>, String> {
+    inputs.fa_y = r.f64()?;
+    inputs.fc_y = r.f64()?;
+    inputs.fgust_y = r.f64()?;
+    inputs
+        .check()
+        .map_err(|e| format!("serialized state: {e}"))?;
+    match r.u8()? {
+        0 => Ok(None),
+        1 => {
+            let clock = read_clock(r)?;
+            let mut y = crane_model::spatial::State16::zeros();
+            for v in y.iter_mut() {
+                *v = r.f64()?;
+            }
+            let mut sim = SpatialSimulation::starting_at(*p, clock.now())
+                .map_err(|e| format!("serialized state: {e}"))?;
+            sim.set_inputs(inputs.spatial())
+                .map_err(|e| format!("serialized state: {e}"))?;
+            sim.restore(clock, y)
+                .map_err(|e| format!("serialized state: {e}"))?;
+            Ok(Some(sim))
+        }
+        b => Err(format!("serialized state: bad spatial simulation flag {b}")),
+    }
+}
+
+/// A clock's two parts, checked as the planar simulation's are.
+fn read_clock(r: &mut ByteReader) -> Result<Clock, String> {
+    let (hi, lo) = (r.f64()?, r.f64()?);
+    if !(hi.is_finite() && lo.is_finite() && lo.abs() <= 1e-12 * hi.abs().max(1.0)) {
+        return Err(format!(
+            "serialized state: clock parts {hi}, {lo} are inconsistent"
+        ));
+    }
+    Ok(Clock::from_parts(hi, lo))
+}
 
 /// Model Exchange's held event (layout 5): a flag and the piece's time, a flag and the next time
 /// event (0.0 where a flag is clear).
@@ -961,7 +1100,7 @@ mod tests {
     #[test]
     fn enumeration_types_are_the_models() {
         let types = enumerations();
-        assert_eq!(types.len(), 5);
+        assert_eq!(types.len(), 6);
         for (t, e) in types.iter().zip(crane_model::enumeration::all()) {
             assert_eq!((t.0, t.2), (e.type_name, e.items));
         }
@@ -994,6 +1133,81 @@ mod tests {
 
     /// A layout-3 payload (no stats.band row, no statistics) loads with the statistics empty
     /// at the restored time and the band at its default; the run goes on as before.
+    /// A planar instance's state as layout 5 wrote it: layout 6 without the rows from `motion`
+    /// on and without the spatial section at the end (the y inputs and a 0 flag).
+    fn layout_5(c: &Crane) -> Vec<u8> {
+        let mut bytes = Vec::new();
+        c.save(&mut bytes);
+        assert!(c.spatial.is_none());
+        let first = PARAMS.iter().position(|r| r.name == MOTION).unwrap();
+        let tail = 3 * 8 + 1;
+        [
+            &bytes[..8 * first],
+            &bytes[8 * PARAMS.len()..bytes.len() - tail],
+        ]
+        .concat()
+    }
+
+    /// A layout-5 state (the release before the spatial model) loads planar, and the run goes
+    /// on bit for bit.
+    #[test]
+    fn a_layout_5_state_loads_planar() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.exit_initialization().unwrap();
+        for _ in 0..2500 {
+            a.do_step(0.01).unwrap();
+        }
+        let old = layout_5(&a);
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&old);
+        b.load(5, &mut r).unwrap();
+        r.finish().unwrap();
+        assert_eq!(b.params, a.params);
+        for _ in 0..100 {
+            a.do_step(0.01).unwrap();
+            b.do_step(0.01).unwrap();
+        }
+        assert_eq!(
+            b.sim.as_ref().unwrap().state(),
+            a.sim.as_ref().unwrap().state()
+        );
+    }
+
+    /// With motion = spatial the state holds the spatial simulation: a restored copy goes on
+    /// bit for bit, and a payload whose simulation is not of its motion is refused.
+    #[test]
+    fn a_spatial_state_round_trips() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.params = crane_model::spatial::defaults();
+        a.params.spatial.gust_direction = 0.7;
+        a.inputs.fgust_y = 3.0;
+        a.exit_initialization().unwrap();
+        for _ in 0..2500 {
+            a.do_step(0.01).unwrap();
+        }
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&bytes);
+        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
+        r.finish().unwrap();
+        assert_eq!((b.params, b.inputs), (a.params, a.inputs));
+        for _ in 0..100 {
+            a.do_step(0.01).unwrap();
+            b.do_step(0.01).unwrap();
+        }
+        let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
+        assert_eq!((sb.state(), sb.time()), (sa.state(), sa.time()));
+        assert!(sa.state()[1] != 0.0, "the gust moved the airship in y");
+        // The motion row (its offset in the payload) set back to planar.
+        let row = PARAMS.iter().position(|r| r.name == MOTION).unwrap();
+        bytes[8 * row..8 * row + 8].copy_from_slice(&1.0f64.to_le_bytes());
+        let err = b
+            .load(Crane::STATE_LAYOUT, &mut ByteReader::new(&bytes))
+            .unwrap_err();
+        assert!(err.contains("motion"), "{err}");
+    }
+
     #[test]
     fn a_layout_3_state_loads_with_empty_statistics() {
         let mut a = Crane::instantiate(None).unwrap();
@@ -1002,13 +1216,13 @@ mod tests {
         for _ in 0..2500 {
             a.do_step(0.01).unwrap();
         }
-        let mut bytes = Vec::new();
-        a.save(&mut bytes);
+        let mut bytes = layout_5(&a);
         // Layout 4 = layout 5 without Model Exchange's held event at the end.
         bytes.truncate(bytes.len() - EVENT_BYTES);
         // Layout 3 = layout 4 without the last parameter row and the statistics at the end.
-        let band = 8 * (PARAMS.len() - 1);
-        assert_eq!(PARAMS.last().unwrap().name, STATS_BAND);
+        let first_spatial = PARAMS.iter().position(|r| r.name == MOTION).unwrap();
+        let band = 8 * (first_spatial - 1);
+        assert_eq!(PARAMS[first_spatial - 1].name, STATS_BAND);
         assert_eq!(bytes[band..band + 8], 0.02f64.to_le_bytes());
         let mut old = [&bytes[..band], &bytes[band + 8..bytes.len() - (15 * 8 + 1)]].concat();
         let mut b = Crane::instantiate(None).unwrap();

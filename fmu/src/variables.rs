@@ -102,7 +102,7 @@ fn build() -> Vec<Variable<Crane>> {
     });
     // The inputs, in the order of the model's INPUTS: unit, description, the field.
     type Field = fn(&mut Inputs) -> &mut f64;
-    let inputs: [(&str, &str, Field); 4] = [
+    let inputs: [(&str, &str, Field); INPUTS.len()] = [
         (
             "N",
             "External thruster force F_A, used when ctrl.airshipInternal = false",
@@ -122,6 +122,21 @@ fn build() -> Vec<Variable<Crane>> {
             "m/s",
             "Hoisting rate the hoist follows when hoist.internal = false (positive: paying out)",
             |i| &mut i.hoist_rate,
+        ),
+        (
+            "N",
+            "External thruster force y, used when ctrl.airshipInternal = false (motion = spatial)",
+            |i| &mut i.fa_y,
+        ),
+        (
+            "N",
+            "External crane force y, used when ctrl.craneInternal = false (motion = spatial)",
+            |i| &mut i.fc_y,
+        ),
+        (
+            "N",
+            "External gust force y, always added to the wavelet's (motion = spatial)",
+            |i| &mut i.fgust_y,
         ),
     ];
     for (name, (unit, description, field)) in INPUTS.into_iter().zip(inputs) {

@@ -70,7 +70,9 @@ fn the_guid_changes_exactly_when_the_interface_does() {
 /// same instant, exactly the outputs that list it.
 #[test]
 fn declared_feedthrough_matches_a_numerical_probe() {
-    use crane_model::{all_outputs, Inputs, Params, Simulation};
+    use crane_model::outputs::{OutputKind, INPUTS};
+    use crane_model::spatial::{self, SpatialSimulation};
+    use crane_model::{all_outputs, Inputs, Outputs, Params, Simulation};
     let md = model_description::<Crane>().unwrap();
     let mut p = Params::default();
     p.control.airship_internal = false;
@@ -84,23 +86,42 @@ fn declared_feedthrough_matches_a_numerical_probe() {
     let mut sim = Simulation::new(p).unwrap();
     sim.set_inputs(rate).unwrap();
     sim.advance(25.0).unwrap();
-    let base = sim.outputs().unwrap();
-    let inputs = ["in.FA", "in.FC", "in.Fgust", "in.hoistRate"];
-    for (k, input) in inputs.iter().enumerate() {
-        let mut s = sim.clone();
+    // motion = spatial, forces external, into a 40° gust's response: every y term non-zero.
+    let mut q = spatial::defaults();
+    q.control = p.control;
+    q.spatial.gust_direction = 40f64.to_radians();
+    let mut sp = SpatialSimulation::new(q).unwrap();
+    sp.advance(25.0).unwrap();
+    let perturbed = |k: usize| {
         let mut i = rate;
         match k {
             0 => i.fa = 10.0,
             1 => i.fc = 10.0,
             2 => i.fgust = 10.0,
             // A new rate starts a ramp at once: l̈ jumps.
-            _ => i.hoist_rate = 0.1,
+            3 => i.hoist_rate = 0.1,
+            4 => i.fa_y = 10.0,
+            5 => i.fc_y = 10.0,
+            _ => i.fgust_y = 10.0,
         }
-        s.set_inputs(i).unwrap();
-        let o = s.outputs().unwrap();
+        i
+    };
+    let outputs = |k: Option<usize>| -> [Outputs; 2] {
+        let i = k.map_or(rate, perturbed);
+        let (mut a, mut b) = (sim.clone(), sp.clone());
+        a.set_inputs(i).unwrap();
+        b.set_inputs(i.spatial()).unwrap();
+        [a.outputs().unwrap(), b.outputs().unwrap().with_crane(&q)]
+    };
+    let base = outputs(None);
+    for (k, input) in INPUTS.iter().enumerate() {
+        let o = outputs(Some(k));
         let (input_index, _) = md.variable(input).unwrap();
         for spec in all_outputs() {
-            let changed = (spec.get)(&o) != (spec.get)(&base);
+            // In either motion (one description serves both); bits, so that what a motion
+            // does not compute (NaN) is unchanged.
+            let changed =
+                (0..2).any(|m| (spec.get)(&o[m]).to_bits() != (spec.get)(&base[m]).to_bits());
             let (index, _) = md.variable(spec.name).unwrap();
             let unknown = md
                 .model_structure
@@ -116,7 +137,7 @@ fn declared_feedthrough_matches_a_numerical_probe() {
                 .as_ref()
                 .unwrap()
                 .contains(&input_index);
-            if matches!(spec.kind, crane_model::outputs::OutputKind::Enumeration(_)) {
+            if matches!(spec.kind, OutputKind::Enumeration(_)) {
                 // A status code need not change for a small perturbation.
                 assert!(declared || !changed, "{} on {input}", spec.name);
             } else {
@@ -327,8 +348,10 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
             .contains(&(known as u32 + 1))
     };
 
-    // Every state component off its set point, so that each gain acts.
+    // Every state component off its set point, so that each gain acts; the full model, so that
+    // motion = spatial is a perturbation the model accepts.
     let swinging = [
+        ("model", 2.0),
         ("init.xA", 0.3),
         ("init.xC", 0.2),
         ("init.theta", 0.05),
@@ -356,8 +379,42 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
     // The MPC: its first move depends on every weight and setting but the period, and on the
     // grid of lengths its model is taken from (hoist.lMin).
     let predictive = with(&[("ctrl.law", 4.0)]);
+    // motion = spatial (the full model), out of the plane too, with the forces external (the
+    // y inputs then act) and internal (the y set points then act).
+    let lateral = [
+        ("model", 2.0),
+        ("motion", 2.0),
+        ("init.yA", -0.2),
+        ("init.yC", 0.1),
+        ("init.phi", 0.03),
+        ("init.delta2", -1e-4),
+        ("init.vyA", 0.1),
+        ("init.vyC", 0.05),
+        ("init.phiDot", -0.05),
+        ("init.delta2Dot", 2e-4),
+        ("in.FAy", -2.0),
+        ("in.FCy", 1.5),
+        ("in.FgustY", 0.5),
+    ];
+    let spatial_external = with(
+        &[
+            &lateral[..],
+            &[("ctrl.airshipInternal", 0.0), ("ctrl.craneInternal", 0.0)],
+        ]
+        .concat(),
+    );
+    let spatial_internal = with(&[&lateral[..], &[("cdpm.method", 1.0)]].concat());
     let mut moved_something = std::collections::BTreeSet::new();
-    for (settings, inputs_act) in [(&external, true), (&internal, false), (&predictive, false)] {
+    // Whether an input moved a Real unknown in a case where the inputs act, over both motions:
+    // one model description serves both, so what it declares is the union.
+    let mut input_moved = std::collections::BTreeMap::new();
+    for (settings, inputs_act) in [
+        (&external, true),
+        (&internal, false),
+        (&predictive, false),
+        (&spatial_external, true),
+        (&spatial_internal, false),
+    ] {
         let mut base = instance(settings);
         let read = |inst: &mut Box<fmi2::instance::Instance<Crane>>| -> Option<Vec<f64>> {
             unknowns
@@ -374,11 +431,19 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
                 (set(&mut inst, known.name, y)).then(|| read(&mut inst))?
             });
             let Some(after) = after else {
+                // The spatial model refuses the hoist, the sampled laws and the reduced models:
+                // motion = spatial is not a perturbation of the planar cases that use them, nor
+                // are those settings perturbations of the spatial cases.
+                let spatial_case = settings.contains(&("motion", 2.0));
+                if known.name == "motion" || spatial_case {
+                    continue;
+                }
                 panic!("no perturbation of {} = {x} was accepted", known.name)
             };
             for (u, (b, a)) in before.iter().zip(&after).enumerate() {
                 let name = table[unknowns[u].index as usize - 1].name;
-                let changed = a != b;
+                // Bits, so that an output the model does not compute (NaN) is unchanged.
+                let changed = a.to_bits() != b.to_bits();
                 if changed {
                     moved_something.insert(known.name);
                     assert!(
@@ -396,12 +461,16 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
                 // of the steps above).
                 let power_at_rest = name == "hoist.power";
                 if known.causality == Causality::Input && inputs_act && !integer && !power_at_rest {
-                    // A status code need not change for a small perturbation; a Real must
-                    // change exactly when it feeds through.
-                    assert_eq!(changed, declared(u, k), "{name} on {}", known.name);
+                    *input_moved.entry((u, k)).or_insert(false) |= changed;
                 }
             }
         }
+    }
+    // A status code need not change for a small perturbation; a Real must change exactly when
+    // it feeds through (in one motion or the other).
+    for (&(u, k), &moved) in &input_moved {
+        let name = table[unknowns[u].index as usize - 1].name;
+        assert_eq!(moved, declared(u, k), "{name} on {}", table[k].name);
     }
     // The probe is not vacuous: every known moved some unknown, except the solver's settings,
     // which act only once a step is taken, the hoist's speed limit and cruise speed, which shape
@@ -423,7 +492,8 @@ fn initial_unknowns_dependencies_match_a_numerical_probe() {
             "hoist.vMax",
             "hoist.speed",
             "ctrl.period",
-            "stats.band"
+            "stats.band",
+            "spatial.step"
         ]
     );
 }

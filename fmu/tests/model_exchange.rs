@@ -799,8 +799,9 @@ fn a_state_of_the_release_before_model_exchange_still_loads() {
     a.setup_and_initialise(|_| {});
     steps(&a, 0, 300);
     let bytes = snapshot(&a);
-    // Re-frame this state as that release wrote it: layout 4 is layout 5 without the held event
-    // (2 flags and 2 times at the end), under the old GUID.
+    // Re-frame this state as that release wrote it: layout 4 is layout 6 without the parameter
+    // rows from `motion` on, the spatial section at the end (3 inputs and a flag) and the held
+    // event before it (2 flags and 2 times), under the old GUID.
     let guid = model_guid::<Crane>();
     let origin = |guid: &'static str, layout| fmi2::state::Origin {
         magic: &Crane::STATE_MAGIC,
@@ -811,8 +812,15 @@ fn a_state_of_the_release_before_model_exchange_still_loads() {
     };
     let ours: &'static str = Box::leak(guid.into_boxed_str());
     let frame = fmi2::state::decode(origin(ours, Crane::STATE_LAYOUT), &bytes).unwrap();
-    let payload = &frame.payload[..frame.payload.len() - 18];
-    let old = fmi2::state::encode(origin(BEFORE, 4), frame.phase, payload);
+    let rows = crane_model::PARAMS;
+    let first = rows.iter().position(|r| r.name == "motion").unwrap();
+    let n = frame.payload.len();
+    let payload = [
+        &frame.payload[..8 * first],
+        &frame.payload[8 * rows.len()..n - (3 * 8 + 1) - 18],
+    ]
+    .concat();
+    let old = fmi2::state::encode(origin(BEFORE, 4), frame.phase, &payload);
     let b = instantiate(FMI2_CO_SIMULATION).unwrap();
     let mut s: fmi2FMUstate = std::ptr::null_mut();
     // SAFETY: the instance's own calls with valid pointers.
@@ -945,4 +953,26 @@ fn directional_derivatives_use_the_held_piece_while_hoisting() {
             );
         }
     }
+}
+
+/// Model Exchange integrates the planar states: with motion = spatial every call that needs them
+/// is fmi2Error with a message naming what 3-D supports, and the instance stays usable.
+#[test]
+fn model_exchange_is_refused_with_motion_spatial() {
+    let f = Fmu::me();
+    f.setup_and_initialise(|f| {
+        f.set_int("motion", 2);
+        f.set_int("model", 2);
+    });
+    let mut x = [0.0; NX];
+    // SAFETY: nx values.
+    let status = unsafe { fmi2GetContinuousStates::<Crane>(f.c, x.as_mut_ptr(), NX) };
+    assert_eq!(status, fmi2Error);
+    let log = f.last_log();
+    assert!(
+        log.contains("motion = spatial") && log.contains("Co-Simulation"),
+        "{log}"
+    );
+    // The outputs exist (the spatial simulation computes them).
+    assert!(f.real("airship.y").is_finite());
 }

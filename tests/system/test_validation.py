@@ -25,7 +25,8 @@ STATES = ["airship.x", "cuboid.x", "cable.theta", "cable.delta",
           "airship.v", "cuboid.v", "cable.omega", "cable.deltaDot"]
 DERIVATIVES = ["airship.v", "cuboid.v", "cable.omega", "cable.deltaDot",
                "airship.a", "cuboid.a", "cable.alpha", "cable.deltaDdot"]
-INPUTS = {"in.FA", "in.FC", "in.Fgust", "in.hoistRate"}
+PLANAR_INPUTS = {"in.FA", "in.FC", "in.Fgust", "in.hoistRate"}
+INPUTS = PLANAR_INPUTS | {"in.FAy", "in.FCy", "in.FgustY"}
 
 ALLOWED_LIBS = {"libc.so.6", "libm.so.6", "libgcc_s.so.1", "libpthread.so.0", "libdl.so.2",
                 "ld-linux-x86-64.so.2"}
@@ -62,7 +63,8 @@ def test_archive_layout_and_description(fmu_path):
     assert [d.variable.derivative.name for d in md.derivatives] == STATES
     derivative_deps = {d.variable.name: {k.name for k in d.dependencies} for d in md.derivatives}
     assert derivative_deps["airship.v"] == {"airship.v"}
-    assert derivative_deps["cable.alpha"] == set(STATES) | INPUTS
+    # Model Exchange is planar (motion = spatial refuses it): the y inputs are not among the knowns.
+    assert derivative_deps["cable.alpha"] == set(STATES) | PLANAR_INPUTS
     cs = md.coSimulation
     assert cs.canHandleVariableCommunicationStepSize and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
     assert cs.canNotUseMemoryManagementFunctions and not cs.canBeInstantiatedOnlyOncePerProcess
@@ -120,6 +122,10 @@ def test_archive_layout_and_description(fmu_path):
     outputs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     # A new hoisting rate makes l̈ jump at once, and H carries n l̈ (docs/hoisting.md §4).
     assert outputs["airship.a"] == INPUTS | set(STATES)
+    # motion = spatial: the y acceleration holds the forces of both axes, not the hoisting rate
+    # (no hoist in 3-D); one description serves both motions (docs/spatial.md §8).
+    assert outputs["airship.ay"] == (INPUTS - {"in.hoistRate"}) | set(STATES)
+    assert outputs["force.FAy"] == {"in.FAy"} | set(STATES)
     assert outputs["force.FA"] == {"in.FA"} | set(STATES)
     assert outputs["force.gust"] == {"in.Fgust"} | set(STATES)
     assert outputs["airship.x"] == {"airship.x"} and outputs["cable.omega"] == {"cable.omega"}
@@ -128,7 +134,7 @@ def test_archive_layout_and_description(fmu_path):
     initial = {u.variable.name: {d.name for d in u.dependencies} for u in md.initialUnknowns}
     exact = {v.name for v in md.modelVariables if v.causality == "parameter" and v.initial == "exact"}
     assert initial["force.gust"] == exact | {"in.Fgust"} and initial["airship.x"] == exact
-    assert initial["airship.a"] == exact | {"in.FA", "in.FC", "in.Fgust", "in.hoistRate"}
+    assert initial["airship.a"] == exact | INPUTS
     assert initial["load.I"] == {"load.m", "load.r"}
     assert set(initial) == set(outputs) | {"load.I"}
 

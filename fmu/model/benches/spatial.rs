@@ -5,14 +5,12 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::hint::black_box;
 
-use crane_model::spatial::{deg, SpatialParams, SpatialSimulation};
+use crane_model::spatial::{self, deg, SpatialSimulation};
 
 fn bench(c: &mut Criterion) {
-    let p = SpatialParams {
-        gust_direction: deg(40.0),
-        airship_mass_y: 650.0,
-        ..SpatialParams::default()
-    };
+    let mut p = spatial::defaults();
+    p.spatial.gust_direction = deg(40.0);
+    p.spatial.airship_mass_y = 650.0;
     let mut sim = SpatialSimulation::new(p).unwrap();
     for _ in 0..2500 {
         sim.advance(0.01).unwrap();

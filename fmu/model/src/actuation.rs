@@ -20,6 +20,11 @@ pub struct Inputs {
     /// Hoisting rate the drive follows when `hoist.internal` is false, m/s; positive pays out
     /// (lowers the load) (`in.hoistRate`, docs/hoisting.md §3).
     pub hoist_rate: f64,
+    /// The y components of the three forces, used by motion = spatial as the x components are
+    /// (`in.FAy`, `in.FCy`, `in.FgustY`); the planar model ignores them.
+    pub fa_y: f64,
+    pub fc_y: f64,
+    pub fgust_y: f64,
 }
 
 impl Inputs {
@@ -30,12 +35,24 @@ impl Inputs {
             ("in.FC", self.fc),
             ("in.Fgust", self.fgust),
             ("in.hoistRate", self.hoist_rate),
+            ("in.FAy", self.fa_y),
+            ("in.FCy", self.fc_y),
+            ("in.FgustY", self.fgust_y),
         ] {
             if !value.is_finite() {
                 return Err(super::error::ModelError::Input { name, value });
             }
         }
         Ok(())
+    }
+
+    /// The forces' inputs as the spatial model holds them, (x, y) each.
+    pub fn spatial(&self) -> crate::spatial::SpatialInputs {
+        crate::spatial::SpatialInputs {
+            fa: [self.fa, self.fa_y],
+            fc: [self.fc, self.fc_y],
+            fgust: [self.fgust, self.fgust_y],
+        }
     }
 }
 

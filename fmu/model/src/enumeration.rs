@@ -99,16 +99,17 @@ macro_rules! enumeration {
 }
 
 /// Every enumeration of the model, for the FMU's type definitions and the docs.
-pub const fn all() -> [EnumInfo; 5] {
+pub const fn all() -> [EnumInfo; 6] {
     use crate::cdpm::{Method, TensionStatus};
     use crate::control::Law;
-    use crate::params::{CuboidEnergy, Variant};
+    use crate::params::{CuboidEnergy, Motion, Variant};
     [
         Variant::INFO,
         CuboidEnergy::INFO,
         Method::INFO,
         TensionStatus::INFO,
         Law::INFO,
+        Motion::INFO,
     ]
 }
 
@@ -137,6 +138,7 @@ mod tests {
         check::<crate::CuboidEnergy>();
         check::<crate::cdpm::Method>();
         check::<crate::cdpm::TensionStatus>();
+        check::<crate::Motion>();
         for info in all() {
             for (i, item) in info.items.iter().enumerate() {
                 assert!(info.items[..i]

@@ -42,7 +42,7 @@ pub use dynamics::Model;
 pub use enumeration::{EnumInfo, Enumerated};
 pub use error::ModelError;
 pub use outputs::{all_outputs, needs_crane, Outputs, OUTPUTS};
-pub use params::{CuboidEnergy, Param, Params, Variant, PARAMS};
+pub use params::{CuboidEnergy, Motion, Param, Params, Variant, PARAMS};
 pub use simulation::{Clock, Simulation, SolverStats, State};
 pub use statistics::Statistics;
 pub use tangent::{Direction, Tangent};

@@ -7,6 +7,7 @@ use super::control::stabiliser::Counts;
 use super::control::Law;
 use super::dynamics::{Model, Vec4};
 use super::hoisting::{self, Reeling};
+use super::params::Params;
 use super::simulation::State;
 use super::statistics::Statistics;
 use crate::Enumerated;
@@ -42,6 +43,25 @@ pub struct Outputs {
     pub control: ControlReport,
     /// The run's statistics so far (statistics.rs).
     pub stats: Statistics,
+    /// What motion = spatial adds (all 0 in the planar model).
+    pub lateral: Lateral,
+}
+
+/// The y components, φ and δ2 of motion = spatial (docs/spatial.md §7); the fields above keep
+/// their planar meaning there (the x components, θ, δ = δ1).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Lateral {
+    /// (y_A, y_C, φ, δ2, ẏ_A, ẏ_C, φ̇, δ̇2).
+    pub y: [f64; 8],
+    /// (ÿ_A, ÿ_C, φ̈, δ̈2).
+    pub acc: [f64; 4],
+    pub load_y: f64,
+    pub fa: f64,
+    pub fc: f64,
+    pub gust: f64,
+    /// The momenta ∂T/∂ẏ_A, ∂T/∂ẏ_C.
+    pub p_a: f64,
+    pub p_c: f64,
 }
 
 /// What the crane's law is doing at one instant.
@@ -112,31 +132,58 @@ impl Outputs {
             crane: CraneState::default(),
             control: ControlReport::default(),
             stats: Statistics::default(),
+            lateral: Lateral::default(),
         }
     }
 
     /// Adds the eight crane cables (docs/crane-equations.md: kinematics and tension distribution, ≈ 5 µs,
     /// which is why [`Outputs::new`] leaves them out: most readers want the planar outputs).
-    pub fn with_crane(mut self, model: &Model) -> Outputs {
-        let p = model.params();
+    pub fn with_crane(mut self, p: &Params) -> Outputs {
         // The weight the crane carries: cuboid with its drum, load and hanging cable
         // (docs/hoisting.md §8; constant while hoisting, as the cable only moves between them).
         let weight = (self.cuboid_mass + (p.load_mass + p.cable_rho * self.reel.l)) * p.g;
-        self.crane = p
-            .crane
-            .state(self.y[1], self.y[5], self.acc[1], self.forces.fc, weight);
+        // In the plane the y components are exactly 0: the planar crane.
+        let (y, lat) = (&self.y, &self.lateral);
+        self.crane = p.crane.state_at(
+            [y[1], lat.y[1]],
+            [y[5], lat.y[5]],
+            [self.acc[1], lat.acc[1]],
+            [self.forces.fc, lat.fc],
+            weight,
+        );
         self
     }
 }
 
-/// The model's inputs, by public name: the external forces F_A, F_C and the gust's (N), and
-/// the hoisting rate (m/s).
-pub const INPUTS: [&str; 4] = ["in.FA", "in.FC", "in.Fgust", "in.hoistRate"];
+/// The model's inputs, by public name: the external forces F_A, F_C and the gust's (N), the
+/// hoisting rate (m/s), and the forces' y components of motion = spatial (N).
+pub const INPUTS: [&str; 7] = [
+    "in.FA",
+    "in.FC",
+    "in.Fgust",
+    "in.hoistRate",
+    "in.FAy",
+    "in.FCy",
+    "in.FgustY",
+];
+/// Declared dependencies are the union over both motions (one model description serves both):
+/// in 3-D every acceleration depends on every force, in either axis.
 const ALL: &[&str] = &INPUTS;
 const FA: &[&str] = &[INPUTS[0]];
 const FC: &[&str] = &[INPUTS[1]];
 const GUST: &[&str] = &[INPUTS[2]];
 const RATE: &[&str] = &[INPUTS[3]];
+const FAY: &[&str] = &[INPUTS[4]];
+const FCY: &[&str] = &[INPUTS[5]];
+const GUSTY: &[&str] = &[INPUTS[6]];
+/// The forces, in both axes: what the y accelerations hold (the spatial model has no hoist).
+const FORCES: &[&str] = &[
+    INPUTS[0], INPUTS[1], INPUTS[2], INPUTS[4], INPUTS[5], INPUTS[6],
+];
+/// The hoist's outputs exist in the planar model only (the spatial one has no hoist yet).
+const PLANAR: &[&str] = &[INPUTS[0], INPUTS[1], INPUTS[2], INPUTS[3]];
+/// The crane's tensions balance w_req = (F_Cx, F_Cy, weight).
+const FC_BOTH: &[&str] = &[INPUTS[1], INPUTS[5]];
 
 /// Whether an output comes from the crane's cables (computed by [`Outputs::with_crane`]). The
 /// FMU asks on every output read until the cables are computed: a lookup in a hash set of the
@@ -280,7 +327,7 @@ macro_rules! winch {
             out!(concat!("winch[", $i, "].l"), "m", concat!("Length of crane cable ", $i), o => o.crane.length[$i - 1]; feeds &[], crane true),
             out!(concat!("winch[", $i, "].qDot"), "rad/s", concat!("Drum speed of winch ", $i, " (positive: paying out)"), o => o.crane.q_dot[$i - 1]; feeds &[], crane true),
             out!(concat!("winch[", $i, "].qDdot"), "rad/s2", concat!("Drum acceleration of winch ", $i, " (paper eq. 30)"), o => o.crane.q_ddot[$i - 1]; feeds ALL, crane true),
-            out!(concat!("winch[", $i, "].tension"), "N", concat!("Tension of crane cable ", $i, " (NaN without a feasible distribution)"), o => o.crane.tension[$i - 1]; feeds FC, crane true),
+            out!(concat!("winch[", $i, "].tension"), "N", concat!("Tension of crane cable ", $i, " (NaN without a feasible distribution)"), o => o.crane.tension[$i - 1]; feeds FC_BOTH, crane true),
         ]
     };
 }
@@ -309,20 +356,20 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("energy.V", "J", "Potential energy (bending and gravity)", o => o.potential),
     out!("momentum.pA", "N.s", "Generalised momentum dT/dxA' (constant without forces, also while hoisting)", o => o.p_a),
     out!("momentum.pC", "N.s", "Generalised momentum dT/dxC' (constant without forces, also while hoisting)", o => o.p_c),
-    out!("cable.tension", "N", "Axial tension at the top of the hanging cable: hoist.force less the stored cable's spin inertia", o => o.cable_tension; feeds ALL),
+    out!("cable.tension", "N", "Axial tension at the top of the hanging cable: hoist.force less the stored cable's spin inertia", o => o.cable_tension; feeds PLANAR),
     out!("cable.l", "m", "Hanging cable length l", o => o.reel.l),
     out!("cable.lDot", "m/s", "Hoisting rate (positive: paying out, lowering the load)", o => o.reel.l_dot),
     out!("cable.lDdot", "m/s2", "Hoisting acceleration", o => o.reel.l_ddot; feeds RATE),
     out!("cuboid.mass", "kg", "Cuboid mass with the drum and the cable still on it, m_C - rho (l - l0)", o => o.cuboid_mass),
-    out!("hoist.force", "N", "Force with which the hoist holds the load up (-F_l)", o => o.hoist_force; feeds ALL),
-    out!("hoist.power", "W", "Power the hoist delivers to the system, F_l l' (negative while lowering)", o => o.hoist_power; feeds ALL),
+    out!("hoist.force", "N", "Force with which the hoist holds the load up (-F_l)", o => o.hoist_force; feeds PLANAR),
+    out!("hoist.power", "W", "Power the hoist delivers to the system, F_l l' (negative while lowering)", o => o.hoist_power; feeds PLANAR),
     OutputSpec {
         name: "cdpm.status",
         unit: "",
         description: "Crane tension distribution: 0 ok, 1 infeasible, 2 chosen method failed (tensions from the barycentric fallback), 3 singular, 4 invalid input",
         get: |o| f64::from(o.crane.status.code()),
         kind: OutputKind::Enumeration(<crate::cdpm::TensionStatus as crate::Enumerated>::INFO),
-        feedthrough: FC,
+        feedthrough: FC_BOTH,
         crane: true,
     },
     out!("ctrl.active", "1", "Code of the law making F_C (1 pd, 2 lqr, 3 lqr_scheduled, 4 mpc: the ControlLaw items; lqr_scheduled while the MPC falls back); 0 when F_C is the input in.FC", o => o.control.active.map_or(0.0, |l| f64::from(l.code()))),
@@ -335,8 +382,8 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("ctrl.guardings", "1", "Control updates the stroke guard changed", o => o.control.counts.guarded as f64),
     out!("ctrl.fallbacks", "1", "MPC updates that fell back to the scheduled LQR (solver not done within its iteration bound)", o => o.control.counts.fallbacks as f64),
     out!("ctrl.mpcIterations", "1", "Solver iterations of the MPC at the last update", o => f64::from(o.control.iterations)),
-    out!("cdpm.minTensionMargin", "N", "Distance of the closest crane cable tension to a limit", o => o.crane.margin; feeds FC, crane true),
-    out!("cdpm.residual", "1", "Relative wrench residual |W t - w_req| / |w_req| of the reported tensions", o => o.crane.residual; feeds FC, crane true),
+    out!("cdpm.minTensionMargin", "N", "Distance of the closest crane cable tension to a limit", o => o.crane.margin; feeds FC_BOTH, crane true),
+    out!("cdpm.residual", "1", "Relative wrench residual |W t - w_req| / |w_req| of the reported tensions", o => o.crane.residual; feeds FC_BOTH, crane true),
     out!("stats.thetaPeak", "rad", "Run statistics: max |theta| at the start and every accepted internal step", o => o.stats.theta_peak),
     out!("stats.deltaPeak", "1/m", "Run statistics: max |delta| at the start and every accepted internal step", o => o.stats.delta_peak),
     out!("stats.xAPeak", "m", "Run statistics: max |x_A| at the start and every accepted internal step", o => o.stats.xa_peak),
@@ -358,6 +405,22 @@ pub const OUTPUTS: &[OutputSpec] = &[
     },
     out!("stats.tensionNotOk", "1", "Run statistics: 1 if a sampled cdpm.status (every 0.05 s of simulated time) was not ok, else 0", o => f64::from(u8::from(o.stats.not_ok))),
     out!("stats.tensionSamples", "1", "Run statistics: tension distributions sampled so far", o => o.stats.tension_samples as f64),
+    out!("airship.y", "m", "Airship position y_A (motion = spatial)", o => o.lateral.y[0]),
+    out!("airship.vy", "m/s", "Airship velocity y (motion = spatial)", o => o.lateral.y[4]),
+    out!("airship.ay", "m/s2", "Airship acceleration y (motion = spatial)", o => o.lateral.acc[0]; feeds FORCES),
+    out!("cuboid.y", "m", "Cuboid position y_C relative to the airship (motion = spatial)", o => o.lateral.y[1]),
+    out!("cuboid.vy", "m/s", "Cuboid velocity y relative to the airship (motion = spatial)", o => o.lateral.y[5]),
+    out!("cuboid.ay", "m/s2", "Cuboid acceleration y relative to the airship (motion = spatial)", o => o.lateral.acc[1]; feeds FORCES),
+    out!("cable.phi", "rad", "Cable swing angle out of the X-Z plane (positive: load towards +Y; motion = spatial)", o => o.lateral.y[2]),
+    out!("cable.phiDot", "rad/s", "Out-of-plane swing rate (motion = spatial)", o => o.lateral.y[6]),
+    out!("cable.delta2", "1/m", "Out-of-plane cable deformation coordinate along b2 (motion = spatial)", o => o.lateral.y[3]),
+    out!("cable.delta2Dot", "1/(m.s)", "Out-of-plane cable deformation rate (motion = spatial)", o => o.lateral.y[7]),
+    out!("load.y", "m", "Absolute y position of the load centre (motion = spatial)", o => o.lateral.load_y),
+    out!("force.FAy", "N", "Airship thruster force y (motion = spatial)", o => o.lateral.fa; feeds FAY),
+    out!("force.FCy", "N", "Crane force y on the cuboid (motion = spatial)", o => o.lateral.fc; feeds FCY),
+    out!("force.gustY", "N", "Gust force y on the airship, wavelet plus external (motion = spatial)", o => o.lateral.gust; feeds GUSTY),
+    out!("momentum.pAy", "N.s", "Generalised momentum dT/dyA' (motion = spatial)", o => o.lateral.p_a),
+    out!("momentum.pCy", "N.s", "Generalised momentum dT/dyC' (motion = spatial)", o => o.lateral.p_c),
 ];
 
 /// The eight winches' outputs, in cable order.

@@ -47,6 +47,56 @@ crate::enumeration!(CuboidEnergy, "CuboidEnergy", "Cuboid kinetic-energy convent
     CuboidEnergy::Consistent => ("consistent", 2, "T_C = 1/2 m_C (xA' + xC')^2"),
 ]);
 
+/// Whether the crane moves in the X–Z plane (the paper's model) or in three dimensions
+/// (docs/spatial.md: gusts from any direction).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    /// The paper's model: everything in the X–Z plane.
+    #[default]
+    Planar,
+    /// The airship and the cuboid translate in x and y, the cable swings in θ and φ.
+    Spatial,
+}
+
+crate::enumeration!(Motion, "Motion", "Planar (the paper's) or spatial motion (docs/spatial.md)", [
+    Motion::Planar => ("planar", 1, "The paper's model, in the X-Z plane"),
+    Motion::Spatial => ("spatial", 2, "Three dimensions: gusts from any direction"),
+]);
+
+/// What the spatial model adds to the planar parameters (docs/spatial.md §1, §6); the planar
+/// parameters keep their meaning (the x components, θ, δ = δ1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spatial {
+    pub motion: Motion,
+    /// m_Ay, the airship's sway mass with its added mass (`airship.mY`), kg.
+    pub airship_mass_y: f64,
+    /// ψ_g, the direction the Ricker gust pushes along, from +X towards +Y, rad.
+    pub gust_direction: f64,
+    /// The airship's and the cuboid's set points in y, m.
+    pub ya_d: f64,
+    pub yc_d: f64,
+    /// The out-of-plane part of y(0): (y_A, y_C, φ, δ2, ẏ_A, ẏ_C, φ̇, δ̇2).
+    pub initial: [f64; 8],
+    /// The fixed internal step of the spatial integrator, s (docs/spatial.md §4).
+    pub step: f64,
+}
+
+impl Default for Spatial {
+    /// Planar motion; m_Ay = m_Ax of Table 1, the gust along +X, rest, a 10 ms step.
+    fn default() -> Self {
+        Spatial {
+            motion: Motion::Planar,
+            airship_mass_y: 500.0,
+            gust_direction: 0.0,
+            ya_d: 0.0,
+            yc_d: 0.0,
+            initial: [0.0; 8],
+            step: 0.01,
+        }
+    }
+}
+
 /// The paper's PD stabiliser (eq. 28/29, docs/model-equations.md §5.4) and where each force comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Control {
@@ -171,6 +221,9 @@ pub struct Params {
     /// The band of |θ| for the settling time of the run statistics, rad (statistics.rs).
     #[serde(default = "default_band")]
     pub stats_band: f64,
+    /// Motion in three dimensions and what it adds (docs/spatial.md).
+    #[serde(default)]
+    pub spatial: Spatial,
 }
 
 fn default_band() -> f64 {
@@ -239,6 +292,7 @@ impl Default for Params {
                 speed: None,
             },
             stats_band: crate::statistics::DEFAULT_BAND,
+            spatial: Spatial::default(),
         }
     }
 }
@@ -1025,6 +1079,130 @@ pub const PARAMS: &[Param] = &[
         "Band of |theta| for stats.settlingTime (default 0.5 deg)",
         stats_band
     ),
+    enumeration_param!(
+        MOTION,
+        Motion,
+        Fixed,
+        "Planar (the paper's) or spatial motion: gusts from any direction (docs/spatial.md)",
+        spatial.motion
+    ),
+    real!(
+        "airship.mY",
+        "m_Ay",
+        "kg",
+        Positive,
+        Fixed,
+        "Airship sway mass including added mass (motion = spatial)",
+        spatial.airship_mass_y
+    ),
+    real!(
+        "gust.direction",
+        "psi_g",
+        "rad",
+        Finite,
+        Tunable,
+        "Direction the gust pushes along, from +X towards +Y (motion = spatial)",
+        spatial.gust_direction
+    ),
+    real!(
+        "ctrl.yAd",
+        "y_Ad",
+        "m",
+        Finite,
+        Tunable,
+        "Airship set point in y (motion = spatial)",
+        spatial.ya_d
+    ),
+    real!(
+        "ctrl.yCd",
+        "y_Cd",
+        "m",
+        Finite,
+        Tunable,
+        "Cuboid set point in y (motion = spatial)",
+        spatial.yc_d
+    ),
+    real!(
+        "init.yA",
+        "y_A(0)",
+        "m",
+        Finite,
+        Fixed,
+        "Initial airship position y (motion = spatial)",
+        spatial.initial[0]
+    ),
+    real!(
+        "init.yC",
+        "y_C(0)",
+        "m",
+        Finite,
+        Fixed,
+        "Initial cuboid position y relative to the airship (motion = spatial)",
+        spatial.initial[1]
+    ),
+    real!(
+        "init.phi",
+        "phi(0)",
+        "rad",
+        Finite,
+        Fixed,
+        "Initial out-of-plane swing angle (motion = spatial)",
+        spatial.initial[2]
+    ),
+    real!(
+        "init.delta2",
+        "delta2(0)",
+        "1/m",
+        Finite,
+        Fixed,
+        "Initial out-of-plane cable deformation (motion = spatial)",
+        spatial.initial[3]
+    ),
+    real!(
+        "init.vyA",
+        "vy_A(0)",
+        "m/s",
+        Finite,
+        Fixed,
+        "Initial airship velocity y (motion = spatial)",
+        spatial.initial[4]
+    ),
+    real!(
+        "init.vyC",
+        "vy_C(0)",
+        "m/s",
+        Finite,
+        Fixed,
+        "Initial cuboid velocity y relative to the airship (motion = spatial)",
+        spatial.initial[5]
+    ),
+    real!(
+        "init.phiDot",
+        "phi'(0)",
+        "rad/s",
+        Finite,
+        Fixed,
+        "Initial out-of-plane swing rate (motion = spatial)",
+        spatial.initial[6]
+    ),
+    real!(
+        "init.delta2Dot",
+        "delta2'(0)",
+        "1/(m.s)",
+        Finite,
+        Fixed,
+        "Initial out-of-plane cable deformation rate (motion = spatial)",
+        spatial.initial[7]
+    ),
+    real!(
+        "spatial.step",
+        "h_s",
+        "s",
+        Range(1e-5, 1.0),
+        Fixed,
+        "Fixed internal step of the spatial integrator (motion = spatial)",
+        spatial.step
+    ),
 ];
 
 /// The parameter of that name, if any.
@@ -1064,6 +1242,7 @@ pub const HOIST_INTERNAL: &str = "hoist.internal";
 pub const HOIST_TARGET: &str = "hoist.target";
 pub const HOIST_SPEED: &str = "hoist.speed";
 pub const CONTROL_LAW: &str = "ctrl.law";
+pub const MOTION: &str = "motion";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.

@@ -195,6 +195,15 @@ impl Simulation {
         if !t0.is_finite() {
             return Err(ModelError::NonFinite { t: t0 });
         }
+        if params.spatial.motion != crate::params::Motion::Planar {
+            return Err(ModelError::Parameter {
+                name: crate::params::MOTION,
+                value: 2.0,
+                reason: "this is the planar simulation: motion = spatial runs in \
+                         crane_model::spatial::SpatialSimulation"
+                    .into(),
+            });
+        }
         let model = Model::new(params)?;
         let inputs = Inputs::default();
         let mut drive =
@@ -605,7 +614,7 @@ impl Simulation {
 
     /// Every output at the current time.
     pub fn outputs(&self) -> Result<Outputs, ModelError> {
-        Ok(self.planar_outputs()?.with_crane(&self.model))
+        Ok(self.planar_outputs()?.with_crane(self.model.params()))
     }
 
     /// The outputs without the crane's cables (see [`Outputs::with_crane`]).

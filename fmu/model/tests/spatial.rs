@@ -7,14 +7,17 @@ mod common;
 use common::Table;
 use crane_model::dual::{Dual, Scalar};
 use crane_model::linear;
-use crane_model::spatial::{deg, SpatialModel, SpatialParams, SpatialSimulation, State16, Vec8};
-use crane_model::{CuboidEnergy, Model, Params, Simulation, Variant};
+use crane_model::spatial::{
+    self, deg, set_initial_state, SpatialModel, SpatialSimulation, State16, Vec8,
+};
+use crane_model::{CuboidEnergy, Model, Motion, Params, Simulation, Variant};
 use nalgebra::SMatrix;
 
-fn spatial(energy: CuboidEnergy) -> SpatialParams {
-    let mut p = SpatialParams::default();
-    p.base.cuboid_energy = energy;
-    p
+fn spatial(energy: CuboidEnergy) -> Params {
+    Params {
+        cuboid_energy: energy,
+        ..spatial::defaults()
+    }
 }
 
 /// M(X), T, V, F_R and the bias b = ṀẊ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ (so M Ẍ = τ − b) at the
@@ -41,7 +44,7 @@ fn terms_equal_the_sympy_derivation() {
             _ => CuboidEnergy::Consistent,
         };
         let mut p = spatial(energy);
-        p.airship_mass_y = 650.0;
+        p.spatial.airship_mass_y = 650.0;
         let model = SpatialModel::new(p).unwrap();
         let x = Vec8::from_fn(|i, _| r[i]);
         let v = Vec8::from_fn(|i, _| r[8 + i]);
@@ -110,7 +113,8 @@ fn planar_reduction_equals_the_planar_model() {
         base.solver.tolerance = 1e-13;
         base.solver.max_step = 0.01;
         let mut planar = Simulation::new(base).unwrap();
-        let sp = SpatialParams::planar_initial(base);
+        let mut sp = base;
+        sp.spatial.motion = Motion::Spatial;
         let mut sim = SpatialSimulation::new(sp).unwrap();
         let pm = Model::new(base).unwrap();
         let mut peak = [0.0f64; 9];
@@ -162,13 +166,13 @@ fn generic_state() -> [f64; 16] {
 fn energy_and_momenta_are_conserved() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
         let mut p = spatial(energy);
-        p.airship_mass_y = 650.0;
-        p.base.damping = 0.0;
-        p.base.gust.amplitude = 0.0;
-        p.base.control.airship_internal = false;
-        p.base.control.crane_internal = false;
-        p.initial = generic_state();
-        p.step = 0.002;
+        p.spatial.airship_mass_y = 650.0;
+        p.damping = 0.0;
+        p.gust.amplitude = 0.0;
+        p.control.airship_internal = false;
+        p.control.crane_internal = false;
+        set_initial_state(&mut p, &State16::from(generic_state()));
+        p.spatial.step = 0.002;
         let mut sim = SpatialSimulation::new(p).unwrap();
         let model = sim.model().clone();
         let e_eq = model.coefficients().g_rr;
@@ -205,7 +209,7 @@ fn energy_and_momenta_are_conserved() {
 }
 
 /// The positions (airship, cuboid, load) of a run, every 10 ms, as (x, y) pairs.
-fn positions(p: SpatialParams, steps: usize) -> Vec<[[f64; 2]; 3]> {
+fn positions(p: Params, steps: usize) -> Vec<[[f64; 2]; 3]> {
     let mut sim = SpatialSimulation::new(p).unwrap();
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
@@ -227,13 +231,9 @@ fn an_oblique_gust_gives_the_rotated_response() {
         let p = spatial(energy);
         let reference = positions(p, 6000);
         for psi in [30.0, 45.0, 90.0] {
-            let run = positions(
-                SpatialParams {
-                    gust_direction: deg(psi),
-                    ..p
-                },
-                6000,
-            );
+            let mut rotated = p;
+            rotated.spatial.gust_direction = deg(psi);
+            let run = positions(rotated, 6000);
             let (s, c) = deg(psi).sin_cos();
             for body in 0..3 {
                 let peak = reference
@@ -271,7 +271,7 @@ fn an_oblique_gust_gives_the_rotated_response() {
 fn linearisation_is_two_copies_of_the_planar_one() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
         let mut p = spatial(energy);
-        p.base.gust.amplitude = 0.0;
+        p.gust.amplitude = 0.0;
         let model = SpatialModel::new(p).unwrap();
         let inputs = Default::default();
         let steps: [f64; 16] = std::array::from_fn(|i| if i % 8 >= 6 { 1e-8 } else { 1e-5 });
@@ -297,7 +297,7 @@ fn linearisation_is_two_copies_of_the_planar_one() {
         }
         let mut ev: Vec<_> = a.complex_eigenvalues().iter().copied().collect();
         linear::sort_eigenvalues(&mut ev);
-        let planar = linear::eigenvalues(&Model::new(p.base).unwrap()).unwrap();
+        let planar = linear::eigenvalues(&Model::new(p).unwrap()).unwrap();
         let lmax = planar.iter().map(|l| l.norm()).fold(0.0, f64::max);
         // Each planar eigenvalue (with its planar multiplicity m) appears 2m times.
         let tol = 1e-6 * lmax;
@@ -319,9 +319,9 @@ fn linearisation_is_two_copies_of_the_planar_one() {
 /// s(z) = z − (2/3) z³ |d|², their velocities exactly by a dual number along Ẋ, 8-point
 /// Gauss–Legendre in z (exact for the degree-12 polynomial |ṗ|²); the load at p(l) + r_L p_z(l)
 /// and its rotation ½ I_L |ṫ|² with t = p_z(l)/|p_z(l)| normalised; the airship and the cuboid.
-fn quadrature_kinetic(p: &SpatialParams, x: &Vec8, v: &Vec8) -> f64 {
+fn quadrature_kinetic(p: &Params, x: &Vec8, v: &Vec8) -> f64 {
     type D = Dual<1>;
-    let b = &p.base;
+    let b = p;
     let q: [D; 8] = std::array::from_fn(|i| D::new(x[i], [v[i]]));
     let (st, ct) = q[4].sin_cos();
     let (sp, cp) = q[5].sin_cos();
@@ -363,7 +363,7 @@ fn quadrature_kinetic(p: &SpatialParams, x: &Vec8, v: &Vec8) -> f64 {
         CuboidEnergy::Paper => v[2] * v[2] + v[3] * v[3],
         CuboidEnergy::Consistent => (v[0] + v[2]).powi(2) + (v[1] + v[3]).powi(2),
     };
-    0.5 * (b.airship_mass * v[0] * v[0] + p.airship_mass_y * v[1] * v[1])
+    0.5 * (b.airship_mass * v[0] * v[0] + p.spatial.airship_mass_y * v[1] * v[1])
         + 0.5 * b.cuboid_mass * cuboid
         + 0.5 * b.cable_rho * cable
         + 0.5 * b.load_mass * sq(load)
@@ -384,7 +384,7 @@ fn kinetic_energy_equals_a_quadrature_of_the_kinematics_to_third_order() {
     };
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
         let mut p = spatial(energy);
-        p.airship_mass_y = 650.0;
+        p.spatial.airship_mass_y = 650.0;
         let model = SpatialModel::new(p).unwrap();
         for _ in 0..20 {
             let mut x = Vec8::from_fn(|_, _| rnd());
@@ -421,8 +421,8 @@ fn kinetic_energy_equals_a_quadrature_of_the_kinematics_to_third_order() {
 #[test]
 fn reduced_is_refused_with_spatial() {
     for variant in [Variant::Reduced, Variant::ReducedConsistent] {
-        let mut p = SpatialParams::default();
-        p.base.variant = variant;
+        let mut p = spatial::defaults();
+        p.variant = variant;
         let err = SpatialModel::new(p).unwrap_err().to_string();
         assert!(
             err.contains("motion = spatial") && err.contains("full"),

@@ -191,7 +191,7 @@ fn random_inputs(r: &mut Lcg) -> Inputs {
         fa: 100.0 * r.next(),
         fc: 50.0 * r.next(),
         fgust: 50.0 * r.next(),
-        hoist_rate: 0.0,
+        ..Inputs::default()
     }
 }
 

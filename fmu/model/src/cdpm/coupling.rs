@@ -57,14 +57,28 @@ impl Crane {
     /// The cables for the cuboid at x_C (velocity, acceleration) with crane force F_C and a
     /// hanging weight `weight` = (m_C + m_L + ρ l_c) g.
     pub fn state(&self, x_c: f64, v_c: f64, a_c: f64, f_c: f64, weight: f64) -> CraneState {
+        self.state_at([x_c, 0.0], [v_c, 0.0], [a_c, 0.0], [f_c, 0.0], weight)
+    }
+
+    /// The cables for the cuboid at home + (x_C, y_C, 0) (velocity, acceleration, each (x, y))
+    /// with the horizontal crane force (F_Cx, F_Cy): w_req = (F_Cx, F_Cy, weight, 0, 0, 0)
+    /// (docs/spatial.md §7, the crane in 3-D).
+    pub fn state_at(
+        &self,
+        x_c: [f64; 2],
+        v_c: [f64; 2],
+        a_c: [f64; 2],
+        f_c: [f64; 2],
+        weight: f64,
+    ) -> CraneState {
         let g = &self.geometry;
-        let p = Vector3::from(g.home) + Vector3::new(x_c, 0.0, 0.0);
-        let twist = Vector6::new(v_c, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let acc = Vector6::new(a_c, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let p = Vector3::from(g.home) + Vector3::new(x_c[0], x_c[1], 0.0);
+        let twist = Vector6::new(v_c[0], v_c[1], 0.0, 0.0, 0.0, 0.0);
+        let acc = Vector6::new(a_c[0], a_c[1], 0.0, 0.0, 0.0, 0.0);
         let Some(k) = kinematics(g, &p, &Vector3::zeros(), &twist, &acc) else {
             return CraneState::default();
         };
-        let w_req = Vector6::new(f_c, 0.0, weight, 0.0, 0.0, 0.0);
+        let w_req = Vector6::new(f_c[0], f_c[1], weight, 0.0, 0.0, 0.0);
         let result = distribute(&k.wrench, &w_req, g.t_min, g.t_max, self.method);
         // A closed form that fails where Λ ≠ ∅ falls back to the barycentric solution (§5.2):
         // the status still says the chosen method failed; the tensions are valid.

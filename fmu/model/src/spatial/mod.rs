@@ -14,9 +14,11 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::actuation::ricker;
 use crate::coefficients::Coefficients;
+use crate::control::Law;
 use crate::dual::{Dual, Scalar};
+use crate::enumeration::Enumerated;
 use crate::error::ModelError;
-use crate::params::{Params, Variant};
+use crate::params::{Motion, Params, Variant, CONTROL_LAW, HOIST_INTERNAL, HOIST_TARGET};
 
 pub mod simulation;
 pub mod swing;
@@ -42,59 +44,55 @@ pub mod ix {
     pub const D2: usize = 7;
 }
 
-/// The spatial model's parameters: the planar set (everything it names keeps its meaning, the
-/// x components) and what the y axis adds (docs/spatial.md §1).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SpatialParams {
-    pub base: Params,
-    /// m_Ay, the airship's sway mass (`airship.mY`), kg.
-    pub airship_mass_y: f64,
-    /// ψ_g, the direction the Ricker gust pushes along, from +X towards +Y (`gust.direction`), rad.
-    pub gust_direction: f64,
-    /// The airship's set point in y (`ctrl.yAd`), m.
-    pub ya_d: f64,
-    /// The cuboid's set point in y (`ctrl.yCd`), m.
-    pub yc_d: f64,
-    /// y(0) = (X, Ẋ) in the order of [`ix`].
-    pub initial: [f64; 16],
-    /// The fixed internal step of the integrator, s (docs/spatial.md §4).
-    pub step: f64,
+/// y(0) of the spatial model from the parameters: the planar initial state (x components, θ,
+/// δ1) and `params.spatial.initial` (y components, φ, δ2), in the order of [`ix`].
+pub fn initial_state(p: &Params) -> State16 {
+    let (planar, lateral) = (&p.initial, &p.spatial.initial);
+    let mut y = State16::zeros();
+    for (k, (i, j)) in [
+        (ix::XA, ix::YA),
+        (ix::XC, ix::YC),
+        (ix::THETA, ix::PHI),
+        (ix::D1, ix::D2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        y[i] = planar[k];
+        y[i + 8] = planar[k + 4];
+        y[j] = lateral[k];
+        y[j + 8] = lateral[k + 4];
+    }
+    y
 }
 
-impl Default for SpatialParams {
-    /// The planar defaults with the full model (the only variant in 3-D), m_Ay = 500 kg, the gust
-    /// along +X, rest at the origin, a 10 ms step.
-    fn default() -> Self {
-        SpatialParams {
-            base: Params {
-                variant: Variant::Full,
-                ..Params::default()
-            },
-            airship_mass_y: 500.0,
-            gust_direction: 0.0,
-            ya_d: 0.0,
-            yc_d: 0.0,
-            initial: [0.0; 16],
-            step: 0.01,
-        }
+/// Sets both halves of the initial state from y(0) in the order of [`ix`] (the inverse of
+/// [`initial_state`]).
+pub fn set_initial_state(p: &mut Params, y: &State16) {
+    for (k, (i, j)) in [
+        (ix::XA, ix::YA),
+        (ix::XC, ix::YC),
+        (ix::THETA, ix::PHI),
+        (ix::D1, ix::D2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        p.initial[k] = y[i];
+        p.initial[k + 4] = y[i + 8];
+        p.spatial.initial[k] = y[j];
+        p.spatial.initial[k + 4] = y[j + 8];
     }
 }
 
-impl SpatialParams {
-    /// The planar parameters with the planar part of `initial` (x components, θ, δ1) as theirs.
-    pub fn planar_initial(base: Params) -> SpatialParams {
-        let y = base.initial;
-        let mut initial = [0.0; 16];
-        for (k, &i) in [ix::XA, ix::XC, ix::THETA, ix::D1].iter().enumerate() {
-            initial[i] = y[k];
-            initial[i + 8] = y[k + 4];
-        }
-        SpatialParams {
-            base,
-            initial,
-            ..SpatialParams::default()
-        }
-    }
+/// The default parameters with motion = spatial and the full model (the only variant in 3-D).
+pub fn defaults() -> Params {
+    let mut p = Params {
+        variant: Variant::Full,
+        ..Params::default()
+    };
+    p.spatial.motion = Motion::Spatial;
+    p
 }
 
 /// The entries of M(X) that vary (docs/spatial.md §3): W = the cable and load's horizontal
@@ -126,54 +124,66 @@ pub struct SpatialInputs {
 /// A validated spatial parameter set with its coefficients.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpatialModel {
-    params: SpatialParams,
+    params: Params,
     c: Coefficients,
 }
 
 impl SpatialModel {
-    /// Validates the planar parameters, refuses the reduced variants (docs/spatial.md §4: the
-    /// paper's reduction has no unique 3-D analogue) and checks m_Ay, the step and M(X0).
-    pub fn new(params: SpatialParams) -> Result<SpatialModel, ModelError> {
-        params.base.validate()?;
-        if params.base.variant != Variant::Full {
+    /// Validates the parameters (their domains hold m_Ay, ψ_g, the y set points and the step),
+    /// refuses planar motion and the reduced variants (docs/spatial.md §4: the paper's reduction
+    /// has no unique 3-D analogue) and checks M at the initial state.
+    pub fn new(params: Params) -> Result<SpatialModel, ModelError> {
+        params.validate()?;
+        if params.spatial.motion != Motion::Spatial {
             return Err(ModelError::Parameter {
-                name: "model",
-                value: params.base.variant as i32 as f64,
+                name: crate::params::MOTION,
+                value: f64::from(params.spatial.motion.code()),
+                reason: "the spatial model needs motion = spatial".into(),
+            });
+        }
+        if params.variant != Variant::Full {
+            return Err(ModelError::Parameter {
+                name: crate::params::MODEL,
+                value: f64::from(params.variant.code()),
                 reason: "motion = spatial supports only model = full: the reduced models have \
                          no unique 3-D analogue (docs/spatial.md §4)"
                     .into(),
             });
         }
-        for (name, value) in [
-            ("airship.mY", params.airship_mass_y),
-            ("spatial.step", params.step),
-        ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    reason: "must be a finite number > 0".into(),
-                });
-            }
-        }
-        for (name, value) in [
-            ("gust.direction", params.gust_direction),
-            ("ctrl.yAd", params.ya_d),
-            ("ctrl.yCd", params.yc_d),
-        ] {
-            if !value.is_finite() {
-                return Err(ModelError::Parameter {
-                    name,
-                    value,
-                    reason: "must be a finite number".into(),
-                });
-            }
+        // What the 3-D model does not have yet is refused, not ignored.
+        let planar_only = if params.control.crane_internal && params.control.law != Law::Pd {
+            Some((
+                CONTROL_LAW,
+                f64::from(params.control.law.code()),
+                "ctrl.law = pd",
+            ))
+        } else if !params.hoist.internal {
+            Some((HOIST_INTERNAL, 0.0, "hoist.internal = true"))
+        } else if params.hoist_target() != params.cable_length {
+            Some((
+                HOIST_TARGET,
+                params.hoist_target(),
+                "hoist.target = cable.length",
+            ))
+        } else {
+            None
+        };
+        if let Some((name, value, needed)) = planar_only {
+            return Err(ModelError::Parameter {
+                name,
+                value,
+                reason: format!(
+                    "motion = spatial needs {needed}: the sampled laws and hoisting are planar \
+                     in this release (docs/spatial.md §7)"
+                ),
+            });
         }
         let model = SpatialModel {
-            c: Coefficients::new(&params.base),
+            c: Coefficients::new(&params),
             params,
         };
-        let x0 = Vec8::from_fn(|i, _| params.initial[i]);
+        let y0 = initial_state(&params);
+        let x0 = Vec8::from_fn(|i, _| y0[i]);
         if model.mass_matrix(&x0).cholesky().is_none() {
             return Err(ModelError::MassMatrix {
                 t: 0.0,
@@ -184,7 +194,7 @@ impl SpatialModel {
         Ok(model)
     }
 
-    pub fn params(&self) -> &SpatialParams {
+    pub fn params(&self) -> &Params {
         &self.params
     }
 
@@ -194,7 +204,7 @@ impl SpatialModel {
 
     /// a0 for the sway axis: the surge mass m_Ax replaced by m_Ay.
     fn a0y(&self) -> f64 {
-        self.c.a0 - self.params.base.airship_mass + self.params.airship_mass_y
+        self.c.a0 - self.params.airship_mass + self.params.spatial.airship_mass_y
     }
 
     /// W and N at (θ, φ, δ1, δ2), generic over the scalar. With Ω1 = θ̇ cos φ, Ω2 = φ̇,
@@ -380,7 +390,7 @@ impl SpatialModel {
     /// S_L = l + r_L − ½ Q D, P = l² + 2 r_L l, Q = 4l²(l + 3 r_L)/3 (docs/spatial.md §1), and its
     /// height z from the suspension point.
     pub fn load_position(&self, x: &Vec8) -> [f64; 3] {
-        let p = &self.params.base;
+        let p = &self.params;
         let (l, r) = (p.cable_length, p.load_radius);
         let (st, ct) = x[4].sin_cos();
         let (sp, cp) = x[5].sin_cos();
@@ -402,18 +412,19 @@ impl SpatialModel {
     /// ψ_g plus the external gust.
     pub fn forces(&self, inputs: &SpatialInputs, t: f64, y: &State16) -> SpatialForces {
         let p = &self.params;
-        let ctl = &p.base.control;
+        let ctl = &p.control;
+        let sp = &p.spatial;
         let fa = if ctl.airship_internal {
             [
                 -(y[ix::XA] - ctl.xa_d) * ctl.kp_a - y[8 + ix::XA] * ctl.kv_a,
-                -(y[ix::YA] - p.ya_d) * ctl.kp_a - y[8 + ix::YA] * ctl.kv_a,
+                -(y[ix::YA] - sp.ya_d) * ctl.kp_a - y[8 + ix::YA] * ctl.kv_a,
             ]
         } else {
             inputs.fa
         };
         let fc = if ctl.crane_internal {
             let sw = swing::Swing::of(y);
-            let set = [ctl.xc_d, p.yc_d];
+            let set = [ctl.xc_d, sp.yc_d];
             std::array::from_fn(|k| {
                 (sw.s[k] * ctl.kp_theta
                     + sw.s_dot[k] * ctl.kv_theta
@@ -426,8 +437,8 @@ impl SpatialModel {
         } else {
             inputs.fc
         };
-        let g = ricker(&p.base.gust, t);
-        let (s, c) = p.gust_direction.sin_cos();
+        let g = ricker(&p.gust, t);
+        let (s, c) = sp.gust_direction.sin_cos();
         // ψ_g = 0 exactly: the wavelet along +X with no rounding of cos 0 = 1, sin 0 = 0.
         SpatialForces {
             fa,

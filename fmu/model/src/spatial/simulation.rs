@@ -3,10 +3,16 @@
 //! internal step (docs/spatial.md §4). A fixed step keeps a rotated run's step sequence the
 //! unrotated one's, so rotation invariance holds to rounding rather than to the tolerance.
 
-use super::{SpatialInputs, SpatialModel, SpatialParams, State16};
+use super::{initial_state, ix, SpatialInputs, SpatialModel, State16, Vec8};
+use crate::actuation::Forces;
+use crate::control::Law;
 use crate::dopri;
 use crate::error::ModelError;
+use crate::hoisting::Reeling;
+use crate::outputs::{ControlReport, Lateral, Outputs};
+use crate::params::{Params, Tunability, PARAMS};
 use crate::simulation::Clock;
+use crate::statistics::Statistics;
 
 /// The model with its state in time.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,12 +26,151 @@ pub struct SpatialSimulation {
 impl SpatialSimulation {
     /// At t = 0 in the parameters' initial state with zero inputs; refuses what
     /// [`SpatialModel::new`] refuses.
-    pub fn new(params: SpatialParams) -> Result<SpatialSimulation, ModelError> {
+    pub fn new(params: Params) -> Result<SpatialSimulation, ModelError> {
+        SpatialSimulation::starting_at(params, 0.0)
+    }
+
+    /// At t0 (a master may start anywhere; the gust's t0 is absolute time) in the parameters'
+    /// initial state with zero inputs.
+    pub fn starting_at(params: Params, t0: f64) -> Result<SpatialSimulation, ModelError> {
+        if !t0.is_finite() {
+            return Err(ModelError::NonFinite { t: t0 });
+        }
         Ok(SpatialSimulation {
             model: SpatialModel::new(params)?,
-            y: State16::from(params.initial),
-            clock: Clock::default(),
+            y: initial_state(&params),
+            clock: Clock::from_parts(t0, 0.0),
             inputs: SpatialInputs::default(),
+        })
+    }
+
+    /// Replaces the parameters mid-run: only the tunable ones may differ (gains, set points, the
+    /// gust and its direction); the state and the clock go on.
+    pub fn set_params(&mut self, params: Params) -> Result<(), ModelError> {
+        let old = self.model.params();
+        if let Some(row) = PARAMS.iter().find(|row| {
+            row.tunability == Tunability::Fixed
+                && row.get_number(old).to_bits() != row.get_number(&params).to_bits()
+        }) {
+            return Err(ModelError::Parameter {
+                name: row.name,
+                value: row.get_number(&params),
+                reason: "is fixed: it cannot change after initialisation".into(),
+            });
+        }
+        // The fixed parameters hold y(0) and M's coefficients: the new set is as valid as the
+        // old, and M at the running state is unchanged.
+        self.model = SpatialModel::new(params)?;
+        Ok(())
+    }
+
+    pub fn clock(&self) -> Clock {
+        self.clock
+    }
+
+    pub fn inputs(&self) -> SpatialInputs {
+        self.inputs
+    }
+
+    /// Puts back a saved clock and state (an FMU state being restored).
+    pub fn restore(&mut self, clock: Clock, y: State16) -> Result<(), ModelError> {
+        if !clock.now().is_finite() || !y.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::NonFinite { t: clock.now() });
+        }
+        let x = Vec8::from_fn(|i, _| y[i]);
+        if self.model.mass_matrix(&x).cholesky().is_none() {
+            return Err(ModelError::MassMatrix {
+                t: clock.now(),
+                theta: x[ix::THETA],
+                delta: x[ix::D1].hypot(x[ix::D2]),
+            });
+        }
+        self.clock = clock;
+        self.y = y;
+        Ok(())
+    }
+
+    /// The outputs now (docs/spatial.md §7): the planar names carry the x components, θ and
+    /// δ1, [`Lateral`] the y components, φ and δ2; the crane's cables with
+    /// [`Outputs::with_crane`]. What the 3-D model does not compute yet is NaN: the hoisting
+    /// cable's tension and the hoist's force and power (its length is fixed), and the run
+    /// statistics.
+    pub fn outputs(&self) -> Result<Outputs, ModelError> {
+        let (t, y) = (self.clock.now(), &self.y);
+        let m = &self.model;
+        let p = m.params();
+        let f = m.forces(&self.inputs, t, y);
+        let dy = m.derivative(&self.inputs, t, y)?;
+        let x = Vec8::from_fn(|i, _| y[i]);
+        let v = Vec8::from_fn(|i, _| y[8 + i]);
+        let momenta = m.momenta(&x, &v);
+        let load = m.load_position(&x);
+        let planar = [ix::XA, ix::XC, ix::THETA, ix::D1];
+        let lateral = [ix::YA, ix::YC, ix::PHI, ix::D2];
+        let pick =
+            |idx: [usize; 4]| -> [f64; 8] { std::array::from_fn(|k| y[idx[k % 4] + 8 * (k / 4)]) };
+        let acc = |idx: [usize; 4]| -> [f64; 4] { std::array::from_fn(|k| dy[8 + idx[k]]) };
+        let mut stats = Statistics::empty(t);
+        for v in [
+            &mut stats.theta_peak,
+            &mut stats.delta_peak,
+            &mut stats.xa_peak,
+            &mut stats.xc_peak,
+            &mut stats.fa_peak,
+            &mut stats.fc_peak,
+            &mut stats.stroke_use_peak,
+            &mut stats.settling_time,
+        ] {
+            *v = f64::NAN;
+        }
+        let l = p.cable_length;
+        Ok(Outputs {
+            time: t,
+            y: pick(planar),
+            acc: acc(planar),
+            forces: Forces {
+                fa: f.fa[0],
+                fc: f.fc[0],
+                gust: f.gust[0],
+            },
+            kinetic: m.kinetic(&x, &v),
+            potential: m.potential(&x),
+            p_a: momenta[ix::XA],
+            p_c: momenta[ix::XC],
+            load_x: load[0],
+            load_z: load[2],
+            tip: l * l * y[ix::D1],
+            cable_tension: f64::NAN,
+            reel: Reeling {
+                l,
+                l_dot: 0.0,
+                l_ddot: 0.0,
+            },
+            cuboid_mass: p.cuboid_mass,
+            hoist_force: f64::NAN,
+            hoist_power: f64::NAN,
+            crane: Default::default(),
+            control: if p.control.crane_internal {
+                ControlReport {
+                    active: Some(Law::Pd),
+                    // The 3-D law has no limits yet: the demand is the force.
+                    demand: f.fc[0],
+                    ..ControlReport::default()
+                }
+            } else {
+                ControlReport::default()
+            },
+            stats,
+            lateral: Lateral {
+                y: pick(lateral),
+                acc: acc(lateral),
+                load_y: load[1],
+                fa: f.fa[1],
+                fc: f.fc[1],
+                gust: f.gust[1],
+                p_a: momenta[ix::YA],
+                p_c: momenta[ix::YC],
+            },
         })
     }
 
@@ -66,11 +211,11 @@ impl SpatialSimulation {
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::StepSize { h });
         }
-        let n = (h / self.model.params().step).ceil().max(1.0);
-        if n > self.model.params().base.solver.max_steps as f64 {
+        let n = (h / self.model.params().spatial.step).ceil().max(1.0);
+        if n > self.model.params().solver.max_steps as f64 {
             return Err(ModelError::WorkCap {
                 h,
-                cap: self.model.params().base.solver.max_steps,
+                cap: self.model.params().solver.max_steps,
             });
         }
         let n = n as u64;
