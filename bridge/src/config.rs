@@ -180,11 +180,12 @@ pub struct GpsNoise {
     pub position_tau: f64,
 }
 
-/// Thruster commands to the airship force F_A.
+/// Thruster commands to the airship force (F_Ax, F_Ay).
 #[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Thrust {
-    /// F_A = Σ newtons · clamp((control[index] − zero)/(full − zero), −1, 1) over these channels.
+    /// F_A along each channel's axis = Σ newtons · clamp((control[index] − zero)/(full − zero),
+    /// −1, 1) over the channels of that axis.
     pub channels: Vec<Channel>,
     /// Real-time mode: the message carrying the commands, `actuator_output_status` or
     /// `servo_output_raw`.
@@ -212,6 +213,17 @@ pub struct Channel {
     pub zero: f64,
     /// ... and of full forward thrust: thrust = newtons · clamp((u − zero)/(full − zero), −1, 1).
     pub full: f64,
+    /// The axis it pushes along: `x` the airship's (F_Ax, `fmu.thrust`), `y` across it to port
+    /// (F_Ay, `fmu.thrust_y`: a lateral thruster; motion = spatial).
+    pub axis: Axis,
+}
+
+/// The airship's horizontal axes in the model's frame: X along the heading, Y to port.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    X,
+    Y,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
@@ -245,8 +257,12 @@ pub struct Weather {
     pub air_density: f64,
     /// ... drag coefficient on the reference area ...
     pub drag_coefficient: f64,
-    /// ... and reference area, m² (with C_d: 200 N at a 4.3 m/s gust).
+    /// ... and reference area, m² (with C_d: 200 N at a 4.3 m/s gust): the surge area, for
+    /// the wind's component along the airship's axis ...
     pub reference_area: f64,
+    /// ... and the sway area for the component across it, m²: F_i = ½ ρ C_d A_i |v| v_i with
+    /// |v| the horizontal wind speed (motion = spatial; docs/bridge.md, Gusts).
+    pub sway_area: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
@@ -265,10 +281,17 @@ pub struct FmuMap {
     pub thrust: String,
     /// Input for the gust force from the weather source, N.
     pub gust: String,
-    /// Outputs: the airship's position, velocity and acceleration along its axis.
+    /// Inputs for the y components of both (motion = spatial; the planar model ignores them).
+    pub thrust_y: String,
+    pub gust_y: String,
+    /// Outputs: the airship's position, velocity and acceleration along its axis ...
     pub position: String,
     pub velocity: String,
     pub acceleration: String,
+    /// ... and across it, to port (0 in the planar model).
+    pub position_y: String,
+    pub velocity_y: String,
+    pub acceleration_y: String,
     /// Parameter set to 0 when a weather source is configured (the FMU's own gust).
     pub gust_off: String,
     /// Real parameter: the gravity the model moves under, m/s², read after initialisation
@@ -649,6 +672,7 @@ impl Config {
         positive("weather.air_density", self.weather.air_density)?;
         positive("weather.drag_coefficient", self.weather.drag_coefficient)?;
         positive("weather.reference_area", self.weather.reference_area)?;
+        positive("weather.sway_area", self.weather.sway_area)?;
         self.check_gcs()?;
         for (name, v) in &self.fmu.parameters {
             if !v.as_f64().is_finite() {

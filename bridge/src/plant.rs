@@ -80,10 +80,10 @@ impl Record {
 /// A running FMU instance with the bridge's view of it.
 pub struct Plant<'a> {
     inst: Instance<'a>,
-    /// Value references of the thrust and gust inputs.
-    inputs: [u32; 2],
-    /// ... and of position, velocity, acceleration.
-    outputs: [u32; 3],
+    /// Value references of the thrust and gust inputs, x then y: (F_Ax, F_gust,x, F_Ay, F_gust,y).
+    inputs: [u32; 4],
+    /// ... and of position, velocity, acceleration, x then y.
+    outputs: [u32; 6],
     /// The FMU's gravity in force (a fixed parameter: read once, after initialisation).
     gravity: f64,
     step: f64,
@@ -113,8 +113,15 @@ impl<'a> Plant<'a> {
         for (variable, value) in &map.parameters {
             inst.set_by_name(variable, value.as_f64())?;
         }
-        let inputs = inst.real_refs(&[&map.thrust, &map.gust])?;
-        let outputs = inst.real_refs(&[&map.position, &map.velocity, &map.acceleration])?;
+        let inputs = inst.real_refs(&[&map.thrust, &map.gust, &map.thrust_y, &map.gust_y])?;
+        let outputs = inst.real_refs(&[
+            &map.position,
+            &map.velocity,
+            &map.acceleration,
+            &map.position_y,
+            &map.velocity_y,
+            &map.acceleration_y,
+        ])?;
         let gravity_ref = inst.real_refs(&[&map.gravity])?;
         inst.setup_experiment(0.0, None)?;
         inst.enter_initialization_mode()?;
@@ -126,8 +133,8 @@ impl<'a> Plant<'a> {
         }
         let mut plant = Plant {
             inst,
-            inputs: [inputs[0], inputs[1]],
-            outputs: [outputs[0], outputs[1], outputs[2]],
+            inputs: std::array::from_fn(|k| inputs[k]),
+            outputs: std::array::from_fn(|k| outputs[k]),
             gravity: gravity[0],
             step,
             steps: 0,
@@ -152,13 +159,16 @@ impl<'a> Plant<'a> {
     /// The airship's position, velocity and acceleration now, under the FMU's gravity.
     pub fn state(&mut self) -> Result<AxisState, HostError> {
         let start = Instant::now();
-        let mut v = [0.0; 3];
+        let mut v = [0.0; 6];
         self.inst.get_real(&self.outputs, &mut v)?;
         self.busy += start.elapsed();
         Ok(AxisState {
             x: v[0],
             v: v[1],
             a: v[2],
+            y: v[3],
+            vy: v[4],
+            ay: v[5],
             g: self.gravity,
         })
     }
@@ -199,10 +209,11 @@ impl<'a> Plant<'a> {
         Ok(v[0])
     }
 
-    /// One communication step with these inputs held over it.
-    pub fn step(&mut self, thrust: f64, gust: f64) -> Result<(), HostError> {
+    /// One communication step with these inputs, (x, y) each, held over it.
+    pub fn step(&mut self, thrust: [f64; 2], gust: [f64; 2]) -> Result<(), HostError> {
         let start = Instant::now();
-        self.inst.set_real(&self.inputs, &[thrust, gust])?;
+        self.inst
+            .set_real(&self.inputs, &[thrust[0], gust[0], thrust[1], gust[1]])?;
         self.inst.do_step(self.time(), self.step)?;
         self.steps += 1;
         let t = self.time();

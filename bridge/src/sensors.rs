@@ -1,5 +1,8 @@
-//! The airship's state as the sensor messages of PX4's simulator protocol, and back: the planar
-//! model moves the airship along its axis (heading ψ from north) at constant altitude, level.
+//! The airship's state as the sensor messages of PX4's simulator protocol, and back: the model
+//! moves the airship along its axis X (heading ψ from north) and, with motion = spatial, across
+//! it along Y, at constant altitude, level. The model's frame is X forward, Z up, right-handed,
+//! so Y points to port: north = x cos ψ + y sin ψ, east = x sin ψ − y cos ψ, and body FRD's
+//! right is −Y (docs/bridge.md, Sensor messages).
 //! The stand-in autopilot decodes with the inverse functions here, so both sides agree.
 //! [`hil_sensor`] and [`hil_gps`] are the exact values; [`noisy_hil_sensor`] and
 //! [`noisy_hil_gps`] add one sample of [`crate::noise`] to them (ground truth stays exact).
@@ -19,13 +22,17 @@ const EARTH_RADIUS: f64 = 6_378_137.0;
 /// Standard gravity, m/s²: the unit of MAVLink's mG and of kilograms-force, not the model's g.
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
-/// The airship along its axis at one instant, and the gravity it is in.
+/// The airship's horizontal motion at one instant, and the gravity it is in.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AxisState {
-    /// x_A, m; ẋ_A, m/s; ẍ_A, m/s².
+    /// x_A, m; ẋ_A, m/s; ẍ_A, m/s²: along the axis.
     pub x: f64,
     pub v: f64,
     pub a: f64,
+    /// y_A, ẏ_A, ÿ_A: across it, towards port (0 in the planar model).
+    pub y: f64,
+    pub vy: f64,
+    pub ay: f64,
     /// The FMU's gravity g, m/s² (its start value, or `fmu.parameters`): the accelerometer
     /// reads a − g, as the model moves under it.
     pub g: f64,
@@ -38,6 +45,9 @@ impl AxisState {
             x: 0.0,
             v: 0.0,
             a: 0.0,
+            y: 0.0,
+            vy: 0.0,
+            ay: 0.0,
             g,
         }
     }
@@ -60,14 +70,22 @@ impl Site {
         self.heading.to_radians()
     }
 
-    /// North and east of home, m, at axis position x.
-    pub fn ned(&self, x: f64) -> (f64, f64) {
-        (x * self.psi().cos(), x * self.psi().sin())
+    /// North and east of home, m, of the point (x, y) of the model's frame (X along the
+    /// heading, Y to port); a velocity alike.
+    pub fn ned(&self, x: f64, y: f64) -> (f64, f64) {
+        let (s, c) = self.psi().sin_cos();
+        (x * c + y * s, x * s - y * c)
+    }
+
+    /// The model-frame components (x, y) of a north/east vector: the inverse of [`Site::ned`]
+    /// (the map is a reflection composed with a rotation, its own inverse).
+    pub fn axes(&self, north: f64, east: f64) -> (f64, f64) {
+        self.ned(north, east)
     }
 
     /// The axis component of a north/east vector.
     pub fn along_axis(&self, north: f64, east: f64) -> f64 {
-        north * self.psi().cos() + east * self.psi().sin()
+        self.axes(north, east).0
     }
 
     /// Latitude and longitude, degrees, of a point north/east of home.
@@ -118,9 +136,9 @@ fn course_cdeg(deg: f64) -> u16 {
     (deg.rem_euclid(360.0) * 100.0).round() as u16 % 36000
 }
 
-/// The accelerometer's specific force, body FRD, m/s²: level along the axis.
+/// The accelerometer's specific force, body FRD, m/s²: level; right is −Y.
 fn specific_force(s: &AxisState) -> [f64; 3] {
-    [s.a, 0.0, -s.g]
+    [s.a, -s.ay, -s.g]
 }
 
 /// HIL_SENSOR, `id` 0: accelerometer (specific force, body FRD), gyro (zero: the planar
@@ -188,11 +206,14 @@ pub fn noisy_hil_sensor(
 
 /// HIL_GPS: a 3D fix at the airship's position, NED velocity and course over ground.
 pub fn hil_gps(site: &Site, sensors: &Sensors, s: &AxisState, time_usec: u64) -> HIL_GPS_DATA {
-    let (n, e) = site.ned(s.x);
+    let (n, e) = site.ned(s.x, s.y);
     let (lat, lon) = site.geodetic(n, e);
-    let (vn, ve) = site.ned(s.v);
-    // Course over ground: the heading when moving forward (or at rest), its reverse backwards.
-    let course = if s.v < 0.0 {
+    let (vn, ve) = site.ned(s.v, s.vy);
+    // Course over ground: along the axis the heading when moving forward (or at rest), its
+    // reverse backwards; with a sideways velocity the direction of the ground velocity.
+    let course = if s.vy != 0.0 {
+        ve.atan2(vn).to_degrees()
+    } else if s.v < 0.0 {
         site.heading + 180.0
     } else {
         site.heading
@@ -204,7 +225,7 @@ pub fn hil_gps(site: &Site, sensors: &Sensors, s: &AxisState, time_usec: u64) ->
         alt: (site.altitude * 1000.0).round() as i32,
         eph: sensors.gps_eph,
         epv: sensors.gps_epv,
-        vel: speed_cm_s(s.v.abs()),
+        vel: speed_cm_s(s.v.hypot(s.vy)),
         vn: cm_s(vn),
         ve: cm_s(ve),
         vd: 0,
@@ -225,9 +246,9 @@ pub fn noisy_hil_gps(
     time_usec: u64,
     e: &GpsError,
 ) -> HIL_GPS_DATA {
-    let (n, east) = site.ned(s.x);
+    let (n, east) = site.ned(s.x, s.y);
     let (lat, lon) = site.geodetic(n + e.position[0], east + e.position[1]);
-    let (vn, ve) = site.ned(s.v);
+    let (vn, ve) = site.ned(s.v, s.vy);
     let (vn, ve, vd) = (vn + e.velocity[0], ve + e.velocity[1], e.velocity[2]);
     HIL_GPS_DATA {
         lat: deg_e7(lat),
@@ -246,9 +267,9 @@ pub fn noisy_hil_gps(
 /// HIL_STATE_QUATERNION (ground truth): position in 1e-7 degrees (≈ 1 cm), velocity in cm/s,
 /// the specific force in mG (of standard gravity, as PX4 reads it).
 pub fn hil_state(site: &Site, s: &AxisState, time_usec: u64) -> HIL_STATE_QUATERNION_DATA {
-    let (n, e) = site.ned(s.x);
+    let (n, e) = site.ned(s.x, s.y);
     let (lat, lon) = site.geodetic(n, e);
-    let (vn, ve) = site.ned(s.v);
+    let (vn, ve) = site.ned(s.v, s.vy);
     let mg = |a: f64| {
         (a / STANDARD_GRAVITY * 1000.0)
             .round()
@@ -266,7 +287,7 @@ pub fn hil_state(site: &Site, s: &AxisState, time_usec: u64) -> HIL_STATE_QUATER
         ind_airspeed: 0,
         true_airspeed: 0,
         xacc: mg(s.a),
-        yacc: 0,
+        yacc: mg(-s.ay),
         zacc: mg(-s.g),
         ..Default::default()
     }
@@ -274,7 +295,7 @@ pub fn hil_state(site: &Site, s: &AxisState, time_usec: u64) -> HIL_STATE_QUATER
 
 /// ODOMETRY: float position in local NED (home at the origin), velocity in body FRD.
 pub fn odometry(site: &Site, s: &AxisState, time_usec: u64) -> ODOMETRY_DATA {
-    let (n, e) = site.ned(s.x);
+    let (n, e) = site.ned(s.x, s.y);
     let mut unknown = [0.0f32; 21];
     unknown[0] = f32::NAN; // MAVLink: NaN in the first element = covariance unknown
     ODOMETRY_DATA {
@@ -284,7 +305,7 @@ pub fn odometry(site: &Site, s: &AxisState, time_usec: u64) -> ODOMETRY_DATA {
         z: 0.0,
         q: site.attitude(),
         vx: s.v as f32,
-        vy: 0.0,
+        vy: -s.vy as f32,
         vz: 0.0,
         rollspeed: 0.0,
         pitchspeed: 0.0,
@@ -307,11 +328,24 @@ pub fn axis_from_odometry(site: &Site, o: &ODOMETRY_DATA) -> (f64, f64) {
     )
 }
 
+/// (x_A, y_A) and (ẋ_A, ẏ_A) from ODOMETRY (its velocity is body FRD: right is −Y).
+pub fn position_from_odometry(site: &Site, o: &ODOMETRY_DATA) -> ([f64; 2], [f64; 2]) {
+    let (x, y) = site.axes(f64::from(o.x), f64::from(o.y));
+    ([x, y], [f64::from(o.vx), -f64::from(o.vy)])
+}
+
 /// x_A and ẋ_A from HIL_STATE_QUATERNION (≈ 1 cm, 1 cm/s resolution).
 pub fn axis_from_state(site: &Site, s: &HIL_STATE_QUATERNION_DATA) -> (f64, f64) {
+    let ([x, _], [v, _]) = position_from_state(site, s);
+    (x, v)
+}
+
+/// (x_A, y_A) and (ẋ_A, ẏ_A) from HIL_STATE_QUATERNION.
+pub fn position_from_state(site: &Site, s: &HIL_STATE_QUATERNION_DATA) -> ([f64; 2], [f64; 2]) {
     let (n, e) = site.local(f64::from(s.lat) * 1e-7, f64::from(s.lon) * 1e-7);
-    let v = site.along_axis(f64::from(s.vx) * 0.01, f64::from(s.vy) * 0.01);
-    (site.along_axis(n, e), v)
+    let (vx, vy) = site.axes(f64::from(s.vx) * 0.01, f64::from(s.vy) * 0.01);
+    let (x, y) = site.axes(n, e);
+    ([x, y], [vx, vy])
 }
 
 #[cfg(test)]
@@ -349,6 +383,9 @@ mod tests {
             x: 3.21,
             v: -1.5,
             a: 0.1,
+            y: 0.0,
+            vy: 0.0,
+            ay: 0.0,
             g: 9.81,
         };
         let sensors = Sensors::default();
@@ -401,8 +438,8 @@ mod tests {
         // cog separately (degrees): 7 values above are GPS, the course is checked below.
         let exact = hil_sensor(&site, &s, 1);
         let (p, _) = isa(site.altitude);
-        let (north, east) = site.ned(s.x);
-        let (vn, ve) = site.ned(s.v);
+        let (north, east) = site.ned(s.x, s.y);
+        let (vn, ve) = site.ned(s.v, s.vy);
         let white = |d: f64| crate::noise::white_sigma(d, step);
         let imu_sigma = |m: &crate::config::SensorNoise| white(m.density).hypot(m.bias);
         let (acc, gyro, mag, baro) = (
@@ -508,6 +545,9 @@ mod tests {
             x: 3.21,
             v: -0.47,
             a: 0.1,
+            y: 0.0,
+            vy: 0.0,
+            ay: 0.0,
             g: 9.81,
         };
         let (x, v) = axis_from_odometry(&site, &odometry(&site, &s, 1));
@@ -523,6 +563,55 @@ mod tests {
         assert_eq!(gps.vel, 47);
         let (n, e) = site.local(f64::from(gps.lat) * 1e-7, f64::from(gps.lon) * 1e-7);
         assert!((site.along_axis(n, e) - s.x).abs() < 0.012);
+    }
+
+    /// motion = spatial, written out by hand: heading 30°, the airship at (x, y) = (1, 2) m,
+    /// moving at (0.5, −0.3) m/s, accelerating at (0.2, 0.1) m/s². The frame is X forward, Z up,
+    /// right-handed: Y is port, so north = x cos 30° + y sin 30° = 1.8660 m, east = x sin 30° −
+    /// y cos 30° = −1.2321 m; vn = 0.2830, ve = 0.5098 m/s (28, 51 cm/s), ground speed
+    /// 0.5831 m/s, course atan2(ve, vn) = 60.96°; body right is −Y, so the accelerometer reads
+    /// −0.1 m/s² on y (−10 mG) and ODOMETRY's body vy is +0.3 m/s. The inverses give (x, y) back.
+    #[test]
+    fn a_sideways_motion_is_written_out_by_hand() {
+        let site = hand_site();
+        let s = AxisState {
+            x: 1.0,
+            v: 0.5,
+            a: 0.2,
+            y: 2.0,
+            vy: -0.3,
+            ay: 0.1,
+            g: 9.81,
+        };
+        let o = odometry(&site, &s, 1);
+        assert!((f64::from(o.x) - 1.866_025_4).abs() < 1e-6, "{}", o.x);
+        assert!((f64::from(o.y) + 1.232_050_8).abs() < 1e-6, "{}", o.y);
+        assert_eq!((o.vx, o.vy), (0.5, 0.3));
+        let gps = hil_gps(&site, &Sensors::default(), &s, 1);
+        assert_eq!((gps.vn, gps.ve, gps.vel, gps.cog), (28, 51, 58, 6096));
+        let imu = hil_sensor(&site, &s, 1);
+        assert_eq!((imu.xacc, imu.yacc), (0.2, -0.1));
+        let truth = hil_state(&site, &s, 1);
+        assert_eq!((truth.vx, truth.vy, truth.yacc), (28, 51, -10));
+        let (p, v) = position_from_odometry(&site, &o);
+        assert!(
+            (p[0] - 1.0).abs() < 1e-6 && (p[1] - 2.0).abs() < 1e-6,
+            "{p:?}"
+        );
+        assert!(
+            (v[0] - 0.5).abs() < 1e-7 && (v[1] + 0.3).abs() < 1e-7,
+            "{v:?}"
+        );
+        let (p, v) = position_from_state(&site, &truth);
+        // 1e-7 degrees ≈ 1.1 cm; 1 cm/s.
+        assert!(
+            (p[0] - 1.0).abs() < 0.012 && (p[1] - 2.0).abs() < 0.012,
+            "{p:?}"
+        );
+        assert!(
+            (v[0] - 0.5).abs() < 0.011 && (v[1] + 0.3).abs() < 0.011,
+            "{v:?}"
+        );
     }
 
     /// The site of the hand-computed checks below: home 47° N 8° E at 500 m, axis 30° east of
@@ -542,6 +631,9 @@ mod tests {
         x: 10.0,
         v: 2.0,
         a: 0.5,
+        y: 0.0,
+        vy: 0.0,
+        ay: 0.0,
         g: 9.81,
     };
 

@@ -1,5 +1,6 @@
-//! Thruster commands to the airship force F_A: HIL_ACTUATOR_CONTROLS (lockstep), and
-//! ACTUATOR_OUTPUT_STATUS or SERVO_OUTPUT_RAW (real time) through the configured channel map.
+//! Thruster commands to the airship force (F_Ax, F_Ay): HIL_ACTUATOR_CONTROLS (lockstep), and
+//! ACTUATOR_OUTPUT_STATUS or SERVO_OUTPUT_RAW (real time) through the configured channel map;
+//! each channel pushes along its axis (x along the airship, y a lateral thruster).
 
 use mavlink::dialects::ardupilotmega::{
     HilActuatorControlsFlags, MavMessage, MavModeFlag, HIL_ACTUATOR_CONTROLS_DATA,
@@ -7,16 +8,18 @@ use mavlink::dialects::ardupilotmega::{
 
 use crate::config::{Channel, Thrust, ThrustSource, ThrustUnits};
 
-/// F_A = Σ newtons · clamp((u − zero)/(full − zero), −1, 1) over the channels; a missing or
-/// non-finite control is no thrust.
-pub fn force(t: &Thrust, controls: impl Fn(usize) -> Option<f64>) -> f64 {
-    t.channels
-        .iter()
-        .map(|c| match controls(c.index).filter(|u| u.is_finite()) {
+/// (F_Ax, F_Ay): each Σ newtons · clamp((u − zero)/(full − zero), −1, 1) over the channels of
+/// that axis; a missing or non-finite control is no thrust.
+pub fn force(t: &Thrust, controls: impl Fn(usize) -> Option<f64>) -> [f64; 2] {
+    let mut f = [0.0; 2];
+    for c in &t.channels {
+        let push = match controls(c.index).filter(|u| u.is_finite()) {
             Some(u) => c.newtons * ((u - c.zero) / (c.full - c.zero)).clamp(-1.0, 1.0),
             None => 0.0,
-        })
-        .sum()
+        };
+        f[c.axis as usize] += push;
+    }
+    f
 }
 
 /// The control that gives `force` on channel `c` (the inverse of [`force`] for one channel, within
@@ -25,15 +28,23 @@ pub fn control(c: &Channel, force: f64) -> f64 {
     c.zero + (c.full - c.zero) * (force / c.newtons).clamp(-1.0, 1.0)
 }
 
-/// The HIL_ACTUATOR_CONTROLS `controls` that give `force` through the whole map: each channel
-/// its share, newtons / Σ newtons, of the force (unused outputs 0). The inverse of [`force`]
-/// within the map's range.
-pub fn controls_for(t: &Thrust, force: f64) -> [f32; 16] {
-    let total: f64 = t.channels.iter().map(|c| c.newtons).sum();
+/// The HIL_ACTUATOR_CONTROLS `controls` that give `force` = (F_Ax, F_Ay) through the whole
+/// map: each channel its share, newtons / Σ newtons of its axis, of that axis' force (unused
+/// outputs 0). The inverse of [`force`] within the map's range.
+pub fn controls_for(t: &Thrust, force: [f64; 2]) -> [f32; 16] {
+    let mut total = [0.0; 2];
+    for c in &t.channels {
+        total[c.axis as usize] += c.newtons;
+    }
     let mut controls = [0.0f32; 16];
     for c in &t.channels {
-        let share = if total != 0.0 { c.newtons / total } else { 0.0 };
-        controls[c.index] = control(c, force * share) as f32;
+        let k = c.axis as usize;
+        let share = if total[k] != 0.0 {
+            c.newtons / total[k]
+        } else {
+            0.0
+        };
+        controls[c.index] = control(c, force[k] * share) as f32;
     }
     controls
 }
@@ -49,8 +60,8 @@ pub struct Command {
     pub time_usec: u64,
     pub lockstep: bool,
     pub armed: bool,
-    /// F_A, N: zero while disarmed.
-    pub force: f64,
+    /// (F_Ax, F_Ay), N: zero while disarmed.
+    pub force: [f64; 2],
 }
 
 /// Whether the autopilot says it is armed (the SAFETY_ARMED bit of `mode`).
@@ -69,13 +80,13 @@ pub fn from_hil(t: &Thrust, m: &HIL_ACTUATOR_CONTROLS_DATA) -> Command {
         force: if armed {
             force(t, |i| m.controls.get(i).map(|&u| f64::from(u)))
         } else {
-            0.0
+            [0.0; 2]
         },
     }
 }
 
-/// F_A from a real-time command message of the configured source, if `msg` is one.
-pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
+/// (F_Ax, F_Ay) from a real-time command message of the configured source, if `msg` is one.
+pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<[f64; 2]> {
     match (t.source, msg) {
         (ThrustSource::ActuatorOutputStatus, MavMessage::ACTUATOR_OUTPUT_STATUS(m)) => {
             Some(force(t, |i| {
@@ -123,6 +134,7 @@ pub fn from_realtime(t: &Thrust, msg: &MavMessage) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::Axis;
     use mavlink::dialects::ardupilotmega::{ACTUATOR_OUTPUT_STATUS_DATA, SERVO_OUTPUT_RAW_DATA};
 
     #[test]
@@ -134,19 +146,36 @@ mod tests {
                     newtons: 500.0,
                     zero: 0.0,
                     full: 1.0,
+                    axis: Axis::X,
                 },
                 Channel {
                     index: 2,
                     newtons: -100.0,
                     zero: 0.0,
                     full: 1.0,
+                    axis: Axis::X,
+                },
+                // A lateral thruster: its own sum.
+                Channel {
+                    index: 1,
+                    newtons: 80.0,
+                    zero: 0.0,
+                    full: 1.0,
+                    axis: Axis::Y,
                 },
             ],
             ..Thrust::default()
         };
-        let c = [0.5, 9.0, 2.0];
-        assert_eq!(force(&t, |i| c.get(i).copied()), 250.0 - 100.0);
-        assert_eq!(force(&t, |_| Some(f64::NAN)), 0.0);
+        let c = [0.5, -0.25, 2.0];
+        assert_eq!(force(&t, |i| c.get(i).copied()), [250.0 - 100.0, -20.0]);
+        assert_eq!(force(&t, |_| Some(f64::NAN)), [0.0, 0.0]);
+        // The stand-in's inverse, per axis.
+        let u = controls_for(&t, [100.0, 40.0]);
+        let back = force(&t, |i| Some(f64::from(u[i])));
+        assert!(
+            (back[0] - 100.0).abs() < 1e-4 && (back[1] - 40.0).abs() < 1e-4,
+            "{back:?}"
+        );
     }
 
     #[test]
@@ -157,12 +186,13 @@ mod tests {
             newtons: 250.0,
             zero: 0.5,
             full: 1.0,
+            axis: Axis::X,
         };
         let t = Thrust {
             channels: vec![half(0), half(1)],
             ..Thrust::default()
         };
-        let f = |u0: f64, u1: f64| force(&t, |i| [u0, u1].get(i).copied());
+        let f = |u0: f64, u1: f64| force(&t, |i| [u0, u1].get(i).copied())[0];
         assert_eq!(f(0.5, 0.5), 0.0);
         assert_eq!(f(1.0, 1.0), 500.0);
         assert_eq!(f(0.0, 0.0), -500.0);
@@ -171,18 +201,18 @@ mod tests {
         assert_eq!(f(2.0, -3.0), 0.0);
         // The stand-in's inverse fills every channel: MAIN1 and MAIN2 share the force.
         for want in [-320.0, -1.5, 0.0, 60.0, 499.0] {
-            let c = controls_for(&t, want);
-            let got = force(&t, |i| Some(f64::from(c[i])));
+            let c = controls_for(&t, [want, 0.0]);
+            let got = force(&t, |i| Some(f64::from(c[i])))[0];
             assert!((got - want).abs() < 1e-4, "{want} -> {got}");
         }
-        assert_eq!(controls_for(&t, 0.0)[..2], [0.5, 0.5]);
+        assert_eq!(controls_for(&t, [0.0; 2])[..2], [0.5, 0.5]);
         // The stand-in's inverse gives back the force on one channel.
         assert_eq!(control(&half(0), 125.0), 0.75);
         assert_eq!(control(&half(0), -250.0), 0.0);
         assert_eq!(
             force(&t, |i| (i == 0)
                 .then(|| control(&half(0), 60.0))
-                .or(Some(0.5))),
+                .or(Some(0.5)))[0],
             60.0
         );
     }
@@ -204,13 +234,13 @@ mod tests {
                 time_usec: 5,
                 lockstep: true,
                 armed: true,
-                force: -125.0
+                force: [-125.0, 0.0]
             }
         );
         m.mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
         m.flags = HilActuatorControlsFlags::empty();
         let c = from_hil(&t, &m);
-        assert_eq!((c.armed, c.lockstep, c.force), (false, false, 0.0));
+        assert_eq!((c.armed, c.lockstep, c.force), (false, false, [0.0; 2]));
     }
 
     #[test]
@@ -223,18 +253,18 @@ mod tests {
         };
         a.actuator[0] = 0.5;
         let msg = MavMessage::ACTUATOR_OUTPUT_STATUS(a.clone());
-        assert_eq!(from_realtime(&t, &msg), Some(250.0));
+        assert_eq!(from_realtime(&t, &msg), Some([250.0, 0.0]));
         a.active = 0; // not active: no thrust
         assert_eq!(
             from_realtime(&t, &MavMessage::ACTUATOR_OUTPUT_STATUS(a.clone())),
-            Some(0.0)
+            Some([0.0, 0.0])
         );
         t.units = ThrustUnits::Pwm;
         a.active = 1;
         a.actuator[0] = 1750.0;
         assert_eq!(
             from_realtime(&t, &MavMessage::ACTUATOR_OUTPUT_STATUS(a)),
-            Some(250.0)
+            Some([250.0, 0.0])
         );
         let servo = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
             servo1_raw: 1250,
@@ -242,10 +272,10 @@ mod tests {
         });
         assert_eq!(from_realtime(&t, &servo), None, "not the configured source");
         t.source = ThrustSource::ServoOutputRaw;
-        assert_eq!(from_realtime(&t, &servo), Some(-250.0));
+        assert_eq!(from_realtime(&t, &servo), Some([-250.0, 0.0]));
         // 0 µs: not driven, no thrust (as a pulse it would be full reverse, −500 N).
         let undriven = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA::default());
-        assert_eq!(from_realtime(&t, &undriven), Some(0.0));
+        assert_eq!(from_realtime(&t, &undriven), Some([0.0, 0.0]));
         // AUX (port 1) does not overwrite MAIN.
         let aux = MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
             port: 1,

@@ -262,6 +262,91 @@ fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
     assert!((peak - want).abs() < 0.02 * want, "{peak} vs {want}");
 }
 
+/// motion = spatial through the whole loop: a weather station blows the Ricker gust at 40° off
+/// the bow (drag mode, equal surge and sway areas), the stand-in autopilot holds the airship
+/// along its axis only (no lateral thruster, as PX4's cloudship). The run's CSV shows the gust
+/// force split cos 40° : sin 40° between the axes, the airship and the load moving sideways,
+/// and the crane's stabiliser damping the swing in both planes.
+#[test]
+fn an_oblique_weather_gust_moves_the_airship_sideways_and_both_swings_are_damped() {
+    let scratch = Scratch::new("oblique");
+    let config = scratch.file(
+        "oblique.toml",
+        concat!(
+            loop_base!(),
+            "[weather]\nlisten = \"127.0.0.1:0\"\nmode = \"drag\"\n",
+            "[fmu.parameters]\nmotion = 2\nmodel = 2\n"
+        ),
+    );
+    let (mut bridge, _) = start_bridge(&config, &scratch.0, &["--exit-when-done"]);
+    let weather = bridge
+        .address("weather endpoint listening on udp")
+        .to_string();
+    let autopilot = bridge
+        .address("autopilot link listening on tcp")
+        .to_string();
+    let (code, err) = run_standin(
+        GUST_SOURCE,
+        &[
+            os("--to"),
+            os(&weather),
+            os("--config"),
+            config.as_os_str(),
+            os("--direction"),
+            os("40"),
+        ],
+    );
+    assert_eq!(code, 0, "gust-source failed:\n{err}");
+    let (code, err) = run_standin(
+        AUTOPILOT,
+        &[
+            os("--connect"),
+            os(&autopilot),
+            os("--config"),
+            config.as_os_str(),
+        ],
+    );
+    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+
+    let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
+    let col = |name: &str| column(&header, name);
+    let g = Params::default().gust;
+    let (s, c) = 40f64.to_radians().sin_cos();
+    // Row k holds the input of step k − 1: the sample of 20 ms before (as in drag mode above).
+    // With equal areas the drag of the oblique wind is the Ricker force along 40°; f32 wind
+    // components (relative 6e-8) move it by far less than 1e-4 N.
+    let mut worst: f64 = 0.0;
+    for (k, r) in rows.iter().enumerate().skip(1) {
+        let f = ricker(&g, ((k - 1) / 5) as f64 / 50.0);
+        worst = worst
+            .max((r[col("force.gust")] - f * c).abs())
+            .max((r[col("force.gustY")] - f * s).abs());
+    }
+    eprintln!("oblique: worst |F_gust − Ricker (cos 40°, sin 40°)| = {worst:.3e} N");
+    assert!(worst < 1e-4, "{worst}");
+    let t = col("time");
+    let peak = |name: &str, from: f64, to: f64| {
+        let k = col(name);
+        rows.iter()
+            .filter(|r| (from..to).contains(&r[t]))
+            .map(|r| r[k].abs())
+            .fold(0.0, f64::max)
+    };
+    for name in ["airship.y", "load.y"] {
+        let p = peak(name, 0.0, 101.0);
+        eprintln!("oblique: peak |{name}| = {p:.3} m");
+        assert!(p > 0.1, "{name} {p}");
+    }
+    for name in ["cable.theta", "cable.phi"] {
+        let (during, after) = (peak(name, 15.0, 45.0), peak(name, 80.0, 101.0));
+        eprintln!("oblique: |{name}| peak {during:.4} rad in the gust, {after:.2e} rad after 80 s");
+        assert!(during > 0.005, "{name} swung: {during}");
+        assert!(after < 0.1 * during, "{name} damped: {after} vs {during}");
+    }
+}
+
 /// The FMU host's errors through the binary: a clear message and exit code 3, no panic.
 #[test]
 fn fmu_host_errors_are_clear_messages_and_exit_code_3() {

@@ -210,6 +210,70 @@ fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// motion = spatial in the scenario command: a 40° gust on the full model gives y motion, the
+/// three spatial figures, a load path along 40° (m_Ay = m_Ax: the response is the axial one
+/// rotated, so y_L = x_L tan 40° to 1e-9 of the path's extent), and the same CSV bit for bit
+/// through the FMU as through the library.
+#[test]
+fn a_spatial_scenario_draws_the_path_from_above_and_both_engines_agree() {
+    let out = scratch("spatial");
+    let (lib_dir, fmu_dir) = (out.join("lib"), out.join("fmu"));
+    let fmu = common::packaged_fmu();
+    for (dir, extra) in [
+        (&lib_dir, vec![]),
+        (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap()]),
+    ] {
+        let mut args = vec![
+            "--model",
+            "full",
+            "--motion",
+            "spatial",
+            "--gust.direction",
+            "0.6981317007977318",
+            "--horizon",
+            "60",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let run = crane_scenario(&args);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    for fig in [
+        "spatial_phi.png",
+        "spatial_airship_y.png",
+        "spatial_load_path.png",
+    ] {
+        assert!(lib_dir.join(fig).is_file(), "{fig}");
+    }
+    let a = std::fs::read(lib_dir.join("scenario_full.csv")).unwrap();
+    let b = std::fs::read(fmu_dir.join("scenario_full.csv")).unwrap();
+    assert!(
+        a == b,
+        "the spatial run differs between the library and the FMU"
+    );
+    let t = table(&lib_dir.join("scenario_full.csv"));
+    let (x, y) = (column(&t, "load.x"), column(&t, "load.y"));
+    let extent = x
+        .iter()
+        .zip(&y)
+        .map(|(x, y)| x.hypot(*y))
+        .fold(0.0, f64::max);
+    assert!(extent > 0.5, "{extent}");
+    let tan = 40f64.to_radians().tan();
+    let worst = x
+        .iter()
+        .zip(&y)
+        .map(|(x, y)| (y - x * tan).abs())
+        .fold(0.0, f64::max);
+    assert!(worst <= 1e-9 * extent, "{worst} of {extent}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// A CSV file as (header, rows).
 fn table(csv: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(csv).unwrap();

@@ -8,7 +8,7 @@ use model_description::{Causality, Initial, Variability};
 use super::Crane;
 use crane_model::outputs::{OutputKind, INPUTS};
 use crane_model::params::{Kind, Param, Tunability, LOAD_INERTIA, LOAD_INERTIA_DESCRIPTION};
-use crane_model::{all_outputs, Inputs, PARAMS};
+use crane_model::{all_outputs, PARAMS};
 use fmi2::{Value, Variable};
 
 /// The table, built on first use and shared, immutable, by every instance. It holds boxed
@@ -100,46 +100,38 @@ fn build() -> Vec<Variable<Crane>> {
             set: None,
         },
     });
-    // The inputs, in the order of the model's INPUTS: unit, description, the field.
-    type Field = fn(&mut Inputs) -> &mut f64;
-    let inputs: [(&str, &str, Field); INPUTS.len()] = [
+    // The inputs, in the order of the model's INPUTS (Inputs::slot): unit and description.
+    let inputs: [(&str, &str); INPUTS.len()] = [
         (
             "N",
             "External thruster force F_A, used when ctrl.airshipInternal = false",
-            |i| &mut i.fa,
         ),
         (
             "N",
             "External crane force F_C, used when ctrl.craneInternal = false",
-            |i| &mut i.fc,
         ),
         (
             "N",
             "External gust force, always added to the Ricker wavelet",
-            |i| &mut i.fgust,
         ),
         (
             "m/s",
             "Hoisting rate the hoist follows when hoist.internal = false (positive: paying out)",
-            |i| &mut i.hoist_rate,
         ),
         (
             "N",
             "External thruster force y, used when ctrl.airshipInternal = false (motion = spatial)",
-            |i| &mut i.fa_y,
         ),
         (
             "N",
             "External crane force y, used when ctrl.craneInternal = false (motion = spatial)",
-            |i| &mut i.fc_y,
         ),
         (
             "N",
             "External gust force y, always added to the wavelet's (motion = spatial)",
-            |i| &mut i.fgust_y,
         ),
     ];
-    for (name, (unit, description, field)) in INPUTS.into_iter().zip(inputs) {
+    for (k, (name, (unit, description))) in INPUTS.into_iter().zip(inputs).enumerate() {
         t.push(Variable {
             name,
             value_reference: 0,
@@ -152,9 +144,12 @@ fn build() -> Vec<Variable<Crane>> {
                 unit,
                 min: None,
                 max: None,
-                // The field of a copy: reading needs no mutable access to the instance.
-                get: Box::new(move |m| *field(&mut { m.inputs })),
-                set: Some(Box::new(move |m, v| m.set_input(|i| *field(i) = v))),
+                // The slot of a copy: reading needs no mutable access to the instance.
+                get: Box::new(move |m| {
+                    let mut i = m.inputs;
+                    *i.slot(k)
+                }),
+                set: Some(Box::new(move |m, v| m.set_input(|i| *i.slot(k) = v))),
             },
         });
     }

@@ -372,7 +372,8 @@ def test_telemetry_follows_the_gust_and_the_stabiliser_and_a_cuboid_left_alone_g
 
     # Every value the station saw is the run's, at the time it carries (float32 rounding).
     for name, column in (("CRANE_FC", "forceFC"), ("THETA", "cabletheta"), ("CUBOID_X", "cuboidx"),
-                         ("DELTA", "cabledelta"), ("CABLE_TIP", "cabletip")):
+                         ("DELTA", "cabledelta"), ("CABLE_TIP", "cabletip"), ("PHI", "cablephi"),
+                         ("CUBOID_Y", "cuboidy")):
         assert_as_recorded(named, "value", column, record, name)
     # WINCH_STATUS is HEALTHY exactly where the record's distribution is feasible (status 0, 2).
     ws = station.received("WINCH_STATUS")

@@ -34,8 +34,8 @@ command line. A scenario file (.toml or .json) may set `models`, `horizon`, `out
     \"load.m\" = 120.0
     \"ctrl.craneInternal\" = false
 
-Timed commands set a tunable parameter or an input (in.FA, in.FC, in.Fgust, in.hoistRate) at a \
-communication point t (a multiple of the output step), before that point's outputs are read:
+Timed commands set a tunable parameter or an input (in.FA, in.FC, in.Fgust, in.hoistRate, \
+in.FAy, in.FCy, in.FgustY) at a communication point t (a multiple of the output step), before that point's outputs are read:
 
     [[at]]
     t = 5.0
@@ -48,7 +48,9 @@ without the stabiliser, plus a free run.
 
 Writes <out>/scenario_<model>.csv (scenario_<case>_<model>.csv with cases; columns: time and \
 every output by its FMU name), <out>/fig10_gust.png ... fig16, crane_tensions.png, when the \
-load is hoisted hoist_length.png, hoist_tension.png and hoist_power.png, for free runs \
+load is hoisted hoist_length.png, hoist_tension.png and hoist_power.png, when a run leaves \
+the X-Z plane (--motion spatial --model full, e.g. with --gust.direction 0.7) spatial_phi.png, \
+spatial_airship_y.png and the load's path seen from above, spatial_load_path.png, for free runs \
 energy_<case>_<model>.csv and energy_balance.png, and <out>/parameters.json.";
 
 fn command() -> Command {

@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         .arg(num("frequency", format!("Gust peak frequency, Hz [default: {}]", p.gust.frequency)))
         .arg(num("t0", format!("Time of the gust peak, s [default: {}]", p.gust.t0)))
         .arg(num("rate", "Samples per simulated second [default: 50]".into()))
+        .arg(num("direction", "Direction the gust pushes along, degrees from the airship's axis towards port (the FMU's gust.direction with motion = spatial) [default: 0]".into()))
         .arg(Arg::new("log-json").long("log-json").action(ArgAction::SetTrue).help("Log one JSON object per line"))
         .arg(Arg::new("realtime").long("realtime").action(ArgAction::SetTrue).help("One sample per period on the wall clock, instead of the whole series at once"))
         .get_matches();
@@ -72,6 +73,7 @@ fn main() -> ExitCode {
         to,
         config,
         gust,
+        direction: f("direction", 0.0).to_radians(),
         rate,
         realtime: m.get_flag("realtime"),
     };

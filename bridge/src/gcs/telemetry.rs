@@ -19,7 +19,7 @@ use super::winch::{self, WinchState};
 
 /// The FMU variables read for telemetry, in [`Snapshot::values`] order: first the ones that
 /// have a name of their own, then the winches.
-pub const SIGNALS: [&str; 9] = [
+pub const SIGNALS: [&str; 11] = [
     "cable.l",
     "cable.tension",
     "cable.theta",
@@ -29,6 +29,10 @@ pub const SIGNALS: [&str; 9] = [
     "cable.tip",
     "cable.lDot",
     "cable.lDdot",
+    // motion = spatial: the swing out of the plane and the cuboid across the axis (0 in the
+    // planar model).
+    "cable.phi",
+    "cuboid.y",
 ];
 
 /// Where the hoist's l, l̇, l̈ are in SIGNALS.
@@ -48,12 +52,14 @@ pub const ARRAYS: [(u16, &str, &str); 3] = [
 ];
 
 /// NAMED_VALUE_FLOAT names (at most 10 characters) of SIGNALS[2..].
-pub const NAMED: [(&str, usize); 5] = [
+pub const NAMED: [(&str, usize); 7] = [
     ("THETA", 2),
     ("DELTA", 3),
     ("CUBOID_X", 4),
     ("CRANE_FC", 5),
     ("CABLE_TIP", 6),
+    ("PHI", 9),
+    ("CUBOID_Y", 10),
 ];
 
 /// Every FMU variable a snapshot reads, in order: SIGNALS, then the winch arrays.
@@ -262,10 +268,10 @@ pub fn debug_arrays(s: &Snapshot) -> Vec<MavMessage> {
         .collect()
 }
 
-/// The airship's position for maps: level flight at the site's altitude along its heading.
+/// The airship's position for maps: level flight at the site's altitude, heading fixed.
 pub fn position(stream: Stream, site: &Site, s: &Snapshot) -> MavMessage {
-    let (north, east) = site.ned(s.airship.x);
-    let (vn, ve) = site.ned(s.airship.v);
+    let (north, east) = site.ned(s.airship.x, s.airship.y);
+    let (vn, ve) = site.ned(s.airship.v, s.airship.vy);
     let t = time_ms(s.time);
     match stream {
         Stream::LocalPosition => MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {

@@ -362,10 +362,10 @@ impl Link for Connection {
         self.controls.as_ref().map(thrust::armed)
     }
 
-    fn force(&mut self, config: &Config, _t: f64, _: &mut Io) -> f64 {
+    fn force(&mut self, config: &Config, _t: f64, _: &mut Io) -> [f64; 2] {
         self.controls
             .as_ref()
-            .map_or(0.0, |m| thrust::from_hil(&config.thrust, m).force)
+            .map_or([0.0; 2], |m| thrust::from_hil(&config.thrust, m).force)
     }
 
     fn reanchor(&mut self) {

@@ -106,9 +106,9 @@ pub trait Link {
     /// Whether the autopilot says it is armed; `None` while it has not said (or never does).
     fn armed(&self) -> Option<bool>;
 
-    /// The thruster force for the run's next step under `config` (the run's), N; `t`: the run's
-    /// simulated time, for the log.
-    fn force(&mut self, config: &Config, t: f64, io: &mut Io) -> f64;
+    /// The thruster force (F_Ax, F_Ay) for the run's next step under `config` (the run's), N;
+    /// `t`: the run's simulated time, for the log.
+    fn force(&mut self, config: &Config, t: f64, io: &mut Io) -> [f64; 2];
 
     /// After the plant stepped.
     fn stepped(&mut self, _stats: &mut Stats) {}

@@ -87,7 +87,7 @@ pub struct UdpLink {
     /// This step's.
     deadline: Instant,
     /// The latest thruster command: its force and when it came.
-    command: Option<(f64, Instant)>,
+    command: Option<([f64; 2], Instant)>,
     /// Whether the commands are stale (thrust zero).
     stale: bool,
 }
@@ -134,7 +134,7 @@ impl Link for UdpLink {
         None
     }
 
-    fn force(&mut self, config: &Config, t: f64, io: &mut Io) -> f64 {
+    fn force(&mut self, config: &Config, t: f64, io: &mut Io) -> [f64; 2] {
         let stale_after = Duration::from_secs_f64(config.thrust.stale_after);
         match self.command {
             Some((f, at)) if at.elapsed() <= stale_after => {
@@ -154,9 +154,9 @@ impl Link for UdpLink {
                     io.events.stale_thrust = Some(true);
                     self.stale = true;
                 }
-                0.0
+                [0.0; 2]
             }
-            None => 0.0,
+            None => [0.0; 2],
         }
     }
 

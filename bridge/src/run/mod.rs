@@ -551,7 +551,7 @@ mod tests {
         lp.take_sample(
             Sample {
                 time_usec: t0 + 1_000_000 + 8_000,
-                along_axis: 3.0,
+                wind: [3.0, 0.0],
             },
             true,
         );
@@ -559,14 +559,14 @@ mod tests {
         lp.take_sample(
             Sample {
                 time_usec: t0 + 4_000,
-                along_axis: 2.0,
+                wind: [2.0, 0.0],
             },
             false,
         );
-        assert_eq!(lp.hold.force_at(t0), 0.0);
-        assert_eq!(lp.hold.force_at(t0 + 4_000), 2.0);
-        assert_eq!(lp.hold.force_at(t0 + 7_999), 2.0);
-        assert_eq!(lp.hold.force_at(t0 + 8_000), 3.0);
+        assert_eq!(lp.hold.force_at(t0), [0.0, 0.0]);
+        assert_eq!(lp.hold.force_at(t0 + 4_000), [2.0, 0.0]);
+        assert_eq!(lp.hold.force_at(t0 + 7_999), [2.0, 0.0]);
+        assert_eq!(lp.hold.force_at(t0 + 8_000), [3.0, 0.0]);
     }
 
     #[test]
@@ -582,18 +582,18 @@ mod tests {
         lp.take_sample(
             Sample {
                 time_usec: u64::MAX - 1,
-                along_axis: 4.0,
+                wind: [4.0, 0.0],
             },
             false,
         );
-        assert_eq!(lp.hold.force_at(0), 4.0);
+        assert_eq!(lp.hold.force_at(0), [4.0, 0.0]);
         lp.take_sample(
             Sample {
                 time_usec: 7,
-                along_axis: -1.0,
+                wind: [-1.0, 0.0],
             },
             true,
         );
-        assert_eq!(lp.hold.force_at(0), -1.0);
+        assert_eq!(lp.hold.force_at(0), [-1.0, 0.0]);
     }
 }

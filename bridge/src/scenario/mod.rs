@@ -12,8 +12,10 @@ use std::path::{Path, PathBuf};
 
 use crane_model::outputs::INPUTS;
 use crane_model::params::{param, Tunability};
+use crane_model::spatial::SpatialSimulation;
 use crane_model::{
-    all_outputs, Enumerated, Inputs, Outputs, Param, Params, Simulation, Variant, PARAMS,
+    all_outputs, Enumerated, Inputs, ModelError, Motion, Outputs, Param, Params, Simulation,
+    Variant, PARAMS,
 };
 use serde::Deserialize;
 
@@ -271,6 +273,59 @@ pub fn parse_models<S: AsRef<str>>(names: &[S]) -> Result<Vec<Variant>, String> 
     Ok(out)
 }
 
+/// The library's simulation of a run: planar, or spatial with `motion = spatial`
+/// (docs/spatial.md §8); the same outputs table either way, the crane's cables included.
+// One per run, built once and never moved in a loop: the size difference costs nothing.
+#[allow(clippy::large_enum_variant)]
+enum LibrarySim {
+    Planar(Simulation),
+    Spatial(SpatialSimulation),
+}
+
+impl LibrarySim {
+    fn new(p: Params) -> Result<LibrarySim, ModelError> {
+        Ok(match p.spatial.motion {
+            Motion::Planar => LibrarySim::Planar(Simulation::new(p)?),
+            Motion::Spatial => LibrarySim::Spatial(SpatialSimulation::new(p)?),
+        })
+    }
+
+    fn params(&self) -> &Params {
+        match self {
+            LibrarySim::Planar(s) => s.params(),
+            LibrarySim::Spatial(s) => s.model().params(),
+        }
+    }
+
+    fn set_params(&mut self, p: Params) -> Result<(), ModelError> {
+        match self {
+            LibrarySim::Planar(s) => s.set_params(p),
+            LibrarySim::Spatial(s) => s.set_params(p),
+        }
+    }
+
+    fn set_inputs(&mut self, i: Inputs) -> Result<(), ModelError> {
+        match self {
+            LibrarySim::Planar(s) => s.set_inputs(i),
+            LibrarySim::Spatial(s) => s.set_inputs(i.spatial()),
+        }
+    }
+
+    fn advance(&mut self, h: f64) -> Result<(), ModelError> {
+        match self {
+            LibrarySim::Planar(s) => s.advance(h),
+            LibrarySim::Spatial(s) => s.advance(h),
+        }
+    }
+
+    fn outputs(&self) -> Result<Outputs, ModelError> {
+        match self {
+            LibrarySim::Planar(s) => s.outputs(),
+            LibrarySim::Spatial(s) => Ok(s.outputs()?.with_crane(s.model().params())),
+        }
+    }
+}
+
 /// The outputs of one variant at every output step, t = 0 included: `time` and then every
 /// output of the model's table, by name.
 pub struct Run {
@@ -466,7 +521,7 @@ impl Scenario {
         self.steps()?;
         for plan in self.plans()? {
             for &variant in &self.models {
-                Simulation::new(Params {
+                LibrarySim::new(Params {
                     variant,
                     ..plan.params
                 })
@@ -515,7 +570,7 @@ impl Scenario {
     ) -> Result<Run, String> {
         let steps = self.steps()?;
         let mut run = Run::new(variant, plan.case.clone(), steps + 1);
-        let mut sim = Simulation::new(Params {
+        let mut sim = LibrarySim::new(Params {
             variant,
             ..plan.params
         })
@@ -547,13 +602,7 @@ impl Scenario {
                             .and_then(|()| sim.set_params(q).map_err(|e| e.to_string()))
                     }
                     Target::Input(i) => {
-                        let slot = match i {
-                            0 => &mut inputs.fa,
-                            1 => &mut inputs.fc,
-                            2 => &mut inputs.fgust,
-                            _ => &mut inputs.hoist_rate,
-                        };
-                        *slot = c.value;
+                        *inputs.slot(i) = c.value;
                         sim.set_inputs(inputs).map_err(|e| e.to_string())
                     }
                 };

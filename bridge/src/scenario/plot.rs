@@ -135,6 +135,26 @@ pub const HOIST_FIGURES: [Figure; 3] = [
     ),
 ];
 
+/// Drawn as well when a run leaves the X–Z plane (motion = spatial, docs/spatial.md §8): the
+/// swing out of the plane over time beside Fig. 13's θ, and [`PATH_FIGURE`].
+pub const SPATIAL_FIGURES: [Figure; 2] = [
+    per_run(
+        "spatial_phi.png",
+        "Swing angle out of the X–Z plane φ (θ is Fig. 13)",
+        "φ [rad]",
+        "cable.phi",
+    ),
+    per_run(
+        "spatial_airship_y.png",
+        "Position of the airship across its axis (to port)",
+        "y_A [m]",
+        "airship.y",
+    ),
+];
+
+/// The load's path seen from above, y against x, one line per run.
+pub const PATH_FIGURE: &str = "spatial_load_path.png";
+
 /// The energy balance of free runs ([`write_energy_plot`]).
 pub const ENERGY_FIGURE: &str = "energy_balance.png";
 
@@ -327,20 +347,110 @@ fn hoists(run: &Run) -> bool {
     l.next().is_some_and(|l0| l.any(|l| l != l0))
 }
 
-/// Draws every figure of [`FIGURES`] into `dir`, and those of [`HOIST_FIGURES`] if a run
-/// hoists, and returns the paths.
+/// Whether a run leaves the X–Z plane.
+fn spatial(run: &Run) -> bool {
+    ["cable.phi", "airship.y", "load.y"]
+        .iter()
+        .any(|name| run.values(name).any(|v| v != 0.0))
+}
+
+/// Draws every figure of [`FIGURES`] into `dir`, those of [`HOIST_FIGURES`] if a run hoists,
+/// and those of [`SPATIAL_FIGURES`] and [`PATH_FIGURE`] if a run leaves the plane, and returns
+/// the paths.
 pub fn write_plots(dir: &Path, runs: &[Run]) -> Result<Vec<PathBuf>, String> {
     register_embedded_font();
     let hoisting = runs.iter().any(hoists);
-    FIGURES
+    let leaves_plane = runs.iter().any(spatial);
+    let mut paths: Vec<PathBuf> = FIGURES
         .iter()
         .chain(HOIST_FIGURES.iter().filter(|_| hoisting))
+        .chain(SPATIAL_FIGURES.iter().filter(|_| leaves_plane))
         .map(|fig| {
             let path = dir.join(fig.file);
             draw(&path, fig, runs).map_err(|e| format!("{}: {e}", path.display()))?;
-            Ok(path)
+            Ok::<_, String>(path)
         })
-        .collect()
+        .collect::<Result<_, _>>()?;
+    if leaves_plane {
+        let path = dir.join(PATH_FIGURE);
+        draw_path(&path, runs).map_err(|e| format!("{}: {e}", path.display()))?;
+        paths.push(path);
+    }
+    Ok(paths)
+}
+
+/// The load's path seen from above: y_L against x_L, one line per run, equal scales on both
+/// axes so that a direction on the figure is a direction over the ground.
+fn draw_path(path: &Path, runs: &[Run]) -> Result<(), Box<dyn std::error::Error>> {
+    let lines: Vec<Line> = runs
+        .iter()
+        .enumerate()
+        .map(|(k, run)| Line {
+            label: Some(run_label(run)),
+            colour: run_colour(run, k),
+            width: 2,
+            points: run
+                .values("load.x")
+                .zip(run.values("load.y"))
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .collect(),
+        })
+        .collect();
+    let all = || lines.iter().flat_map(|l| l.points.iter());
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for &(x, y) in all() {
+        lo = [lo[0].min(x), lo[1].min(y)];
+        hi = [hi[0].max(x), hi[1].max(y)];
+    }
+    if lo[0] > hi[0] {
+        (lo, hi) = ([0.0; 2], [0.0; 2]);
+    }
+    // One scale: the larger span, padded, around each axis' centre; the figure's aspect.
+    let aspect = f64::from(PLOT_SIZE.0) / f64::from(PLOT_SIZE.1);
+    let half = (0.5 * (hi[0] - lo[0]) / aspect)
+        .max(0.5 * (hi[1] - lo[1]))
+        .max(0.5)
+        * 1.08;
+    let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
+    let (x_range, y_range) = (
+        centre[0] - aspect * half..centre[0] + aspect * half,
+        centre[1] - half..centre[1] + half,
+    );
+    let root = BitMapBackend::new(path, PLOT_SIZE).into_drawing_area();
+    root.fill(&WHITE)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("The load's path seen from above", ("sans-serif", 30))
+        .margin(25)
+        .margin_right(45)
+        .x_label_area_size(60)
+        .y_label_area_size(110)
+        .build_cartesian_2d(x_range, y_range)?;
+    chart
+        .configure_mesh()
+        .x_desc("x_L [m] (along the airship's axis)")
+        .y_desc("y_L [m] (to port)")
+        .axis_desc_style(("sans-serif", 22))
+        .label_style(("sans-serif", 18))
+        .draw()?;
+    for line in lines {
+        let c = line.colour;
+        let series = chart.draw_series(LineSeries::new(line.points, c.stroke_width(line.width)))?;
+        if let Some(label) = line.label {
+            series.label(label).legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3))
+            });
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .legend_area_size(45)
+        .label_font(("sans-serif", 20))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
 }
 
 /// Draws the energy-balance residual E(t) − E(0) − ∫ hoist.power dt of each free run (its

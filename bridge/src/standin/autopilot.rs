@@ -149,11 +149,12 @@ pub fn fly(o: &Options) -> Result<Flight, String> {
                     }
                 }
                 if let Some(g) = &o.gust {
-                    let m = super::gust_sample(&cfg.site, &cfg.weather, g, t, s.time_usec);
+                    let m = super::gust_sample(&cfg.site, &cfg.weather, g, 0.0, t, s.time_usec);
                     out.push(&m, &mut flight.stats);
                 }
                 let force = state.map_or(0.0, |(x, v)| -o.kp * (x - o.x_set) - o.kv * v);
-                let controls = crate::thrust::controls_for(&cfg.thrust, force);
+                // The paper's airship law along the axis; no lateral thrust.
+                let controls = crate::thrust::controls_for(&cfg.thrust, [force, 0.0]);
                 out.push(
                     &MavMessage::HIL_ACTUATOR_CONTROLS(HIL_ACTUATOR_CONTROLS_DATA {
                         time_usec: s.time_usec,

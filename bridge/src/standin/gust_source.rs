@@ -20,6 +20,8 @@ pub struct Options {
     /// Site, clock, duration and the weather mode: the bridge's config.
     pub config: Config,
     pub gust: Gust,
+    /// The direction the gust pushes along, rad from the airship's axis towards port.
+    pub direction: f64,
     /// Samples per simulated second.
     pub rate: f64,
     pub realtime: bool,
@@ -43,7 +45,7 @@ pub fn send(o: &Options) -> Result<u64, String> {
         let t = j as f64 / o.rate;
         let time_usec = cfg.time_usec(t);
         out.push(
-            &super::gust_sample(&cfg.site, &cfg.weather, &o.gust, t, time_usec),
+            &super::gust_sample(&cfg.site, &cfg.weather, &o.gust, o.direction, t, time_usec),
             &mut stats,
         );
         if o.realtime {

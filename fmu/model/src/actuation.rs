@@ -46,6 +46,20 @@ impl Inputs {
         Ok(())
     }
 
+    /// The input of index `k` in the order of [`crate::outputs::INPUTS`] (in.FA, in.FC,
+    /// in.Fgust, in.hoistRate, in.FAy, in.FCy, in.FgustY).
+    pub fn slot(&mut self, k: usize) -> &mut f64 {
+        match k {
+            0 => &mut self.fa,
+            1 => &mut self.fc,
+            2 => &mut self.fgust,
+            3 => &mut self.hoist_rate,
+            4 => &mut self.fa_y,
+            5 => &mut self.fc_y,
+            _ => &mut self.fgust_y,
+        }
+    }
+
     /// The forces' inputs as the spatial model holds them, (x, y) each.
     pub fn spatial(&self) -> crate::spatial::SpatialInputs {
         crate::spatial::SpatialInputs {
