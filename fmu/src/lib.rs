@@ -838,8 +838,8 @@ static ROLES: Resident<Vec<Option<(&'static str, Role)>>> = Resident::new(|| {
 #[cfg(test)]
 const EVENT_BYTES: usize = 2 * (1 + 8);
 
-/// Layout 6: the y inputs, then the spatial simulation if one runs (its clock and y; its model
-/// follows from the parameters).
+/// Layout 6: the y inputs, then the spatial simulation if one runs (its clock, y and the run
+/// statistic stats.swingPeak; its model follows from the parameters).
 fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec<u8>) {
     for v in [inputs.fa_y, inputs.fc_y, inputs.fgust_y] {
         out.put_f64(v);
@@ -854,6 +854,7 @@ fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec
             for v in sim.state().iter() {
                 out.put_f64(*v);
             }
+            out.put_f64(sim.swing_peak());
         }
     }
 }
@@ -881,7 +882,8 @@ fn read_spatial(
                 .map_err(|e| format!("serialized state: {e}"))?;
             sim.set_inputs(inputs.spatial())
                 .map_err(|e| format!("serialized state: {e}"))?;
-            sim.restore(clock, y)
+            let swing_peak = r.f64()?;
+            sim.restore(clock, y, swing_peak)
                 .map_err(|e| format!("serialized state: {e}"))?;
             Ok(Some(sim))
         }

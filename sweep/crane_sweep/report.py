@@ -4,7 +4,11 @@ swept variables (report.heatmaps, default the first two), one per combination of
 variables; and with report.group_by (default ctrl.law when it is swept) a summary table with one
 row per value of it and combination of the other swept variables besides the heat maps' axes
 (report/summary.csv and summary.md), and one figure per such combination with the peak-swing
-maps of every value side by side (peak_theta_deg_by_<group>….png)."""
+maps of every value side by side (peak_theta_deg_by_<group>….png). When `gust.direction` is one
+of the heat maps' axes (motion = spatial), the peak swing magnitude |s| over direction × the
+other axis as a polar map seen from above, the bow up and port to the left
+(peak_swing_deg_polar….png), one per combination of the other swept variables: a study that
+sweeps ctrl.craneInternal gets it with and without the stabiliser."""
 
 import itertools
 import math
@@ -16,6 +20,10 @@ import numpy as np
 from .runner import _fmt, check_fingerprint, read_results
 
 SWING_LIMIT_DEG = 2.0
+
+# The swept variable a polar map turns with: the gust's direction, rad from the airship's axis
+# (+X, the bow) towards port (+Y).
+DIRECTION = "gust.direction"
 
 
 def _heatmap(path, x_name, xs, y_name, ys, grid, title, label, contour=None, contour_label=None):
@@ -30,6 +38,32 @@ def _heatmap(path, x_name, xs, y_name, ys, grid, title, label, contour=None, con
     ax.set_xlabel(x_name)
     ax.set_ylabel(y_name)
     ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _polar(path, directions, r_name, rs, grid, title, label):
+    """grid[i, j]: the value at radius rs[i] and direction directions[j] (rad). Seen from above:
+    the bow (direction 0) up, port (+π/2) to the left; a sweep over the whole circle is closed."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    th, g = np.asarray(directions, float), np.asarray(grid, float)
+    if th.size > 1:
+        step = (th[-1] - th[0]) / (th.size - 1)
+        if abs(th[-1] + step - th[0] - 2 * math.pi) < 1e-6 * max(step, 1e-12):
+            th, g = np.append(th, th[0] + 2 * math.pi), np.hstack([g, g[:, :1]])
+    fig = plt.figure(figsize=(7.5, 6.5), dpi=110)
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(1)
+    mesh = ax.pcolormesh(th, np.asarray(rs, float), g, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label=label, pad=0.1)
+    _contour(ax, th, np.asarray(rs, float), g, SWING_LIMIT_DEG, f"{SWING_LIMIT_DEG:g}°")
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(f"gust direction (bow up, port left); radius: {r_name}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -249,6 +283,17 @@ def write_report(study, out_dir):
             where = ", ".join(f"{n} = {study.label(n, v)}" for n, v in fixed.items())
             title = f"{label} over {x_name} × {y_name}" + (f"\n{where}" if where else "")
             _heatmap(path, axis(x_name), xs, axis(y_name), ys, grid, title, label, level, level_label)
+            written.append(path)
+    if DIRECTION in (x_name, y_name) and "peak_swing_deg" in study.metrics:
+        r_name = y_name if x_name == DIRECTION else x_name
+        ds, rs = np.array(sorted(study.sweep[DIRECTION])), np.array(sorted(study.sweep[r_name]))
+        for combo in itertools.product(*(sorted(study.sweep[n]) for n in rest)):
+            fixed = dict(zip(rest, combo))
+            grid = _grid(rows, fixed, DIRECTION, ds, r_name, rs, "peak_swing_deg")
+            path = report / _name("peak_swing_deg_polar", study, fixed)
+            where = ", ".join(f"{n} = {study.label(n, v)}" for n, v in fixed.items())
+            _polar(path, ds, axis(r_name), rs, grid,
+                   "peak swing |s| [deg]" + (f"\n{where}" if where else ""), "peak |s| [deg]")
             written.append(path)
     group = study.report.get("group_by")
     if group is not None and group in rest and "peak_theta_deg" in study.metrics:

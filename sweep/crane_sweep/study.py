@@ -42,6 +42,7 @@ import numpy as np
 # stepper, the crane's tensions sampled every 0.05 s of simulated time (docs/performance.md).
 METRICS = {
     "peak_theta_deg": "peak |θ|, degrees",
+    "peak_swing_deg": "peak swing magnitude |s| (the cable chord's angle from the downward vertical), degrees: |θ| in the plane, both planes with motion = spatial",
     "peak_delta": "peak |δ|",
     "peak_xA": "peak |x_A|, m",
     "peak_xC": "peak |x_C|, m",
@@ -61,6 +62,7 @@ METRICS = {
 # FMU outputs each metric is computed from, read once at the end of a run.
 OUTPUTS = {
     "peak_theta_deg": ["stats.thetaPeak"],
+    "peak_swing_deg": ["stats.swingPeak"],
     "peak_delta": ["stats.deltaPeak"],
     "peak_xA": ["stats.xAPeak"],
     "peak_xC": ["stats.xCPeak"],

@@ -80,6 +80,8 @@ def metrics(study_spec, end):
     for m in study_spec["metrics"]:
         if m == "peak_theta_deg":
             out[m] = float(np.degrees(end["stats.thetaPeak"]))
+        elif m == "peak_swing_deg":
+            out[m] = float(np.degrees(end["stats.swingPeak"]))
         elif m == "settling_theta":
             # The last instant |θ| was outside the band; NaN if it is outside at the horizon
             # (not settled), 0 if it never left.

@@ -21,6 +21,7 @@
 """
 
 import csv
+import math
 import os
 import pathlib
 import shutil
@@ -91,7 +92,7 @@ def direct_metrics(fmu_path, start, horizon, band_deg):
     tensions = [f"winch[{i}].tension" for i in range(1, 9)]
     sampled = ["cable.theta", "cable.delta", "airship.x", "cuboid.x", "force.FA", "force.FC",
                "cdpm.status", "cdpm.minTensionMargin", "ctrl.strokeUse", *tensions]
-    out = [*sampled, "stats.thetaPeak", "stats.settlingTime", *STATS.values()]
+    out = [*sampled, "stats.thetaPeak", "stats.swingPeak", "stats.settlingTime", *STATS.values()]
     r = simulate_fmu(fmu_path, start_values={**start, "stats.band": band}, stop_time=horizon,
                      output_interval=0.01, output=out)
     end = {n: r[n][-1] for n in out}
@@ -100,7 +101,10 @@ def direct_metrics(fmu_path, start, horizon, band_deg):
     if abs(theta[-1]) > band:
         settle = float("nan")
     want = {"peak_theta_deg": float(np.degrees(end["stats.thetaPeak"])), "settling_theta": settle,
+            "peak_swing_deg": float(np.degrees(end["stats.swingPeak"])),
             **{m: float(end[o]) for m, o in STATS.items()}}
+    # In the plane the swing magnitude (the chord's angle from the vertical) is |θ| exactly.
+    assert want["peak_swing_deg"] == want["peak_theta_deg"], want
     # The statistics against the 10 ms samples: extrema at the internal steps are never below
     # the samples' and within 1e-3 of them; the tensions, sampled every 50 ms, within 10 % (a 1 m
     # set-point step at k_pC = 1000 N/m dips 30 N, 9 %, between the 50 ms instants).
@@ -676,3 +680,62 @@ def test_a_batch_that_raises_is_retried_twice_and_one_that_still_fails_exits_1_u
     assert _data_lines(out / "results.csv") == 6
     assert (out / "report" / "metrics.csv").is_file()
     assert_rows_equal_direct_runs(fmu_path, study, read_results(out, study))
+
+
+POLAR = """
+fmu = "{fmu}"
+horizon = 60.0
+output_step = 0.01
+batch_size = 4
+metrics = ["peak_swing_deg"]
+[fixed]
+motion = 2
+model = 2
+[[scenario]]
+name = "stabiliser"
+[[scenario]]
+name = "cuboid_held_only"
+"ctrl.kpTheta" = 0.0
+"ctrl.kvTheta" = 0.0
+"ctrl.kpDelta" = 0.0
+"ctrl.kvDelta" = 0.0
+[sweep]
+"gust.direction" = {{ values = [0.0, 1.5707963267948966, 3.141592653589793, 4.71238898038469] }}
+"gust.A" = {{ values = [150.0, 300.0] }}
+[report]
+heatmaps = ["gust.direction", "gust.A"]
+"""
+
+
+def test_the_polar_study_of_gust_directions_is_rotation_invariant_and_matches_direct_runs(tmp_path, fmu_path):
+    """motion = spatial through the whole sweep (docs/spatial.md §10): with the sway mass equal to
+    the surge mass (the default) the peak swing magnitude |s| is the same from every direction
+    to 1e-9 (rotation invariance, §7.3), it equals the chord angle's maximum over a direct fmpy
+    run's 10 ms samples of cable.theta and cable.phi (computed here: α = atan2(|a_h|, −a_z)) to
+    the statistics' 1e-3, and the report draws one polar map per scenario."""
+    study = tmp_path / "polar.toml"
+    study.write_text(POLAR.format(fmu=fmu_path))
+    out = tmp_path / "out"
+    r = cli("run", study, "--out", out)
+    assert r.returncode == 0, r.stderr
+    rows = read_results(out, load_study(study))
+    assert len(rows) == 16 and all(not row["error"] for row in rows.values())
+    by = {}
+    for row in rows.values():
+        by.setdefault((row["scenario"], row["gust.A"]), []).append(row["peak_swing_deg"])
+    for key, peaks in by.items():
+        assert len(peaks) == 4 and max(peaks) - min(peaks) <= 1e-9 * max(peaks), (key, peaks)
+    # The stabiliser's scenario at 300 N from 90°, directly (scenario 0, the defaults).
+    row = next(r for r in rows.values() if r["scenario"] == 0 and r["gust.A"] == 300.0
+               and abs(r["gust.direction"] - math.pi / 2) < 1e-12)
+    d = simulate_fmu(fmu_path, start_values={"motion": 2, "model": 2, "gust.A": 300.0,
+                                             "gust.direction": math.pi / 2},
+                     stop_time=60.0, output_interval=0.01, output=["cable.theta", "cable.phi"])
+    th, ph = d["cable.theta"], d["cable.phi"]
+    alpha = np.degrees(np.arctan2(np.hypot(np.sin(th) * np.cos(ph), np.sin(ph)), np.cos(th) * np.cos(ph)))
+    assert np.max(np.abs(ph)) > 0.01 and np.max(np.abs(th)) < 1e-9   # from the side: φ alone
+    s = float(np.max(alpha))
+    assert s * (1 - 1e-12) <= row["peak_swing_deg"] <= s * (1 + 1e-3), (row["peak_swing_deg"], s)
+    maps = sorted(p.name for p in (out / "report").glob("*.png"))
+    assert maps == ["peak_swing_deg_polar_scenario=cuboid_held_only.png",
+                    "peak_swing_deg_polar_scenario=stabiliser.png"], maps

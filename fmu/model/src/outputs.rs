@@ -62,6 +62,9 @@ pub struct Lateral {
     /// The momenta ∂T/∂ẏ_A, ∂T/∂ẏ_C.
     pub p_a: f64,
     pub p_c: f64,
+    /// Run statistic: max of the swing magnitude α = |s| (the chord's angle from the downward
+    /// vertical), rad; in the plane it is `stats.thetaPeak`.
+    pub swing_peak: f64,
 }
 
 /// What the crane's law is doing at one instant.
@@ -421,6 +424,7 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("force.gustY", "N", "Gust force y on the airship, wavelet plus external (motion = spatial)", o => o.lateral.gust; feeds GUSTY),
     out!("momentum.pAy", "N.s", "Generalised momentum dT/dyA' (motion = spatial)", o => o.lateral.p_a),
     out!("momentum.pCy", "N.s", "Generalised momentum dT/dyC' (motion = spatial)", o => o.lateral.p_c),
+    out!("stats.swingPeak", "rad", "Run statistics: max swing magnitude |s|, the cable chord's angle from the downward vertical, at the start and every internal step (both motions; planar: stats.thetaPeak)", o => o.lateral.swing_peak),
 ];
 
 /// The eight winches' outputs, in cable order.

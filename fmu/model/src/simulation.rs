@@ -624,6 +624,8 @@ impl Simulation {
         let mut o = Outputs::new(&self.model, t, &self.y, &dy, &forces, &self.reeling());
         o.control = self.control_report();
         o.stats = self.statistics;
+        // In the plane the swing magnitude is |θ|.
+        o.lateral.swing_peak = self.statistics.theta_peak;
         Ok(o)
     }
 
@@ -717,6 +719,8 @@ impl Simulation {
         let mut o = Outputs::new(&self.model, t, &self.y, &dy, &forces, &reel);
         o.control = self.control_report();
         o.stats = self.statistics;
+        // In the plane the swing magnitude is |θ|.
+        o.lateral.swing_peak = self.statistics.theta_peak;
         Ok(o)
     }
 

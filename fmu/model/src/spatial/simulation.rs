@@ -21,6 +21,9 @@ pub struct SpatialSimulation {
     y: State16,
     clock: Clock,
     inputs: SpatialInputs,
+    /// The run statistic `stats.swingPeak`: max α (the swing magnitude |s|, rad) at the start
+    /// and after every internal step.
+    swing_peak: f64,
 }
 
 impl SpatialSimulation {
@@ -36,11 +39,13 @@ impl SpatialSimulation {
         if !t0.is_finite() {
             return Err(ModelError::NonFinite { t: t0 });
         }
+        let y = initial_state(&params);
         Ok(SpatialSimulation {
             model: SpatialModel::new(params)?,
-            y: initial_state(&params),
+            y,
             clock: Clock::from_parts(t0, 0.0),
             inputs: SpatialInputs::default(),
+            swing_peak: swing_angle(&y),
         })
     }
 
@@ -72,9 +77,17 @@ impl SpatialSimulation {
         self.inputs
     }
 
-    /// Puts back a saved clock and state (an FMU state being restored).
-    pub fn restore(&mut self, clock: Clock, y: State16) -> Result<(), ModelError> {
+    /// The run statistic max α so far, rad.
+    pub fn swing_peak(&self) -> f64 {
+        self.swing_peak
+    }
+
+    /// Puts back a saved clock, state and swing peak (an FMU state being restored).
+    pub fn restore(&mut self, clock: Clock, y: State16, swing_peak: f64) -> Result<(), ModelError> {
         if !clock.now().is_finite() || !y.iter().all(|v| v.is_finite()) {
+            return Err(ModelError::NonFinite { t: clock.now() });
+        }
+        if !(swing_peak.is_finite() && swing_peak >= 0.0) {
             return Err(ModelError::NonFinite { t: clock.now() });
         }
         let x = Vec8::from_fn(|i, _| y[i]);
@@ -87,14 +100,15 @@ impl SpatialSimulation {
         }
         self.clock = clock;
         self.y = y;
+        self.swing_peak = swing_peak;
         Ok(())
     }
 
     /// The outputs now (docs/spatial.md §7): the planar names carry the x components, θ and
     /// δ1, [`Lateral`] the y components, φ and δ2; the crane's cables with
     /// [`Outputs::with_crane`]. What the 3-D model does not compute yet is NaN: the hoisting
-    /// cable's tension and the hoist's force and power (its length is fixed), and the run
-    /// statistics.
+    /// cable's tension and the hoist's force and power (its length is fixed), and the planar run
+    /// statistics (`stats.swingPeak` is the 3-D one).
     pub fn outputs(&self) -> Result<Outputs, ModelError> {
         let (t, y) = (self.clock.now(), &self.y);
         let m = &self.model;
@@ -170,6 +184,7 @@ impl SpatialSimulation {
                 gust: f.gust[1],
                 p_a: momenta[ix::YA],
                 p_c: momenta[ix::YC],
+                swing_peak: self.swing_peak,
             },
         })
     }
@@ -222,12 +237,15 @@ impl SpatialSimulation {
         let hs = h / n as f64;
         let mut y = self.y;
         let mut clock = self.clock;
+        let mut peak = self.swing_peak;
         for _ in 0..n {
             y = self.step(clock.now(), &y, hs)?;
             clock.add(hs);
+            peak = peak.max(swing_angle(&y));
         }
         self.y = y;
         self.clock = clock;
+        self.swing_peak = peak;
         Ok(())
     }
 
@@ -247,4 +265,9 @@ impl SpatialSimulation {
         }
         Ok(y_new)
     }
+}
+
+/// α at a state y (docs/spatial.md §5).
+fn swing_angle(y: &State16) -> f64 {
+    super::swing::chord_angle(y[ix::THETA], y[ix::PHI])
 }

@@ -31,6 +31,15 @@ fn g(alpha: f64) -> f64 {
     }
 }
 
+/// α, the chord's angle from the downward vertical, at swing angles θ, φ: the magnitude |s| of
+/// the swing vector (|s| = α / sin α · |a_h| and |a_h| = sin α). In the plane it is |θ|.
+pub fn chord_angle(theta: f64, phi: f64) -> f64 {
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = phi.sin_cos();
+    let (hx, hy) = (st * cp, sp);
+    (hx * hx + hy * hy).sqrt().atan2(ct * cp)
+}
+
 /// s, ṡ, d_h, ḋ_h at one state, (x, y) each.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Swing {
