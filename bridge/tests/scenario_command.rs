@@ -213,15 +213,16 @@ fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
 /// motion = spatial in the scenario command: a 40° gust on the full model gives y motion, the
 /// three spatial figures, a load path along 40° (m_Ay = m_Ax: the response is the axial one
 /// rotated, so y_L = x_L tan 40° to 1e-9 of the path's extent), and the same CSV bit for bit
-/// through the FMU as through the library.
+/// through the FMI 2.0 and the FMI 3.0 FMU as through the library.
 #[test]
 fn a_spatial_scenario_draws_the_path_from_above_and_both_engines_agree() {
     let out = scratch("spatial");
-    let (lib_dir, fmu_dir) = (out.join("lib"), out.join("fmu"));
-    let fmu = common::packaged_fmu();
+    let (lib_dir, fmu_dir, fmu3_dir) = (out.join("lib"), out.join("fmu"), out.join("fmu3"));
+    let (fmu, fmu3) = (common::packaged_fmu(), common::packaged_fmu3());
     for (dir, extra) in [
         (&lib_dir, vec![]),
         (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap()]),
+        (&fmu3_dir, vec!["--fmu", fmu3.to_str().unwrap()]),
     ] {
         let mut args = vec![
             "--model",
@@ -255,6 +256,11 @@ fn a_spatial_scenario_draws_the_path_from_above_and_both_engines_agree() {
     assert!(
         a == b,
         "the spatial run differs between the library and the FMU"
+    );
+    let c = std::fs::read(fmu3_dir.join("scenario_full.csv")).unwrap();
+    assert!(
+        a == c,
+        "the spatial run differs between the library and the FMI 3.0 FMU"
     );
     let t = table(&lib_dir.join("scenario_full.csv"));
     let (x, y) = (column(&t, "load.x"), column(&t, "load.y"));
