@@ -10,8 +10,7 @@
 #![no_main]
 
 use crane_bridge::config::Config;
-use crane_bridge::gcs::params::{self, Target};
-use crane_model::params::{param, Params};
+use crane_bridge::gcs::params;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|input: &[u8]| {
@@ -41,12 +40,7 @@ fuzz_target!(|input: &[u8]| {
                 params::table(&config, crane_fuzz::crane_description()).expect("the crane's table");
             let mut values: Vec<f64> = table
                 .iter()
-                .map(|p| match p.target {
-                    Target::Fmu(var) => {
-                        param(var).map_or(0.0, |r| r.get_number(&Params::default()))
-                    }
-                    Target::Bridge(f) => f.get(&config),
-                })
+                .map(|p| p.default_value(&config).unwrap_or(0.0))
                 .collect();
             let path = crane_fuzz::scratch_file("params.toml", text);
             if let Ok(loaded) = params::load(&path, &table, &mut values) {

@@ -26,7 +26,6 @@ use crane_bridge::tokens::StatsRequest;
 use crane_bridge::wire::signing::Signer;
 use crane_bridge::wire::stats::Dropped;
 use crane_fuzz::KEY;
-use crane_model::params::{param, Params};
 use libfuzzer_sys::fuzz_target;
 use mavlink::dialects::ardupilotmega::{
     MavMessage, MavParamType, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA, PARAM_SET_DATA,
@@ -115,11 +114,9 @@ fn table() -> (Vec<Param>, Vec<f64>) {
     let table = params::table(&config, crane_fuzz::crane_description()).expect("the crane's table");
     let values = table
         .iter()
-        .map(|p| match p.target {
-            Target::Fmu(var) => param(var)
-                .map(|r| r.get_number(&Params::default()))
-                .unwrap_or_else(|| panic!("no model default of {var}")),
-            Target::Bridge(f) => f.get(&config),
+        .map(|p| {
+            p.default_value(&config)
+                .unwrap_or_else(|| panic!("no model default of {}", p.name))
         })
         .collect();
     (table, values)

@@ -99,6 +99,18 @@ pub struct Param {
     pub unit: String,
 }
 
+impl Param {
+    /// The value in force before any change: the model's default of an FMU parameter (`None`
+    /// for a variable the model library does not know), the configuration's for a bridge field.
+    pub fn default_value(&self, config: &Config) -> Option<f64> {
+        match self.target {
+            Target::Fmu(var) => crane_model::params::param(var)
+                .map(|r| r.get_number(&crane_model::Params::default())),
+            Target::Bridge(f) => Some(f.get(config)),
+        }
+    }
+}
+
 /// A row of the FMU's: a MAVLink name for a variable, and the range the bridge lets a ground
 /// station tune it in, met with the variable's declared min/max; `None`: the variable's own
 /// domain, which must be bounded (an Enumeration's codes).
@@ -391,7 +403,7 @@ pub fn save(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crane_model::params::{param, Params};
+    use crane_model::params::param;
     use model_description::{EnumerationType, Item, SimpleType, TypeDefinitions};
 
     /// The crane FMU's description, as the packager writes it.
@@ -401,10 +413,6 @@ mod tests {
 
     fn crane_table() -> Vec<Param> {
         table(&Config::default(), &crane()).unwrap()
-    }
-
-    fn default_of(var: &str) -> Option<f64> {
-        param(var).map(|r| r.get_number(&Params::default()))
     }
 
     #[test]
@@ -417,11 +425,12 @@ mod tests {
         assert_eq!(names.len(), t.len(), "duplicate names");
         for p in &t {
             assert!(p.name.len() <= 16 && p.name.is_ascii(), "{}", p.name);
-            let default = match p.target {
-                Target::Fmu(_) if p.whole => continue,
-                Target::Fmu(var) => default_of(var).unwrap_or_else(|| panic!("{var} unknown")),
-                Target::Bridge(f) => f.get(&c),
-            };
+            if matches!(p.target, Target::Fmu(_)) && p.whole {
+                continue;
+            }
+            let default = p
+                .default_value(&c)
+                .unwrap_or_else(|| panic!("{} unknown", p.name));
             assert!(p.refuse(default).is_none(), "{}: default refused", p.name);
             if default != 0.0 {
                 for v in [0.5 * default, 1.5 * default] {

@@ -9,7 +9,6 @@ use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use crane_model::params::{param, Params};
 use mavlink::dialects::ardupilotmega::{
     MavMessage, MavParamType, HEARTBEAT_DATA, PARAM_REQUEST_LIST_DATA, PARAM_REQUEST_READ_DATA,
     PARAM_SET_DATA, PARAM_VALUE_DATA,
@@ -17,7 +16,7 @@ use mavlink::dialects::ardupilotmega::{
 
 use crate::config::{Config, GcsEndpoint};
 use crate::gcs::endpoint::Endpoint;
-use crate::gcs::params::{self, Param, Target};
+use crate::gcs::params::{self, Param};
 use crate::gcs::shared::Shared;
 use crate::tokens::StatsRequest;
 use crate::wire::framer::decode_datagram;
@@ -55,10 +54,7 @@ fn rig(param_file: &str) -> Rig {
     let table = params::table(&config, &description).unwrap();
     let values = table
         .iter()
-        .map(|p| match p.target {
-            Target::Fmu(var) => param(var).unwrap().get_number(&Params::default()),
-            Target::Bridge(f) => f.get(&config),
-        })
+        .map(|p| p.default_value(&config).unwrap())
         .collect();
     let endpoint = Endpoint::bind(
         0,
