@@ -130,7 +130,7 @@ const fn row(name: &'static str, variable: &'static str, tuning: Option<(f64, f6
 
 /// The crane's gains are non-negative (a negative gain feeds the swing); the airship's own gains
 /// (`ctrl.kpA`, ...) are left out: in the bridge the autopilot flies the airship.
-const FMU_ROWS: [FmuRow; 20] = [
+const FMU_ROWS: [FmuRow; 22] = [
     row("CTRL_KP_THETA", "ctrl.kpTheta", Some((0.0, 2000.0))),
     row("CTRL_KV_THETA", "ctrl.kvTheta", Some((0.0, 1500.0))),
     row("CTRL_KP_DELTA", "ctrl.kpDelta", Some((0.0, 2000.0))),
@@ -154,6 +154,10 @@ const FMU_ROWS: [FmuRow; 20] = [
     row("CTRL_Q_XC", "ctrl.qXC", Some((0.0, 1e4))),
     row("CTRL_Q_VC", "ctrl.qVC", Some((0.0, 1e4))),
     row("CTRL_R", "ctrl.r", Some((1e-9, 1.0))),
+    // motion = spatial: the gust's direction (a little over a turn either way) and the cuboid's
+    // set point across the axis.
+    row("GUST_DIR", "gust.direction", Some((-7.0, 7.0))),
+    row("CTRL_YC_SP", "ctrl.yCd", Some((-1.0, 1.0))),
 ];
 
 /// The bridge's rows after the per-channel thrust map.
