@@ -14,15 +14,22 @@ from helpers import Crane  # noqa: E402
 
 fmu = sys.argv[1] if len(sys.argv) > 1 else "target/fmu/CraneAirship.fmu"
 
-crane = Crane(fmu)
-crane.start()
 n = 20000
-t0 = time.perf_counter()
-for k in range(n):
-    crane.fmu.doStep(k * 0.01, 0.01)
-loop = (time.perf_counter() - t0) / n
-crane.free()
-print(f"fmpy low-level doStep loop: {loop * 1e6:.2f} us per 10 ms step ({n} steps)")
+
+
+def step_loop(**start):
+    """Seconds per 10 ms doStep of fmpy's low-level API in a Python loop of n steps."""
+    crane = Crane(fmu)
+    crane.start(**start)
+    t0 = time.perf_counter()
+    for k in range(n):
+        crane.fmu.doStep(k * 0.01, 0.01)
+    loop = (time.perf_counter() - t0) / n
+    crane.free()
+    return loop
+
+
+print(f"fmpy low-level doStep loop: {step_loop() * 1e6:.2f} us per 10 ms step ({n} steps)")
 
 for output_interval in [0.01]:
     best = min(
@@ -46,14 +53,7 @@ for rtol in [1e-10, 1e-4]:
 # motion = spatial (docs/spatial.md §8): the 3-D model with a 40° gust, one fixed 10 ms internal
 # step per doStep.
 SPATIAL = {"motion": 2, "model": 2, "gust__direction": 0.6981317007977318}
-crane = Crane(fmu)
-crane.start(**SPATIAL)
-t0 = time.perf_counter()
-for k in range(n):
-    crane.fmu.doStep(k * 0.01, 0.01)
-loop = (time.perf_counter() - t0) / n
-crane.free()
-print(f"spatial: fmpy low-level doStep loop: {loop * 1e6:.2f} us per 10 ms step ({n} steps)")
+print(f"spatial: fmpy low-level doStep loop: {step_loop(**SPATIAL) * 1e6:.2f} us per 10 ms step ({n} steps)")
 start = {k.replace("__", "."): v for k, v in SPATIAL.items()}
 best = min(
     (lambda: (lambda s: (simulate_fmu(fmu, output_interval=0.01, stop_time=100.0, start_values=start),

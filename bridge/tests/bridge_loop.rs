@@ -197,6 +197,36 @@ fn the_lockstep_loop_gives_the_same_csv_with_either_archive() {
     assert!(header.iter().any(|h| h == "winch[3].tension"));
 }
 
+/// One lockstep run with the weather endpoint: the bridge, `gust-source` (with `gust_args`)
+/// sending the whole series to it, then the stand-in autopilot flying the run; both stand-ins
+/// and the bridge exit 0. Returns the bridge's stats.
+fn weather_run(dir: &Path, config: &Path, gust_args: &[&str]) -> serde_json::Value {
+    let (mut bridge, stats) = start_bridge(config, dir, &["--exit-when-done"]);
+    let weather = bridge
+        .address("weather endpoint listening on udp")
+        .to_string();
+    let autopilot = bridge
+        .address("autopilot link listening on tcp")
+        .to_string();
+    let mut args = vec![os("--to"), os(&weather), os("--config"), config.as_os_str()];
+    args.extend(gust_args.iter().map(os));
+    let (code, err) = run_standin(GUST_SOURCE, &args);
+    assert_eq!(code, 0, "gust-source failed:\n{err}");
+    let (code, err) = run_standin(
+        AUTOPILOT,
+        &[
+            os("--connect"),
+            os(&autopilot),
+            os("--config"),
+            config.as_os_str(),
+        ],
+    );
+    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
+    let (code, log) = bridge.wait();
+    assert_eq!(code, 0, "{log}");
+    read_stats(&stats)
+}
+
 /// Drag-law mode: gust-source sends the Ricker profile as wind speeds (50 samples/s, the whole
 /// series before the run starts); the bridge turns each into ½ ρ C_d A |v| v, which gives back
 /// the Ricker force of the sample held at each step; the FMU's own gust is off. (An integration
@@ -212,31 +242,7 @@ fn drag_mode_with_gust_source_on_the_weather_endpoint_gives_the_ricker_force() {
             "[weather]\nlisten = \"127.0.0.1:0\"\nmode = \"drag\"\n"
         ),
     );
-    let (mut bridge, stats) = start_bridge(&config, &scratch.0, &["--exit-when-done"]);
-    let weather = bridge
-        .address("weather endpoint listening on udp")
-        .to_string();
-    let autopilot = bridge
-        .address("autopilot link listening on tcp")
-        .to_string();
-    let (code, err) = run_standin(
-        GUST_SOURCE,
-        &[os("--to"), os(&weather), os("--config"), config.as_os_str()],
-    );
-    assert_eq!(code, 0, "gust-source failed:\n{err}");
-    let (code, err) = run_standin(
-        AUTOPILOT,
-        &[
-            os("--connect"),
-            os(&autopilot),
-            os("--config"),
-            config.as_os_str(),
-        ],
-    );
-    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
-    let (code, log) = bridge.wait();
-    assert_eq!(code, 0, "{log}");
-    let stats = read_stats(&stats);
+    let stats = weather_run(&scratch.0, &config, &[]);
     assert_eq!(
         stats["messages_in"]["WIND_COV"], 5001,
         "every sample arrived"
@@ -278,37 +284,7 @@ fn an_oblique_weather_gust_moves_the_airship_sideways_and_both_swings_are_damped
             "[fmu.parameters]\nmotion = 2\nmodel = 2\n"
         ),
     );
-    let (mut bridge, _) = start_bridge(&config, &scratch.0, &["--exit-when-done"]);
-    let weather = bridge
-        .address("weather endpoint listening on udp")
-        .to_string();
-    let autopilot = bridge
-        .address("autopilot link listening on tcp")
-        .to_string();
-    let (code, err) = run_standin(
-        GUST_SOURCE,
-        &[
-            os("--to"),
-            os(&weather),
-            os("--config"),
-            config.as_os_str(),
-            os("--direction"),
-            os("40"),
-        ],
-    );
-    assert_eq!(code, 0, "gust-source failed:\n{err}");
-    let (code, err) = run_standin(
-        AUTOPILOT,
-        &[
-            os("--connect"),
-            os(&autopilot),
-            os("--config"),
-            config.as_os_str(),
-        ],
-    );
-    assert_eq!(code, 0, "airship-autopilot failed:\n{err}");
-    let (code, log) = bridge.wait();
-    assert_eq!(code, 0, "{log}");
+    weather_run(&scratch.0, &config, &["--direction", "40"]);
 
     let (header, rows) = read_csv(&scratch.0.join("run_1.csv"));
     let col = |name: &str| column(&header, name);

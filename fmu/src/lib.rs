@@ -552,12 +552,7 @@ impl FmuModel for Crane {
             None => out.put_u8(0),
             Some(sim) => {
                 out.put_u8(1);
-                let (hi, lo) = sim.clock().parts();
-                out.put_f64(hi);
-                out.put_f64(lo);
-                for v in sim.state().iter() {
-                    out.put_f64(*v);
-                }
+                write_clock_and_state(sim.clock(), sim.state().iter(), out);
                 out.put_f64(sim.next_step());
                 // The drive: where its command was issued, and the command (the profile
                 // follows from them exactly).
@@ -848,12 +843,7 @@ fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec
         None => out.put_u8(0),
         Some(sim) => {
             out.put_u8(1);
-            let (hi, lo) = sim.clock().parts();
-            out.put_f64(hi);
-            out.put_f64(lo);
-            for v in sim.state().iter() {
-                out.put_f64(*v);
-            }
+            write_clock_and_state(sim.clock(), sim.state().iter(), out);
             out.put_f64(sim.swing_peak());
         }
     }
@@ -888,6 +878,16 @@ fn read_spatial(
             Ok(Some(sim))
         }
         b => Err(format!("serialized state: bad spatial simulation flag {b}")),
+    }
+}
+
+/// A running simulation's clock (its two parts) and state vector, as both motions save them.
+fn write_clock_and_state<'a>(clock: Clock, y: impl Iterator<Item = &'a f64>, out: &mut Vec<u8>) {
+    let (hi, lo) = clock.parts();
+    out.put_f64(hi);
+    out.put_f64(lo);
+    for v in y {
+        out.put_f64(*v);
     }
 }
 

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use crane_model::Variant;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::{register_font, FontStyle};
 
@@ -318,6 +319,23 @@ fn draw_lines(
         .label_style(("sans-serif", 18))
         .y_label_formatter(&|v| tick(v, span))
         .draw()?;
+    draw_lines_and_legend(&mut chart, lines)?;
+    root.present()?;
+    Ok(())
+}
+
+/// A chart of both kinds: time or x_L along, a quantity or y_L up.
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The lines, each with its legend entry, and the legend box.
+fn draw_lines_and_legend<'a, 'b>(
+    chart: &mut Chart<'a, 'b>,
+    lines: Vec<Line>,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    'b: 'a,
+{
     for line in lines {
         let c = line.colour;
         // Gaps (NaN: no feasible distribution) break a line rather than spoil the axes.
@@ -337,7 +355,6 @@ fn draw_lines(
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()?;
-    root.present()?;
     Ok(())
 }
 
@@ -432,23 +449,7 @@ fn draw_path(path: &Path, runs: &[Run]) -> Result<(), Box<dyn std::error::Error>
         .axis_desc_style(("sans-serif", 22))
         .label_style(("sans-serif", 18))
         .draw()?;
-    for line in lines {
-        let c = line.colour;
-        let series = chart.draw_series(LineSeries::new(line.points, c.stroke_width(line.width)))?;
-        if let Some(label) = line.label {
-            series.label(label).legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 30, y)], c.stroke_width(3))
-            });
-        }
-    }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .legend_area_size(45)
-        .label_font(("sans-serif", 20))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
+    draw_lines_and_legend(&mut chart, lines)?;
     root.present()?;
     Ok(())
 }

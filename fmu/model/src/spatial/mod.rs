@@ -44,24 +44,24 @@ pub mod ix {
     pub const D2: usize = 7;
 }
 
+/// Where each planar initial value (x_A, x_C, θ, δ1) and its out-of-plane partner (y_A, y_C,
+/// φ, δ2) sit in X; their rates sit 8 further on.
+const HALVES: [(usize, usize); 4] = [
+    (ix::XA, ix::YA),
+    (ix::XC, ix::YC),
+    (ix::THETA, ix::PHI),
+    (ix::D1, ix::D2),
+];
+
 /// y(0) of the spatial model from the parameters: the planar initial state (x components, θ,
 /// δ1) and `params.spatial.initial` (y components, φ, δ2), in the order of [`ix`].
 pub fn initial_state(p: &Params) -> State16 {
-    let (planar, lateral) = (&p.initial, &p.spatial.initial);
     let mut y = State16::zeros();
-    for (k, (i, j)) in [
-        (ix::XA, ix::YA),
-        (ix::XC, ix::YC),
-        (ix::THETA, ix::PHI),
-        (ix::D1, ix::D2),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        y[i] = planar[k];
-        y[i + 8] = planar[k + 4];
-        y[j] = lateral[k];
-        y[j + 8] = lateral[k + 4];
+    for (k, (i, j)) in HALVES.into_iter().enumerate() {
+        for (at, from) in [(i, &p.initial), (j, &p.spatial.initial)] {
+            y[at] = from[k];
+            y[at + 8] = from[k + 4];
+        }
     }
     y
 }
@@ -69,19 +69,11 @@ pub fn initial_state(p: &Params) -> State16 {
 /// Sets both halves of the initial state from y(0) in the order of [`ix`] (the inverse of
 /// [`initial_state`]).
 pub fn set_initial_state(p: &mut Params, y: &State16) {
-    for (k, (i, j)) in [
-        (ix::XA, ix::YA),
-        (ix::XC, ix::YC),
-        (ix::THETA, ix::PHI),
-        (ix::D1, ix::D2),
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        p.initial[k] = y[i];
-        p.initial[k + 4] = y[i + 8];
-        p.spatial.initial[k] = y[j];
-        p.spatial.initial[k + 4] = y[j + 8];
+    for (k, (i, j)) in HALVES.into_iter().enumerate() {
+        for (at, to) in [(i, &mut p.initial), (j, &mut p.spatial.initial)] {
+            to[k] = y[at];
+            to[k + 4] = y[at + 8];
+        }
     }
 }
 
