@@ -164,20 +164,38 @@ fn bad_input_is_refused_before_anything_is_written() {
     }
 }
 
+/// Runs crane-scenario with `args` on the library, the FMI 2.0 FMU and the FMI 3.0 FMU (the
+/// same binary, its version detected from its modelDescription.xml), each into its own
+/// directory under `out`; returns the three directories.
+fn on_every_engine(out: &Path, args: &[&str]) -> [PathBuf; 3] {
+    let (fmu, fmu3) = (common::packaged_fmu(), common::packaged_fmu3());
+    let dirs = [out.join("lib"), out.join("fmu"), out.join("fmu3")];
+    for (dir, extra) in dirs.iter().zip([
+        vec![],
+        vec!["--fmu", fmu.to_str().unwrap()],
+        vec!["--fmu", fmu3.to_str().unwrap()],
+    ]) {
+        let mut all = args.to_vec();
+        all.extend(["--out", dir.to_str().unwrap()]);
+        all.extend(extra);
+        let run = crane_scenario(&all);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+    }
+    dirs
+}
+
 #[test]
 fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
     // Either archive: the FMI 2.0 one and the FMI 3.0 one (the same binary, its version
     // detected from its modelDescription.xml).
-    let fmu = common::packaged_fmu();
-    let fmu3 = common::packaged_fmu3();
     let out = scratch("engines");
-    let (lib_dir, fmu_dir, fmu3_dir) = (out.join("lib"), out.join("fmu"), out.join("fmu3"));
-    for (dir, extra) in [
-        (&lib_dir, vec![]),
-        (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap()]),
-        (&fmu3_dir, vec!["--fmu", fmu3.to_str().unwrap()]),
-    ] {
-        let mut args = vec![
+    let [lib_dir, fmu_dir, fmu3_dir] = on_every_engine(
+        &out,
+        &[
             "--model",
             "all",
             "--horizon",
@@ -185,17 +203,8 @@ fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
             "--no-plots",
             "--cable.length",
             "8",
-            "--out",
-            dir.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let run = crane_scenario(&args);
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-    }
+        ],
+    );
     for &v in Variant::ALL {
         let name = format!("scenario_{}.csv", v.name());
         let a = std::fs::read(lib_dir.join(&name)).unwrap();
@@ -217,14 +226,9 @@ fn the_fmu_engine_gives_the_library_results_bit_for_bit() {
 #[test]
 fn a_spatial_scenario_draws_the_path_from_above_and_both_engines_agree() {
     let out = scratch("spatial");
-    let (lib_dir, fmu_dir, fmu3_dir) = (out.join("lib"), out.join("fmu"), out.join("fmu3"));
-    let (fmu, fmu3) = (common::packaged_fmu(), common::packaged_fmu3());
-    for (dir, extra) in [
-        (&lib_dir, vec![]),
-        (&fmu_dir, vec!["--fmu", fmu.to_str().unwrap()]),
-        (&fmu3_dir, vec!["--fmu", fmu3.to_str().unwrap()]),
-    ] {
-        let mut args = vec![
+    let [lib_dir, fmu_dir, fmu3_dir] = on_every_engine(
+        &out,
+        &[
             "--model",
             "full",
             "--motion",
@@ -233,17 +237,8 @@ fn a_spatial_scenario_draws_the_path_from_above_and_both_engines_agree() {
             "0.6981317007977318",
             "--horizon",
             "60",
-            "--out",
-            dir.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let run = crane_scenario(&args);
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-    }
+        ],
+    );
     for fig in [
         "spatial_phi.png",
         "spatial_airship_y.png",
