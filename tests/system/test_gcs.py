@@ -11,6 +11,7 @@ for events (an answer, a marker command's ACK, a value in telemetry), not for wa
 
 import json
 import os
+import pathlib
 import re
 import socket
 import struct
@@ -575,12 +576,20 @@ FTP_OP = re.compile(r"^([<>]) OP seq:(\d+) sess:(\d+) opcode:(\d+) req_opcode:(\
                     r".*?(?: \[(\d+)\])? dt=")
 
 
+def documented_parameter_count():
+    """The rows of docs/gcs.md's parameter table (its section "## Parameters")."""
+    text = (pathlib.Path(__file__).resolve().parents[2] / "docs" / "gcs.md").read_text()
+    section = text.split("\n## Parameters", 1)[1].split("\n## ", 1)[0]
+    return sum(line.startswith("| `") for line in section.splitlines())
+
+
 def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_crane(fmu_path, tmp_path):
     """MAVProxy 1.8.75 first asks for the parameters by MAVFTP (its `param_ftp` default):
     OpenFileRO of `@PARAM/param.pck`. The crane has no files and answers with a NAK
     (FileNotFound), the request's sequence number plus one, its session and opcode; MAVProxy
-    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: all 27
-    parameters (docs/gcs.md's table)."""
+    gives up the download on it, without a retry, and fetches with PARAM_REQUEST_LIST: every
+    parameter of docs/gcs.md's table (one row each; a Rust test keeps that table the bridge's)."""
+    count = documented_parameter_count()
     cfg = config(tmp_path)
     stats = tmp_path / "stats.json"
     bridge = Bridge(["--fmu", fmu_path, "--config", str(cfg), "--stats", str(stats)])
@@ -589,7 +598,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
     mp = MavProxy(address, tmp_path)
     try:
         mp.wait_for("Detected vehicle 1:169")
-        received = mp.wait_for("Received 27 parameters")
+        received = mp.wait_for(f"Received {count} parameters")
         assert "(ftp)" not in received
         before = mp.lines[:mp.lines.index(received)]
         ops = [m.groups() for m in map(FTP_OP.match, before) if m]
@@ -608,7 +617,7 @@ def test_mavproxy_as_it_starts_gets_every_parameter_sets_one_and_commands_the_cr
         assert any("ftp open failed" in line for line in before), "".join(before)
         since = mp.mark()
         mp.send("param fetch")
-        mp.wait_for("Received 27 parameters", since=since)
+        mp.wait_for(f"Received {count} parameters", since=since)
         since = bridge.mark()
         mp.send("param set CTRL_KP_THETA 250")
         bridge.wait_for("parameter CTRL_KP_THETA = 250", 20, since=since)
