@@ -251,23 +251,27 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
-    /// 6: motion = spatial: the y inputs and the spatial simulation (clock and 16 states), after
-    /// everything else; the rows from `motion` on. 5: Model Exchange's held event (the drive piece's time and the next time event reported),
+    /// 7: the spatial simulation's run statistics (all of them, in the planar order) in place of
+    /// its swing peak. 6: motion = spatial: the y inputs and the spatial simulation (clock and 16
+    /// states), after everything else; the rows from `motion` on. 5: Model Exchange's held event (the drive piece's time and the next time event reported),
     /// after everything else. 4: the run statistics (stats.band, and the statistics after the sampled law's state).
     /// 3: the stabilisers (their parameters, from ctrl.law on, and the sampled law's held
     /// sample, counters and instants). 2: the hoist (its parameters, whether hoist.target and
     /// hoist.speed were set, the rate input, the drive's origin and command). 1: the release
     /// before hoisting.
-    const STATE_LAYOUT: u32 = 6;
+    const STATE_LAYOUT: u32 = 7;
     /// The release before hoisting (layout 1): its states load, with the hoist at rest at
     /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs). The release
     /// before Model Exchange (layout 4; its GUID was the table's alone): its Co-Simulation
     /// states load, with no held event. The release before the spatial model (layout 5): its
-    /// states load, planar.
+    /// states load, planar. The release before the 3-D statistics (layout 6): its spatial
+    /// states load with the statistics other than stats.swingPeak started anew at the restored
+    /// instant.
     const EARLIER_STATES: &'static [&'static str] = &[
         "{1f885eb0-49fa-7cff-f69b-dda3b5888edc}",
         "{dd127fa1-a3ef-d671-5073-72b9b4904e66}",
         "{7d10c67d-3016-4dea-133e-f3b65c6c8134}",
+        "{40b13538-f575-8eff-2941-1556e0dfeb10}",
     ];
     const LICENSE: &'static str = "MIT OR Apache-2.0";
 
@@ -727,7 +731,7 @@ impl FmuModel for Crane {
             .map_err(|e| format!("serialized state: {e}"))?;
         let event = if model_exchange { read_event(r)? } else { None };
         let spatial_sim = if spatial {
-            read_spatial(r, &p, &mut inputs)?
+            read_spatial(r, layout, &p, &mut inputs)?
         } else {
             None
         };
@@ -833,8 +837,8 @@ static ROLES: Resident<Vec<Option<(&'static str, Role)>>> = Resident::new(|| {
 #[cfg(test)]
 const EVENT_BYTES: usize = 2 * (1 + 8);
 
-/// Layout 6: the y inputs, then the spatial simulation if one runs (its clock, y and the run
-/// statistic stats.swingPeak; its model follows from the parameters).
+/// Layout 6: the y inputs, then the spatial simulation if one runs (its clock, y and, from
+/// layout 7, its run statistics; its model follows from the parameters).
 fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec<u8>) {
     for v in [inputs.fa_y, inputs.fc_y, inputs.fgust_y] {
         out.put_f64(v);
@@ -844,13 +848,14 @@ fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec
         Some(sim) => {
             out.put_u8(1);
             write_clock_and_state(sim.clock(), sim.state().iter(), out);
-            out.put_f64(sim.swing_peak());
+            write_statistics(sim.statistics(), out);
         }
     }
 }
 
 fn read_spatial(
     r: &mut ByteReader,
+    layout: u32,
     p: &Params,
     inputs: &mut Inputs,
 ) -> Result<Option<SpatialSimulation>, String> {
@@ -872,9 +877,18 @@ fn read_spatial(
                 .map_err(|e| format!("serialized state: {e}"))?;
             sim.set_inputs(inputs.spatial())
                 .map_err(|e| format!("serialized state: {e}"))?;
-            let swing_peak = r.f64()?;
-            sim.restore(clock, y, swing_peak)
-                .map_err(|e| format!("serialized state: {e}"))?;
+            if layout >= 7 {
+                let stats = read_statistics(r)?;
+                sim.restore(clock, y, stats)
+                    .map_err(|e| format!("serialized state: {e}"))?;
+            } else {
+                // Layout 6 saved the swing peak alone: the rest starts anew.
+                let swing_peak = r.f64()?;
+                let stats = *sim.statistics();
+                sim.restore(clock, y, stats)
+                    .and_then(|()| sim.restart_statistics(swing_peak))
+                    .map_err(|e| format!("serialized state: {e}"))?;
+            }
             Ok(Some(sim))
         }
         b => Err(format!("serialized state: bad spatial simulation flag {b}")),
@@ -1200,6 +1214,8 @@ mod tests {
         }
         let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
         assert_eq!((sb.state(), sb.time()), (sa.state(), sa.time()));
+        assert_eq!(sb.statistics(), sa.statistics());
+        assert!(sa.statistics().tension_samples > 500);
         assert!(sa.state()[1] != 0.0, "the gust moved the airship in y");
         // The motion row (its offset in the payload) set back to planar.
         let row = PARAMS.iter().position(|r| r.name == MOTION).unwrap();
@@ -1208,6 +1224,41 @@ mod tests {
             .load(Crane::STATE_LAYOUT, &mut ByteReader::new(&bytes))
             .unwrap_err();
         assert!(err.contains("motion"), "{err}");
+    }
+
+    /// A spatial state of layout 6 (the swing peak alone where layout 7 saves the statistics)
+    /// loads: the state goes on bit for bit, the swing peak is kept, and the other statistics
+    /// start at the restored point.
+    #[test]
+    fn a_layout_6_spatial_state_loads_with_its_swing_peak() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.params = crane_model::spatial::defaults();
+        a.params.spatial.gust_direction = 0.7;
+        a.exit_initialization().unwrap();
+        for _ in 0..2500 {
+            a.do_step(0.01).unwrap();
+        }
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        let sa = a.spatial.as_ref().unwrap();
+        let peak = sa.statistics().theta_peak;
+        let stats = 15 * 8 + 1;
+        let cut = bytes.len() - stats;
+        let old = [&bytes[..cut], &peak.to_le_bytes()].concat();
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&old);
+        b.load(6, &mut r).unwrap();
+        r.finish().unwrap();
+        let sb = b.spatial.as_ref().unwrap();
+        assert_eq!((sb.state(), sb.time()), (sa.state(), sa.time()));
+        let s = sb.statistics();
+        assert_eq!(s.theta_peak, peak);
+        assert_eq!((s.tension_samples, s.last_time), (1, sa.time()));
+        assert!(s.xa_peak > 0.0 && s.xa_peak < sa.statistics().xa_peak);
+        // As layout 7 the short payload is refused.
+        let mut c = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&old);
+        assert!(c.load(7, &mut r).and_then(|()| r.finish()).is_err());
     }
 
     #[test]

@@ -46,7 +46,7 @@ METRICS = {
     "peak_delta": "peak |δ|",
     "peak_xA": "peak |x_A|, m",
     "peak_xC": "peak |x_C|, m",
-    "settling_theta": "settling time of θ, from t = 0: the last instant |θ| was outside the band (the exit interpolated between internal steps), s (0: never outside; NaN: outside at the horizon)",
+    "settling_theta": "settling time of the swing, from t = 0: the last instant |θ| (with motion = spatial the swing magnitude |s|) was outside the band (the exit interpolated between internal steps), s (0: never outside; NaN: outside at the horizon)",
     "peak_FA": "peak |F_A|, N",
     "peak_FC": "peak |F_C| applied, N",
     "min_cable_tension": "minimum tension of the eight crane cables, N, sampled every 0.05 s (NaN where no distribution is feasible)",
@@ -67,7 +67,7 @@ OUTPUTS = {
     "peak_xA": ["stats.xAPeak"],
     "peak_xC": ["stats.xCPeak"],
     # The band's end: the run has settled if |θ| is within the band at the horizon.
-    "settling_theta": ["stats.settlingTime", "cable.theta"],
+    "settling_theta": ["stats.settlingTime", "cable.swing"],
     "peak_FA": ["stats.FAPeak"],
     "peak_FC": ["stats.FCPeak"],
     "min_cable_tension": ["stats.tensionMin"],

@@ -83,9 +83,10 @@ def metrics(study_spec, end):
         elif m == "peak_swing_deg":
             out[m] = float(np.degrees(end["stats.swingPeak"]))
         elif m == "settling_theta":
-            # The last instant |θ| was outside the band; NaN if it is outside at the horizon
-            # (not settled), 0 if it never left.
-            outside = abs(end["cable.theta"]) > np.radians(study_spec["band_deg"])
+            # The last instant the swing was outside the band; NaN if it is outside at the
+            # horizon (not settled), 0 if it never left. cable.swing is |θ| in the plane, the
+            # swing magnitude α with motion = spatial (the FMU's statistics settle on it).
+            outside = end["cable.swing"] > np.radians(study_spec["band_deg"])
             out[m] = float("nan") if outside else float(end["stats.settlingTime"])
         else:
             (name,) = OUTPUTS[m]

@@ -58,6 +58,45 @@ def test_a_40_degree_gust_gives_the_axial_path_rotated_by_40_degrees():
     assert np.max(np.abs(oblique_run["cable.phi"])) > 0.01
 
 
+def test_the_3d_run_statistics_are_the_magnitudes_of_the_sampled_path():
+    """docs/spatial.md §8 through fmpy: a 40° gust, 100 s. The 3-D model observes its state at
+    every 10 ms internal step, the same instants as these 10 ms output samples, so each
+    statistic is computed here from the samples independently and must agree to rounding
+    (1e-12 of its size): the peaks of |r_A|, |r_C|, |F_C| and of α = atan2(|a_h|, −a_z) from
+    cable.theta and cable.phi, and the settling time, the band's last exit with the crossing
+    interpolated linearly between the two samples around it."""
+    names = ["airship.x", "airship.y", "cuboid.x", "cuboid.y", "force.FC", "force.FCy",
+             "cable.theta", "cable.phi", "cable.swing", "stats.swingPeak", "stats.thetaPeak",
+             "stats.xAPeak", "stats.xCPeak", "stats.FCPeak", "stats.settlingTime",
+             "stats.tensionSamples", "stats.tensionMin"]
+    r = simulate_fmu(_fmu[0], output_interval=0.01, stop_time=100.0,
+                     start_values={**SPATIAL, "gust.direction": math.radians(40.0)}, output=names)
+    end = r[-1]
+    th, ph = r["cable.theta"], r["cable.phi"]
+    # a = (sin θ cos φ, sin φ, −cos θ cos φ): the chord's direction (docs/spatial.md §1).
+    alpha = np.arctan2(np.hypot(np.sin(th) * np.cos(ph), np.sin(ph)), np.cos(th) * np.cos(ph))
+    assert np.max(np.abs(alpha - r["cable.swing"])) <= 1e-15
+    expected = {
+        "stats.swingPeak": np.max(alpha),
+        "stats.thetaPeak": np.max(alpha),
+        "stats.xAPeak": np.max(np.hypot(r["airship.x"], r["airship.y"])),
+        "stats.xCPeak": np.max(np.hypot(r["cuboid.x"], r["cuboid.y"])),
+        "stats.FCPeak": np.max(np.hypot(r["force.FC"], r["force.FCy"])),
+    }
+    for name, want in expected.items():
+        assert want > 0.0 and abs(end[name] - want) <= 1e-12 * want, (name, end[name], want)
+    band = math.radians(0.5)
+    last = np.nonzero(alpha > band)[0][-1]
+    assert 0 < last < len(alpha) - 1, "the swing leaves the band and settles"
+    t = r["time"]
+    f = (alpha[last] - band) / (alpha[last] - alpha[last + 1])
+    settle = t[last] + f * (t[last + 1] - t[last])
+    assert abs(end["stats.settlingTime"] - settle) <= 1e-9, (end["stats.settlingTime"], settle)
+    # The crane's tension distribution every 0.05 s from t = 0 to 100 s, both ends included.
+    assert end["stats.tensionSamples"] == 2001
+    assert 400.0 < end["stats.tensionMin"] < 500.0
+
+
 def test_the_axial_gust_in_3d_is_the_planar_full_model():
     """§7.1 through fmpy: ψ_g = 0 with no out-of-plane state gives the planar full model's
     trajectory (its adaptive stepper held to 1e-13 with 10 ms steps at most) to 1e-9 of each

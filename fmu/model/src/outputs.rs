@@ -65,6 +65,8 @@ pub struct Lateral {
     /// Run statistic: max of the swing magnitude α = |s| (the chord's angle from the downward
     /// vertical), rad; in the plane it is `stats.thetaPeak`.
     pub swing_peak: f64,
+    /// The crane law's F_Cy demand before the limits, N (0 when F_C is the input).
+    pub demand: f64,
 }
 
 /// What the crane's law is doing at one instant.
@@ -425,6 +427,8 @@ pub const OUTPUTS: &[OutputSpec] = &[
     out!("momentum.pAy", "N.s", "Generalised momentum dT/dyA' (motion = spatial)", o => o.lateral.p_a),
     out!("momentum.pCy", "N.s", "Generalised momentum dT/dyC' (motion = spatial)", o => o.lateral.p_c),
     out!("stats.swingPeak", "rad", "Run statistics: max swing magnitude |s|, the cable chord's angle from the downward vertical, at the start and every internal step (both motions; planar: stats.thetaPeak)", o => o.lateral.swing_peak),
+    out!("cable.swing", "rad", "Swing magnitude |s|: the cable chord's angle from the downward vertical (both motions; planar: |theta|)", o => crate::spatial::swing::chord_angle(o.y[2], o.lateral.y[2])),
+    out!("ctrl.demandY", "N", "The law's F_Cy demand before the stroke guard and the force limit (motion = spatial; ctrl.demand is its x component)", o => o.lateral.demand),
 ];
 
 /// The eight winches' outputs, in cable order.
@@ -477,5 +481,36 @@ mod tests {
             }
         }
         assert_eq!(crane, 8 * 4 + 3);
+    }
+
+    /// The set compares whole names: a name one byte away from a crane output's (same length,
+    /// so the length check alone does not tell them apart), a prefix and an extension are not
+    /// crane outputs.
+    #[test]
+    fn needs_crane_refuses_names_near_the_crane_outputs() {
+        let crane: Vec<&str> = all_outputs()
+            .filter(|o| o.crane)
+            .map(|o| o.name)
+            .collect();
+        for name in &crane {
+            assert!(needs_crane(name), "{name}");
+            let mut near = name.as_bytes().to_vec();
+            for k in [0, near.len() - 1] {
+                near[k] = if near[k] == b'#' { b'%' } else { b'#' };
+                let near = std::str::from_utf8(&near).unwrap();
+                assert!(!needs_crane(near), "{near}");
+            }
+            assert!(!needs_crane(&name[..name.len() - 1]), "{name} prefix");
+            assert!(!needs_crane(&format!("{name}x")), "{name} extended");
+        }
+    }
+
+    /// The lookup by name: every output finds its own row, an unknown name none.
+    #[test]
+    fn output_finds_each_row_by_its_name() {
+        for o in all_outputs() {
+            assert!(std::ptr::eq(output(o.name).unwrap(), o), "{}", o.name);
+        }
+        assert!(output("cable.thetaa").is_none() && output("").is_none());
     }
 }

@@ -1243,6 +1243,7 @@ pub const HOIST_TARGET: &str = "hoist.target";
 pub const HOIST_SPEED: &str = "hoist.speed";
 pub const CONTROL_LAW: &str = "ctrl.law";
 pub const MOTION: &str = "motion";
+pub const CTRL_FC_MAX: &str = "ctrl.fcMax";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.

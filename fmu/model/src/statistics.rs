@@ -22,10 +22,11 @@
 //!   ok. A run whose horizon is a multiple of the interval is sampled at its end too.
 //!
 //! A new simulation starts them empty and observes its initial point; they are part of the FMU
-//! state.
+//! state. The spatial simulation keeps the same statistics of the rotation-invariant magnitudes
+//! ([`Magnitudes`], docs/spatial.md §8) at each of its fixed steps.
 
 use super::actuation::{CraneLaw, Forces};
-use super::cdpm::TensionStatus;
+use super::cdpm::{CraneState, TensionStatus};
 use super::dynamics::Model;
 use super::params::ix;
 use super::simulation::State;
@@ -122,27 +123,67 @@ impl Statistics {
             ..
         } = point;
         let p = model.params();
-        self.theta_peak = self.theta_peak.max(y[ix::THETA].abs());
-        self.delta_peak = self.delta_peak.max(y[ix::DELTA].abs());
-        self.xa_peak = self.xa_peak.max(y[ix::XA].abs());
-        self.xc_peak = self.xc_peak.max(y[ix::XC].abs());
-        self.fa_peak = self.fa_peak.max(f.fa.abs());
-        self.fc_peak = self.fc_peak.max(f.fc.abs());
         // As the ctrl.strokeUse output has it (Simulation::control_report).
         let stroke_use = match point.crane {
             _ if !p.control.crane_internal => 0.0,
             CraneLaw::Pd(limits) => limits.stroke_use(y[ix::XC], y[ix::VC]),
             CraneLaw::Held(_) => point.held_stroke_use,
         };
-        self.stroke_use_peak = self.stroke_use_peak.max(stroke_use);
-        self.settle(p.stats_band, t, y[ix::THETA]);
-        // The grid instant with a margin for the rounding of t (sums of steps): 1e-9 of the
-        // interval is far below any step and far above the rounding of t up to 10⁶ s.
-        if t >= self.next_tension - 1e-9 * TENSION_INTERVAL {
-            self.sample_tension(model, y, dy, f, l);
-            let k = (t / TENSION_INTERVAL + 1e-9).floor() + 1.0;
-            self.next_tension = k * TENSION_INTERVAL;
+        self.record(
+            p.stats_band,
+            t,
+            &Magnitudes {
+                swing: y[ix::THETA],
+                delta: y[ix::DELTA].abs(),
+                xa: y[ix::XA].abs(),
+                xc: y[ix::XC].abs(),
+                fa: f.fa.abs(),
+                fc: f.fc.abs(),
+                stroke_use,
+            },
+        );
+        if self.tension_due(t) {
+            let cuboid_mass = p.cuboid_mass - p.cable_rho * (l - p.cable_length);
+            let weight = (cuboid_mass + (p.load_mass + p.cable_rho * l)) * p.g;
+            let c = p
+                .crane
+                .state(y[ix::XC], y[ix::VC], dy[ix::VC], f.fc, weight);
+            self.add_tension(&c, t);
         }
+    }
+
+    /// Records one observed point's magnitudes: the extrema and the settling time of the swing
+    /// (against `band`).
+    pub fn record(&mut self, band: f64, t: f64, m: &Magnitudes) {
+        self.theta_peak = self.theta_peak.max(m.swing.abs());
+        self.delta_peak = self.delta_peak.max(m.delta);
+        self.xa_peak = self.xa_peak.max(m.xa);
+        self.xc_peak = self.xc_peak.max(m.xc);
+        self.fa_peak = self.fa_peak.max(m.fa);
+        self.fc_peak = self.fc_peak.max(m.fc);
+        self.stroke_use_peak = self.stroke_use_peak.max(m.stroke_use);
+        self.settle(band, t, m.swing);
+    }
+
+    /// Whether the crane's tension distribution is due at an observation at t: the first at or
+    /// after the next grid instant, with a margin for the rounding of t (sums of steps): 1e-9 of
+    /// the interval is far below any step and far above the rounding of t up to 10⁶ s.
+    pub fn tension_due(&self, t: f64) -> bool {
+        t >= self.next_tension - 1e-9 * TENSION_INTERVAL
+    }
+
+    /// Adds the crane's cables at t (as [`Outputs::with_crane`](crate::Outputs::with_crane)
+    /// computes them) as a tension sample and moves the grid on past t.
+    pub fn add_tension(&mut self, c: &CraneState, t: f64) {
+        self.margin_min = nan_min(self.margin_min, c.margin);
+        for t in c.tension {
+            self.tension_min = nan_min(self.tension_min, t);
+        }
+        self.status_worst = self.status_worst.max(c.status.code());
+        self.not_ok |= c.status != TensionStatus::Ok;
+        self.tension_samples += 1;
+        let k = (t / TENSION_INTERVAL + 1e-9).floor() + 1.0;
+        self.next_tension = k * TENSION_INTERVAL;
     }
 
     fn settle(&mut self, band: f64, t: f64, theta: f64) {
@@ -158,24 +199,22 @@ impl Statistics {
         self.last_time = t;
         self.last_theta = theta;
     }
+}
 
-    /// The crane's cables at this point, as [`Outputs::with_crane`](crate::Outputs::with_crane)
-    /// computes them.
-    fn sample_tension(&mut self, model: &Model, y: &State, dy: &State, f: &Forces, l: f64) {
-        let p = model.params();
-        let cuboid_mass = p.cuboid_mass - p.cable_rho * (l - p.cable_length);
-        let weight = (cuboid_mass + (p.load_mass + p.cable_rho * l)) * p.g;
-        let c = p
-            .crane
-            .state(y[ix::XC], y[ix::VC], dy[ix::VC], f.fc, weight);
-        self.margin_min = nan_min(self.margin_min, c.margin);
-        for t in c.tension {
-            self.tension_min = nan_min(self.tension_min, t);
-        }
-        self.status_worst = self.status_worst.max(c.status.code());
-        self.not_ok |= c.status != TensionStatus::Ok;
-        self.tension_samples += 1;
-    }
+/// What one observed point contributes to the statistics. In the plane: θ and the absolute
+/// values |δ|, |x_A|, |x_C|, |F_A|, |F_C|; in 3-D the rotation-invariant magnitudes that reduce
+/// to them there: α = |s| (≥ 0) for the swing, |(δ1, δ2)|, |r_A|, |r_C| and the horizontal
+/// forces' magnitudes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Magnitudes {
+    /// The swing, signed in the plane (θ, for the settling time's interpolated crossing).
+    pub swing: f64,
+    pub delta: f64,
+    pub xa: f64,
+    pub xc: f64,
+    pub fa: f64,
+    pub fc: f64,
+    pub stroke_use: f64,
 }
 
 impl Default for Statistics {

@@ -431,3 +431,240 @@ fn reduced_is_refused_with_spatial() {
         assert!(SpatialSimulation::new(p).is_err());
     }
 }
+
+/// The run statistics of a planar and a spatial run of `base` (motion set here), 100 s in 10 ms
+/// advances, the planar stepper at tolerance 1e-13 within 10 ms steps.
+fn statistics_pair(base: Params, psi: f64) -> (crane_model::Statistics, crane_model::Statistics) {
+    let mut base = base;
+    base.solver.tolerance = 1e-13;
+    base.solver.max_step = 0.01;
+    let mut planar = Simulation::new(base).unwrap();
+    let mut sp = base;
+    sp.spatial.motion = Motion::Spatial;
+    sp.spatial.gust_direction = deg(psi);
+    let mut sim = SpatialSimulation::new(sp).unwrap();
+    for _ in 0..10_000 {
+        planar.advance(0.01).unwrap();
+        sim.advance(0.01).unwrap();
+    }
+    (*planar.statistics(), *sim.statistics())
+}
+
+/// docs/spatial.md §8: in the plane the 3-D statistics are the planar ones. The planar stepper
+/// observes at each of its internal steps (denser than 10 ms at tolerance 1e-13), the spatial
+/// one every 10 ms, so a peak between two 10 ms points is read lower by at most |f''| h² / 8:
+/// with the swing's ω ≈ 0.8 rad/s that is 1e-5 of θ's peak, and the forces, with the cable's
+/// faster bending in them, are held to the same 1e-5 (measured: 5e-8 for θ, 2e-6 for F_C).
+/// What does not depend on the density is held to 1e-9: the settling time (an exit late in
+/// the run, both interpolating over the same 10 ms points), |x_A|'s slow peak, and the tension
+/// samples, taken at the same instants (measured: 1e-15).
+#[test]
+fn statistics_in_the_plane_are_the_planar_models() {
+    let base = Params {
+        variant: Variant::Full,
+        ..Params::default()
+    };
+    let (a, b) = statistics_pair(base, 0.0);
+    let close = |name: &str, x: f64, y: f64, rel: f64| {
+        assert!((x - y).abs() <= rel * x.abs(), "{name}: {x} against {y}");
+    };
+    close("thetaPeak", a.theta_peak, b.theta_peak, 1e-5);
+    close("deltaPeak", a.delta_peak, b.delta_peak, 1e-5);
+    close("xCPeak", a.xc_peak, b.xc_peak, 1e-5);
+    close("FAPeak", a.fa_peak, b.fa_peak, 1e-5);
+    close("FCPeak", a.fc_peak, b.fc_peak, 1e-5);
+    close("strokeUsePeak", a.stroke_use_peak, b.stroke_use_peak, 1e-5);
+    close("xAPeak", a.xa_peak, b.xa_peak, 1e-9);
+    close("settlingTime", a.settling_time, b.settling_time, 1e-9);
+    close("tensionMin", a.tension_min, b.tension_min, 1e-9);
+    close("tensionMarginMin", a.margin_min, b.margin_min, 1e-9);
+    assert!(a.settling_time > 10.0, "the swing leaves the band");
+    assert_eq!(
+        (a.tension_samples, a.status_worst, a.not_ok),
+        (b.tension_samples, b.status_worst, b.not_ok)
+    );
+    assert_eq!(b.tension_samples, 2001, "every 0.05 s of 100 s, both ends");
+}
+
+/// §7.3 for the statistics: with m_Ay = m_Ax a 40° gust gives the 0° run's magnitudes (the
+/// path is the same rotated to 1e-9 of its peak, so each statistic is held to 1e-9 of itself).
+/// A statistic that read one component (|x_A| for |r_A|) would be cos 40° = 0.77 of it. The
+/// crane's tensions differ: its eight cables are not symmetric under the rotation.
+#[test]
+fn statistics_are_rotation_invariant() {
+    let base = Params {
+        variant: Variant::Full,
+        ..Params::default()
+    };
+    let (_, a) = statistics_pair(base, 0.0);
+    let (_, b) = statistics_pair(base, 40.0);
+    let pairs = [
+        ("swing", a.theta_peak, b.theta_peak),
+        ("delta", a.delta_peak, b.delta_peak),
+        ("rA", a.xa_peak, b.xa_peak),
+        ("rC", a.xc_peak, b.xc_peak),
+        ("FA", a.fa_peak, b.fa_peak),
+        ("FC", a.fc_peak, b.fc_peak),
+        ("stroke use", a.stroke_use_peak, b.stroke_use_peak),
+        ("settling", a.settling_time, b.settling_time),
+    ];
+    for (name, x, y) in pairs {
+        assert!((x - y).abs() <= 1e-9 * x.abs(), "{name}: {x} against {y}");
+    }
+    assert!(b.tension_min.is_finite() && (b.tension_min - a.tension_min).abs() > 1.0);
+    assert_eq!(b.tension_samples, a.tension_samples);
+}
+
+/// One 10 ms point of [`limited_run`].
+struct Limited {
+    /// The airship, the cuboid and the load, (x, y) each.
+    path: [[f64; 2]; 3],
+    /// (F_Cx, F_Cy) applied.
+    fc: [f64; 2],
+    saturated: bool,
+    guarded: bool,
+}
+
+/// The run of [`positions`] with the crane's force and the limits' flags, every 10 ms.
+fn limited_run(p: Params, steps: usize) -> Vec<Limited> {
+    let mut sim = SpatialSimulation::new(p).unwrap();
+    (0..steps)
+        .map(|_| {
+            sim.advance(0.01).unwrap();
+            let o = sim.outputs().unwrap();
+            let y = sim.state();
+            let load = sim.model().load_position(&Vec8::from_fn(|i, _| y[i]));
+            Limited {
+                path: [[y[0], y[1]], [y[0] + y[2], y[1] + y[3]], [load[0], load[1]]],
+                fc: [o.forces.fc, o.lateral.fc],
+                saturated: o.control.saturated,
+                guarded: o.control.guarded,
+            }
+        })
+        .collect()
+}
+
+/// docs/spatial.md §5, eq. 5.2: the stabiliser's limits in 3-D, once with the stroke
+/// (ctrl.xcMax = 0.2 m) and once with the force (ctrl.fcMax = 25 N) below what the default gust
+/// makes the law use (0.32 m, 28.6 N), so that each binds:
+/// - |F_C| ≤ fcMax at every 10 ms point (to rounding, 1e-12 N);
+/// - at 40° (m_Ay = m_Ax) the positions are the 0° run's rotated, to 1e-9 of their peak: the
+///   limits are rotation-invariant;
+/// - the guarded cuboid stays within the stroke, to the guard's overshoot (the stop is
+///   planned at half of fcMax, the rest absorbs the load's pull; measured 0.2 m + 2.4 mm);
+/// - the 0° run is the planar model's with the same limits (docs/control.md §3, bit for bit
+///   the same force law on the axis, `limits.rs`). Not to 1e-9 here: the limits put kinks in
+///   F_C(t), which the planar adaptive stepper meets and the fixed 10 ms step straddles, an
+///   error at each switch that shrinks with the step (x_C with the guard binding: 1.1e-4,
+///   5.5e-5, 1.2e-5 of its peak at 10, 5, 2.5 ms; this is the step's error, not a difference of
+///   the models). x_A is held to 1e-6 of its peak, x_C to 5e-4 and F_C to 1.5e-2 (the guard's
+///   gain, 1125 N·s/m, turns 1 mm/s into 1 N; measured at 10 ms: 1.3e-7, 1.1e-4, 6.4e-3).
+#[test]
+fn the_limits_bind_alike_in_every_direction() {
+    for (xc_max, fc_max) in [(0.2, 300.0), (1.5, 25.0)] {
+        let mut p = spatial::defaults();
+        p.control.xc_max = xc_max;
+        p.control.fc_max = fc_max;
+        let reference = limited_run(p, 6000);
+        let guarded = xc_max < 1.0;
+        if guarded {
+            assert!(reference.iter().any(|r| r.guarded), "the stroke guard acts");
+        } else {
+            assert!(
+                reference.iter().any(|r| r.saturated),
+                "the force limit binds"
+            );
+        }
+        let mut rotated = p;
+        rotated.spatial.gust_direction = deg(40.0);
+        let run = limited_run(rotated, 6000);
+        for r in reference.iter().chain(&run) {
+            assert!(r.fc[0].hypot(r.fc[1]) <= fc_max + 1e-12, "{:?}", r.fc);
+        }
+        let (s, c) = deg(40.0).sin_cos();
+        for body in 0..3 {
+            let peak = reference
+                .iter()
+                .map(|r| r.path[body][0].hypot(r.path[body][1]))
+                .fold(0.0, f64::max);
+            let err = reference
+                .iter()
+                .zip(&run)
+                .map(|(r, q)| {
+                    let [x, y] = r.path[body];
+                    (q.path[body][0] - (c * x - s * y)).hypot(q.path[body][1] - (s * x + c * y))
+                })
+                .fold(0.0, f64::max);
+            assert!(err <= 1e-9 * peak, "body {body}: {:e}", err / peak);
+        }
+        let cuboid = run
+            .iter()
+            .map(|r| (r.path[1][0] - r.path[0][0]).hypot(r.path[1][1] - r.path[0][1]))
+            .fold(0.0, f64::max);
+        println!("xcMax {xc_max}, fcMax {fc_max}: the cuboid's peak excursion {cuboid:.4} m");
+        if guarded {
+            assert!(cuboid > 0.19 && cuboid <= 0.203, "{cuboid}");
+        }
+        let mut base = p;
+        base.spatial.motion = Motion::Planar;
+        base.solver.tolerance = 1e-13;
+        base.solver.max_step = 0.01;
+        let mut planar = Simulation::new(base).unwrap();
+        let mut peak = [0.0f64; 3];
+        let mut err = [0.0f64; 3];
+        for r in &reference {
+            planar.advance(0.01).unwrap();
+            let y = planar.state();
+            let f = planar.outputs().unwrap().forces.fc;
+            let pairs = [
+                (r.path[0][0], y[0]),
+                (r.path[1][0] - r.path[0][0], y[1]),
+                (r.fc[0], f),
+            ];
+            for (k, (ours, theirs)) in pairs.into_iter().enumerate() {
+                peak[k] = peak[k].max(theirs.abs());
+                err[k] = err[k].max((ours - theirs).abs());
+            }
+        }
+        for (k, bound) in [1e-6 * peak[0], 5e-4 * peak[1], 1.5e-2 * peak[2]]
+            .into_iter()
+            .enumerate()
+        {
+            println!("  planar {k}: {:.2e} of {:.3}", err[k] / peak[k], peak[k]);
+            assert!(err[k] <= bound, "{k}: {:e}", err[k] / peak[k]);
+        }
+    }
+}
+
+/// A crane that cannot push ctrl.fcMax in every horizontal direction even at home (the
+/// envelope's lightest: 5 m of cable, m_L = 10 kg, m_C = 20 kg, 368 N of weight against 300 N
+/// sideways) has no stroke disk: refused, naming ctrl.fcMax, unless the force is lowered or
+/// the internal law is off (then its limits do not apply). Retuning mid-run keeps the stroke.
+#[test]
+fn a_crane_too_light_for_fc_max_in_every_direction_is_refused() {
+    let mut p = spatial::defaults();
+    p.cable_length = 5.0;
+    p.load_mass = 10.0;
+    p.cuboid_mass = 20.0;
+    let err = SpatialModel::new(p).unwrap_err().to_string();
+    assert!(err.contains("ctrl.fcMax") && err.contains("every"), "{err}");
+    p.control.fc_max = 200.0;
+    let model = SpatialModel::new(p).unwrap();
+    let stroke = model.limits().xc_max;
+    assert!(stroke > 0.3 && stroke < 1.5, "{stroke}");
+    let mut q = p;
+    q.control.fc_max = 300.0;
+    q.control.crane_internal = false;
+    assert!(SpatialModel::new(q).is_ok());
+    // A retune that leaves the stroke's inputs alone keeps it; one that changes them searches.
+    let mut sim = SpatialSimulation::new(p).unwrap();
+    let mut r = p;
+    r.spatial.gust_direction = 1.0;
+    sim.set_params(r).unwrap();
+    assert_eq!(sim.model().limits().xc_max, stroke);
+    r.control.fc_max = 150.0;
+    sim.set_params(r).unwrap();
+    assert!(sim.model().limits().xc_max > stroke);
+    r.control.fc_max = 300.0;
+    assert!(sim.set_params(r).is_err());
+}

@@ -14,6 +14,7 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::actuation::ricker;
 use crate::coefficients::Coefficients;
+use crate::control::limits::{stroke_radius, Limited2, Limits};
 use crate::control::Law;
 use crate::dual::{Dual, Scalar};
 use crate::enumeration::Enumerated;
@@ -118,6 +119,18 @@ pub struct SpatialInputs {
 pub struct SpatialModel {
     params: Params,
     c: Coefficients,
+    /// The crane's limits on the horizontal plane, with the stroke radius the workspace allows
+    /// (docs/spatial.md §5).
+    limits: Limits,
+}
+
+/// What the crane's internal law asks and applies at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CraneDemand {
+    /// The rotation-invariant law's (F_Cx, F_Cy) before the limits, N.
+    pub demand: [f64; 2],
+    /// After the stroke guard and the force limit.
+    pub limited: Limited2,
 }
 
 impl SpatialModel {
@@ -125,6 +138,27 @@ impl SpatialModel {
     /// refuses planar motion and the reduced variants (docs/spatial.md §4: the paper's reduction
     /// has no unique 3-D analogue) and checks M at the initial state.
     pub fn new(params: Params) -> Result<SpatialModel, ModelError> {
+        SpatialModel::with_stroke(params, None)
+    }
+
+    /// The model of a retuned parameter set (mid-run): as [`SpatialModel::new`], with this
+    /// model's stroke radius when nothing it depends on changed (the search costs ≈ 500
+    /// feasibility tests, docs/spatial.md §5).
+    pub fn retuned(&self, params: Params) -> Result<SpatialModel, ModelError> {
+        let inputs = |p: &Params| {
+            (
+                p.crane.geometry,
+                p.control.crane_internal,
+                p.control.fc_max.to_bits(),
+                p.control.xc_max.to_bits(),
+                p.crane_weight().to_bits(),
+            )
+        };
+        let same = inputs(&self.params) == inputs(&params);
+        SpatialModel::with_stroke(params, same.then_some(self.limits.xc_max))
+    }
+
+    fn with_stroke(params: Params, stroke: Option<f64>) -> Result<SpatialModel, ModelError> {
         params.validate()?;
         if params.spatial.motion != Motion::Spatial {
             return Err(ModelError::Parameter {
@@ -170,8 +204,25 @@ impl SpatialModel {
                 ),
             });
         }
+        // The limits act on the internal law only; without it the stroke is not searched.
+        let ctl = &params.control;
+        let stroke = match stroke {
+            Some(s) => s,
+            None if ctl.crane_internal => stroke_radius(&params),
+            None => ctl.xc_max,
+        };
+        if stroke == 0.0 {
+            return Err(ModelError::Parameter {
+                name: crate::params::CTRL_FC_MAX,
+                value: ctl.fc_max,
+                reason: "motion = spatial: the crane cannot apply this force in every \
+                         horizontal direction even at home (docs/spatial.md §5); lower it"
+                    .into(),
+            });
+        }
         let model = SpatialModel {
             c: Coefficients::new(&params),
+            limits: Limits::with_stroke(&params, stroke),
             params,
         };
         let y0 = initial_state(&params);
@@ -192,6 +243,11 @@ impl SpatialModel {
 
     pub fn coefficients(&self) -> &Coefficients {
         &self.c
+    }
+
+    /// The crane's limits; `xc_max` is the stroke radius the laws keep.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
     }
 
     /// a0 for the sway axis: the surge mass m_Ax replaced by m_Ay.
@@ -414,20 +470,9 @@ impl SpatialModel {
         } else {
             inputs.fa
         };
-        let fc = if ctl.crane_internal {
-            let sw = swing::Swing::of(y);
-            let set = [ctl.xc_d, sp.yc_d];
-            std::array::from_fn(|k| {
-                (sw.s[k] * ctl.kp_theta
-                    + sw.s_dot[k] * ctl.kv_theta
-                    + sw.d_h[k] * ctl.kp_delta
-                    + sw.d_h_dot[k] * ctl.kv_delta)
-                    * ctl.sign
-                    - (y[ix::XC + k] - set[k]) * ctl.kp_c
-                    - y[8 + ix::XC + k] * ctl.kv_c
-            })
-        } else {
-            inputs.fc
+        let fc = match self.crane_demand(y) {
+            Some(c) => c.limited.force,
+            None => inputs.fc,
         };
         let g = ricker(&p.gust, t);
         let (s, c) = sp.gust_direction.sin_cos();
@@ -437,6 +482,32 @@ impl SpatialModel {
             fc,
             gust: [inputs.fgust[0] + g * c, inputs.fgust[1] + g * s],
         }
+    }
+
+    /// The rotation-invariant stabiliser's demand (docs/spatial.md §5, eq. 5.1) and the force
+    /// after the limits (eq. 5.2); `None` when F_C is the input (`ctrl.craneInternal = false`).
+    pub fn crane_demand(&self, y: &State16) -> Option<CraneDemand> {
+        let ctl = &self.params.control;
+        if !ctl.crane_internal {
+            return None;
+        }
+        let sw = swing::Swing::of(y);
+        let set = [ctl.xc_d, self.params.spatial.yc_d];
+        let demand = std::array::from_fn(|k| {
+            (sw.s[k] * ctl.kp_theta
+                + sw.s_dot[k] * ctl.kv_theta
+                + sw.d_h[k] * ctl.kp_delta
+                + sw.d_h_dot[k] * ctl.kv_delta)
+                * ctl.sign
+                - (y[ix::XC + k] - set[k]) * ctl.kp_c
+                - y[8 + ix::XC + k] * ctl.kv_c
+        });
+        let r = [y[ix::XC], y[ix::YC]];
+        let v = [y[8 + ix::XC], y[8 + ix::YC]];
+        Some(CraneDemand {
+            demand,
+            limited: self.limits.apply_2d(demand, r, v),
+        })
     }
 
     /// ẏ = (Ẋ, Ẍ) at time t.

@@ -12,7 +12,7 @@ use crate::hoisting::Reeling;
 use crate::outputs::{ControlReport, Lateral, Outputs};
 use crate::params::{Params, Tunability, PARAMS};
 use crate::simulation::Clock;
-use crate::statistics::Statistics;
+use crate::statistics::{Magnitudes, Statistics};
 
 /// The model with its state in time.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,9 +21,9 @@ pub struct SpatialSimulation {
     y: State16,
     clock: Clock,
     inputs: SpatialInputs,
-    /// The run statistic `stats.swingPeak`: max α (the swing magnitude |s|, rad) at the start
-    /// and after every internal step.
-    swing_peak: f64,
+    /// The run statistics, observed at the start and after every internal step (docs/spatial.md
+    /// §8): the rotation-invariant magnitudes; `theta_peak` is `stats.swingPeak`, max α.
+    stats: Statistics,
 }
 
 impl SpatialSimulation {
@@ -40,13 +40,17 @@ impl SpatialSimulation {
             return Err(ModelError::NonFinite { t: t0 });
         }
         let y = initial_state(&params);
-        Ok(SpatialSimulation {
+        let mut sim = SpatialSimulation {
             model: SpatialModel::new(params)?,
             y,
             clock: Clock::from_parts(t0, 0.0),
             inputs: SpatialInputs::default(),
-            swing_peak: swing_angle(&y),
-        })
+            stats: Statistics::empty(t0),
+        };
+        let mut stats = sim.stats;
+        sim.observe(&mut stats, t0, &y)?;
+        sim.stats = stats;
+        Ok(sim)
     }
 
     /// Replaces the parameters mid-run: only the tunable ones may differ (gains, set points, the
@@ -65,7 +69,7 @@ impl SpatialSimulation {
         }
         // The fixed parameters hold y(0) and M's coefficients: the new set is as valid as the
         // old, and M at the running state is unchanged.
-        self.model = SpatialModel::new(params)?;
+        self.model = self.model.retuned(params)?;
         Ok(())
     }
 
@@ -77,17 +81,19 @@ impl SpatialSimulation {
         self.inputs
     }
 
-    /// The run statistic max α so far, rad.
-    pub fn swing_peak(&self) -> f64 {
-        self.swing_peak
+    /// The run statistics so far.
+    pub fn statistics(&self) -> &Statistics {
+        &self.stats
     }
 
-    /// Puts back a saved clock, state and swing peak (an FMU state being restored).
-    pub fn restore(&mut self, clock: Clock, y: State16, swing_peak: f64) -> Result<(), ModelError> {
+    /// Puts back a saved clock, state and run statistics (an FMU state being restored).
+    pub fn restore(
+        &mut self,
+        clock: Clock,
+        y: State16,
+        stats: Statistics,
+    ) -> Result<(), ModelError> {
         if !clock.now().is_finite() || !y.iter().all(|v| v.is_finite()) {
-            return Err(ModelError::NonFinite { t: clock.now() });
-        }
-        if !(swing_peak.is_finite() && swing_peak >= 0.0) {
             return Err(ModelError::NonFinite { t: clock.now() });
         }
         let x = Vec8::from_fn(|i, _| y[i]);
@@ -100,15 +106,15 @@ impl SpatialSimulation {
         }
         self.clock = clock;
         self.y = y;
-        self.swing_peak = swing_peak;
+        self.stats = stats;
         Ok(())
     }
 
     /// The outputs now (docs/spatial.md §7): the planar names carry the x components, θ and
     /// δ1, [`Lateral`] the y components, φ and δ2; the crane's cables with
-    /// [`Outputs::with_crane`]. What the 3-D model does not compute yet is NaN: the hoisting
-    /// cable's tension and the hoist's force and power (its length is fixed), and the planar run
-    /// statistics (`stats.swingPeak` is the 3-D one).
+    /// [`Outputs::with_crane`]; the run statistics are the 3-D magnitudes (docs/spatial.md §8).
+    /// What the 3-D model does not compute yet is NaN: the hoisting cable's tension and the
+    /// hoist's force and power (its length is fixed).
     pub fn outputs(&self) -> Result<Outputs, ModelError> {
         let (t, y) = (self.clock.now(), &self.y);
         let m = &self.model;
@@ -124,19 +130,6 @@ impl SpatialSimulation {
         let pick =
             |idx: [usize; 4]| -> [f64; 8] { std::array::from_fn(|k| y[idx[k % 4] + 8 * (k / 4)]) };
         let acc = |idx: [usize; 4]| -> [f64; 4] { std::array::from_fn(|k| dy[8 + idx[k]]) };
-        let mut stats = Statistics::empty(t);
-        for v in [
-            &mut stats.theta_peak,
-            &mut stats.delta_peak,
-            &mut stats.xa_peak,
-            &mut stats.xc_peak,
-            &mut stats.fa_peak,
-            &mut stats.fc_peak,
-            &mut stats.stroke_use_peak,
-            &mut stats.settling_time,
-        ] {
-            *v = f64::NAN;
-        }
         let l = p.cable_length;
         Ok(Outputs {
             time: t,
@@ -164,17 +157,20 @@ impl SpatialSimulation {
             hoist_force: f64::NAN,
             hoist_power: f64::NAN,
             crane: Default::default(),
-            control: if p.control.crane_internal {
-                ControlReport {
+            control: match m.crane_demand(y) {
+                Some(c) => ControlReport {
                     active: Some(Law::Pd),
-                    // The 3-D law has no limits yet: the demand is the force.
-                    demand: f.fc[0],
+                    demand: c.demand[0],
+                    saturated: c.limited.saturated,
+                    guarded: c.limited.guarded,
+                    stroke_use: m
+                        .limits()
+                        .stroke_use_2d([y[ix::XC], y[ix::YC]], [y[8 + ix::XC], y[8 + ix::YC]]),
                     ..ControlReport::default()
-                }
-            } else {
-                ControlReport::default()
+                },
+                None => ControlReport::default(),
             },
-            stats,
+            stats: self.stats,
             lateral: Lateral {
                 y: pick(lateral),
                 acc: acc(lateral),
@@ -184,7 +180,8 @@ impl SpatialSimulation {
                 gust: f.gust[1],
                 p_a: momenta[ix::YA],
                 p_c: momenta[ix::YC],
-                swing_peak: self.swing_peak,
+                swing_peak: self.stats.theta_peak,
+                demand: m.crane_demand(y).map_or(0.0, |c| c.demand[1]),
             },
         })
     }
@@ -220,13 +217,31 @@ impl SpatialSimulation {
         Ok(())
     }
 
-    /// Advances by h > 0 in ⌈h / step⌉ equal internal steps (one 10 ms step by default). A
+    /// Starts the run statistics anew at the current point, keeping an earlier swing peak ≥ 0
+    /// (an FMU state that saved only that).
+    pub fn restart_statistics(&mut self, swing_peak: f64) -> Result<(), ModelError> {
+        if !(swing_peak.is_finite() && swing_peak >= 0.0) {
+            return Err(ModelError::NonFinite { t: self.time() });
+        }
+        let mut stats = Statistics::empty(self.time());
+        self.observe(&mut stats, self.time(), &self.y)?;
+        stats.theta_peak = stats.theta_peak.max(swing_peak);
+        self.stats = stats;
+        Ok(())
+    }
+
+    /// Advances by h > 0 in ⌈h / step − 1e-9⌉ equal internal steps (one 10 ms step by default). A
     /// failed step leaves the simulation as it was.
     pub fn advance(&mut self, h: f64) -> Result<(), ModelError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::StepSize { h });
         }
-        let n = (h / self.model.params().spatial.step).ceil().max(1.0);
+        // A master's h is a difference of times: 0.01 may arrive as 0.010000000000001563, which
+        // must stay one step of 10 ms, not become two of 5 ms (1e-9 of a step is far above the
+        // rounding of any time difference and far below a meant fraction of a step).
+        let n = (h / self.model.params().spatial.step - 1e-9)
+            .ceil()
+            .max(1.0);
         if n > self.model.params().solver.max_steps as f64 {
             return Err(ModelError::WorkCap {
                 h,
@@ -237,16 +252,59 @@ impl SpatialSimulation {
         let hs = h / n as f64;
         let mut y = self.y;
         let mut clock = self.clock;
-        let mut peak = self.swing_peak;
+        let mut stats = self.stats;
         for _ in 0..n {
             y = self.step(clock.now(), &y, hs)?;
             clock.add(hs);
-            peak = peak.max(swing_angle(&y));
+            self.observe(&mut stats, clock.now(), &y)?;
         }
         self.y = y;
         self.clock = clock;
-        self.swing_peak = peak;
+        self.stats = stats;
         Ok(())
+    }
+
+    /// Observes the point (t, y) into `stats` (docs/spatial.md §8): the swing α, |(δ1, δ2)|,
+    /// |r_A|, |r_C|, the magnitudes of F_A and F_C applied at y, the stroke use of the stop
+    /// along the velocity, and every 0.05 s the 3-D crane's tension distribution.
+    fn observe(&self, stats: &mut Statistics, t: f64, y: &State16) -> Result<(), ModelError> {
+        let m = &self.model;
+        let p = m.params();
+        let f = m.forces(&self.inputs, t, y);
+        let pair = |i: usize, j: usize| [y[i], y[j]];
+        let (r_c, v_c) = (pair(ix::XC, ix::YC), pair(8 + ix::XC, 8 + ix::YC));
+        let norm = |v: [f64; 2]| v[0].hypot(v[1]);
+        let stroke_use = if p.control.crane_internal {
+            m.limits().stroke_use_2d(r_c, v_c)
+        } else {
+            0.0
+        };
+        stats.record(
+            p.stats_band,
+            t,
+            &Magnitudes {
+                swing: swing_angle(y),
+                delta: norm(pair(ix::D1, ix::D2)),
+                xa: norm(pair(ix::XA, ix::YA)),
+                xc: norm(r_c),
+                fa: norm(f.fa),
+                fc: norm(f.fc),
+                stroke_use,
+            },
+        );
+        if stats.tension_due(t) {
+            let dy = m.derivative(&self.inputs, t, y)?;
+            let a_c = [dy[8 + ix::XC], dy[8 + ix::YC]];
+            let c = p.crane.state_at(r_c, v_c, a_c, f.fc, self.weight());
+            stats.add_tension(&c, t);
+        }
+        Ok(())
+    }
+
+    /// The weight the crane carries: (m_C + m_L + ρ l) g, at the fixed hanging length.
+    fn weight(&self) -> f64 {
+        let p = self.model.params();
+        (p.cuboid_mass + (p.load_mass + p.cable_rho * p.cable_length)) * p.g
     }
 
     /// One Dormand–Prince step of size h (the 5th-order solution of the planar stepper's
