@@ -485,12 +485,14 @@ pub fn write_energy_plot(dir: &Path, runs: &[(&Run, &Balance)]) -> Result<PathBu
 }
 
 /// A heat map of the crane's workspace on one horizontal slice: feasible cells coloured by
-/// the barycentric distribution's tension margin, infeasible ones grey.
+/// their `margin` (the barycentric distribution's tension margin, or the force capacity),
+/// infeasible ones grey; `circles` are drawn about home (radius, label), labelled in a legend.
 pub fn write_heatmap(
     path: &Path,
     title: &str,
     points: &[crane_model::cdpm::workspace::Point],
     step: f64,
+    circles: &[(f64, String)],
 ) -> Result<(), String> {
     register_embedded_font();
     let draw = || -> Result<(), Box<dyn std::error::Error>> {
@@ -507,6 +509,20 @@ pub fn write_heatmap(
             y1 = y1.max(p.p[1]);
         }
         let h = 0.5 * step;
+        let (mut x0, mut x1, mut y0, mut y1) = (x0 - h, x1 + h, y0 - h, y1 + h);
+        if !circles.is_empty() {
+            // Equal scales, so that a circle looks like one: the narrower range widened about
+            // its centre to the plotting area's aspect (the size less the margins, labels and
+            // caption set below).
+            let (w, hgt) = (
+                f64::from(PLOT_SIZE.0 - 2 * 25 - 80),
+                f64::from(PLOT_SIZE.1 - 2 * 25 - 60 - 40),
+            );
+            let scale = ((x1 - x0) / w).max((y1 - y0) / hgt);
+            let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+            (x0, x1) = (cx - 0.5 * scale * w, cx + 0.5 * scale * w);
+            (y0, y1) = (cy - 0.5 * scale * hgt, cy + 0.5 * scale * hgt);
+        }
         let max_margin = points
             .iter()
             .map(|p| p.margin)
@@ -519,7 +535,7 @@ pub fn write_heatmap(
             .margin(25)
             .x_label_area_size(60)
             .y_label_area_size(80)
-            .build_cartesian_2d((x0 - h)..(x1 + h), (y0 - h)..(y1 + h))?;
+            .build_cartesian_2d(x0..x1, y0..y1)?;
         chart
             .configure_mesh()
             .x_desc("x [m] (airship axis, front +)")
@@ -544,6 +560,28 @@ pub fn write_heatmap(
                 colour.filled(),
             )
         }))?;
+        let colours = [RED, BLUE, MAGENTA];
+        for (k, (radius, label)) in circles.iter().enumerate() {
+            let colour = colours[k % colours.len()];
+            let ring = (0..=180).map(|i| {
+                let (s, c) = (2.0 * std::f64::consts::PI * f64::from(i) / 180.0).sin_cos();
+                (radius * c, radius * s)
+            });
+            chart
+                .draw_series(LineSeries::new(ring, colour.stroke_width(3)))?
+                .label(label.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 30, y)], colour.stroke_width(3))
+                });
+        }
+        if !circles.is_empty() {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 20))
+                .draw()?;
+        }
         root.present()?;
         Ok(())
     };
