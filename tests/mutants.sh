@@ -19,6 +19,10 @@
 #   MUTANTS_TESTS=all   run every test of the bridge crate, integration tests included: these
 #                       start real processes and host the packaged FMU ($CRANE_FMU, packaged here
 #                       into target/fmu/CraneAirship.fmu if missing);
+#   MUTANTS_TEST_PACKAGE="P ..."  run the tests of these packages instead of the mutated file's
+#                       (the fmi2 layer is tested through the crane FMU too:
+#                       MUTANTS_TEST_PACKAGE="fmi2 fmu" MUTANTS_TESTS=lib+fmu_state
+#                       tests/mutants.sh fmu/fmi2/src/state.rs);
 #   MUTANTS_JOBS=N      parallel build/test jobs (default 2);
 #   MUTANTS_TIMEOUT=S   test timeout per mutant, s (default: cargo-mutants' own, from the baseline).
 set -euo pipefail
@@ -78,9 +82,10 @@ case "${MUTANTS_TESTS:-lib}" in
 esac
 timeout_args=()
 [ -z "${MUTANTS_TIMEOUT:-}" ] || timeout_args=(--timeout "$MUTANTS_TIMEOUT")
+for p in ${MUTANTS_TEST_PACKAGE:-}; do test_args+=(--test-package "$p"); done
 
 mkdir -p target/mutants
-echo "== cargo mutants over ${files[*]} (tests: ${MUTANTS_TESTS:-lib}, jobs: ${MUTANTS_JOBS:-2})"
+echo "== cargo mutants over ${files[*]} (tests: ${MUTANTS_TESTS:-lib} of ${MUTANTS_TEST_PACKAGE:-its own package}, jobs: ${MUTANTS_JOBS:-2})"
 # Each run builds the dependencies once in its scratch copy (about 4 min on 2 cores): copying
 # target/ (--copy-target) does not help, the copies' new mtimes make cargo rebuild them anyway.
 start=$(date +%s)
