@@ -57,6 +57,10 @@ for f in "${files[@]}"; do
   file_args+=(--file "$f")
   packages+=("$(package_of "$f")")
 done
+# The test packages are mutation packages too: cargo-mutants 27.1 runs the baseline with the
+# mutated packages' tests only, which would refuse a --test target of another package (the
+# --file filter keeps the mutants to the files given).
+for p in ${MUTANTS_TEST_PACKAGE:-}; do packages+=("$p"); done
 # Each package once: cargo-mutants lists a file's mutants once per --package given, so two
 # files of one crate with --package twice would test every mutant twice.
 while read -r p; do file_args+=(--package "$p"); done < <(printf '%s\n' "${packages[@]}" | sort -u)
