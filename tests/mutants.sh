@@ -24,7 +24,8 @@
 #                       MUTANTS_TEST_PACKAGE="fmi2 fmu" MUTANTS_TESTS=lib+fmu_state
 #                       tests/mutants.sh fmu/fmi2/src/state.rs);
 #   MUTANTS_JOBS=N      parallel build/test jobs (default 2);
-#   MUTANTS_TIMEOUT=S   test timeout per mutant, s (default: cargo-mutants' own, from the baseline).
+#   MUTANTS_TIMEOUT=S   test timeout per mutant, s (default: cargo-mutants' own, from the
+#                       baseline; 300 with MUTANTS_TEST_PACKAGE, which runs no baseline).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -57,10 +58,6 @@ for f in "${files[@]}"; do
   file_args+=(--file "$f")
   packages+=("$(package_of "$f")")
 done
-# The test packages are mutation packages too: cargo-mutants 27.1 runs the baseline with the
-# mutated packages' tests only, which would refuse a --test target of another package (the
-# --file filter keeps the mutants to the files given).
-for p in ${MUTANTS_TEST_PACKAGE:-}; do packages+=("$p"); done
 # Each package once: cargo-mutants lists a file's mutants once per --package given, so two
 # files of one crate with --package twice would test every mutant twice.
 while read -r p; do file_args+=(--package "$p"); done < <(printf '%s\n' "${packages[@]}" | sort -u)
@@ -86,7 +83,14 @@ case "${MUTANTS_TESTS:-lib}" in
 esac
 timeout_args=()
 [ -z "${MUTANTS_TIMEOUT:-}" ] || timeout_args=(--timeout "$MUTANTS_TIMEOUT")
-for p in ${MUTANTS_TEST_PACKAGE:-}; do test_args+=(--test-package "$p"); done
+if [ -n "${MUTANTS_TEST_PACKAGE:-}" ]; then
+  for p in $MUTANTS_TEST_PACKAGE; do test_args+=(--test-package "$p"); done
+  # cargo-mutants 27.1 runs the unmutated baseline with the mutated package's tests only, which
+  # refuses a --test target of another package: no baseline (the test command passes on main),
+  # so the test timeout must be given.
+  test_args+=(--baseline skip)
+  [ -n "${MUTANTS_TIMEOUT:-}" ] || timeout_args=(--timeout 300)
+fi
 
 mkdir -p target/mutants
 echo "== cargo mutants over ${files[*]} (tests: ${MUTANTS_TESTS:-lib} of ${MUTANTS_TEST_PACKAGE:-its own package}, jobs: ${MUTANTS_JOBS:-2})"
