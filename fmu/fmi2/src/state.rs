@@ -267,4 +267,43 @@ mod tests {
         };
         assert!(decode(origin("{g}"), &encode(zero, 3, &payload)).is_err());
     }
+
+    /// A version-1 frame with an empty GUID and an empty payload is the shortest there is, 33
+    /// bytes: it is read; one byte less is refused as too short before any field is read.
+    #[test]
+    fn the_shortest_frame_is_read_and_one_byte_less_is_too_short() {
+        let mut out = b"TESTSTAT".to_vec();
+        out.extend_from_slice(&1u32.to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+        out.push(2);
+        out.extend_from_slice(&0u64.to_le_bytes());
+        let sum = fnv1a64(&out, CHECKSUM_SEED);
+        out.extend_from_slice(&sum.to_le_bytes());
+        assert_eq!(out.len(), 33);
+        let frame = decode(origin(""), &out).unwrap();
+        assert_eq!((frame.phase, frame.layout, frame.payload), (2, 1, &[][..]));
+        for n in 0..out.len() {
+            let e = decode(origin(""), &out[..n]).unwrap_err();
+            assert!(e.contains("too short"), "{n} bytes: {e}");
+        }
+    }
+
+    /// Bytes between the payload and the checksum, with the checksum made to match, are
+    /// refused: the payload length says where the frame ends.
+    #[test]
+    fn bytes_after_the_payload_are_refused() {
+        let payload = [7u8; 6];
+        let bytes = encode(origin("{g}"), 3, &payload);
+        let mut body = bytes[..bytes.len() - 8].to_vec();
+        body.extend_from_slice(&[0xAA, 0xBB]);
+        let sum = fnv1a64(&body, CHECKSUM_SEED);
+        body.extend_from_slice(&sum.to_le_bytes());
+        let e = decode(origin("{g}"), &body).unwrap_err();
+        assert!(e.contains("2 unexpected trailing bytes"), "{e}");
+        let mut r = ByteReader::new(&payload);
+        r.take(5).unwrap();
+        assert!(r.finish().unwrap_err().contains("1 unexpected"));
+        r.take(1).unwrap();
+        assert!(r.finish().is_ok());
+    }
 }
