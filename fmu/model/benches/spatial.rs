@@ -24,6 +24,26 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    // The right-hand side's parts: the forces (the stabiliser's dual pass and the limits), and
+    // the accelerations (the Lagrange terms' dual pass and the block solve).
+    c.bench_function("spatial/forces", |b| {
+        b.iter(|| {
+            sim.model()
+                .forces(black_box(&inputs), black_box(25.0), black_box(&y))
+        })
+    });
+    let (x, v) = (
+        spatial::Vec8::from_fn(|i, _| y[i]),
+        spatial::Vec8::from_fn(|i, _| y[8 + i]),
+    );
+    let tau = spatial::Vec8::from_fn(|i, _| if i < 4 { 10.0 } else { 0.0 });
+    c.bench_function("spatial/accelerations", |b| {
+        b.iter(|| {
+            sim.model()
+                .accelerations(black_box(&x), black_box(&v), black_box(&tau))
+                .unwrap()
+        })
+    });
     c.bench_function("spatial/advance_10ms", |b| {
         b.iter_batched_ref(
             || sim.clone(),

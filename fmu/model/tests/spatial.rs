@@ -668,3 +668,50 @@ fn a_crane_too_light_for_fc_max_in_every_direction_is_refused() {
     r.control.fc_max = 300.0;
     assert!(sim.set_params(r).is_err());
 }
+
+/// The block solve of M Ẍ = τ − b (docs/spatial.md §4: the constant translational block, then
+/// the 4×4 Schur complement) equals an 8×8 Cholesky of the assembled M to rounding: 1e-12 of
+/// the largest |Ẍ| (M's condition number is about 1e4, so rounding reaches ≈ 1e-12; a wrong
+/// term in the complement moves Ẍ by whole per cents), at the generic state and at 200 random
+/// ones, with m_Ay = 650 kg so that the two axes' blocks differ.
+#[test]
+fn the_block_solve_is_the_full_cholesky() {
+    let mut p = spatial(CuboidEnergy::Paper);
+    p.spatial.airship_mass_y = 650.0;
+    let model = SpatialModel::new(p).unwrap();
+    let mut seed = 7u64;
+    let mut next = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut states = vec![generic_state()];
+    for _ in 0..200 {
+        let mut y = [0.0; 16];
+        for (k, v) in y.iter_mut().enumerate() {
+            // Angles within ±0.5 rad, deflections within ±2e-3 1/m, rates of order 1.
+            let scale = match k % 8 {
+                4 | 5 => 0.5,
+                6 | 7 => 2e-3,
+                _ => 1.0,
+            };
+            *v = scale * next();
+        }
+        states.push(y);
+    }
+    for y in states {
+        let x = Vec8::from_fn(|i, _| y[i]);
+        let v = Vec8::from_fn(|i, _| y[8 + i]);
+        let tau = Vec8::from_fn(|i, _| [120.0, -80.0, 40.0, 25.0, 0.0, 0.0, 0.0, 0.0][i]);
+        let ours = model.accelerations(&x, &v, &tau).unwrap();
+        let (m, b) = model.bias(&x, &v);
+        let full = m.cholesky().unwrap().solve(&(tau - b));
+        let scale = full.amax();
+        assert!(
+            (ours - full).amax() <= 1e-12 * scale,
+            "{:e}",
+            (ours - full).amax() / scale
+        );
+    }
+}

@@ -134,10 +134,12 @@ impl Limits {
             let n = p[0].hypot(p[1]);
             (n > 0.0).then(|| [p[0] / n, p[1] / n])
         };
-        let e = unit(r)
-            .or_else(|| unit(v))
-            .or_else(|| unit(demand))
-            .unwrap_or([1.0, 0.0]);
+        let e = if rho > 0.0 {
+            Some([r[0] / rho, r[1] / rho])
+        } else {
+            unit(v).or_else(|| unit(demand))
+        }
+        .unwrap_or([1.0, 0.0]);
         let radial = demand[0] * e[0] + demand[1] * e[1];
         let tangential = [demand[0] - radial * e[0], demand[1] - radial * e[1]];
         let speed = v[0] * e[0] + v[1] * e[1];

@@ -122,6 +122,53 @@ pub struct SpatialModel {
     /// The crane's limits on the horizontal plane, with the stroke radius the workspace allows
     /// (docs/spatial.md §5).
     limits: Limits,
+    /// M's constant translational block, inverted once ([`SpatialModel::solve`]).
+    translation: Translation,
+}
+
+/// One axis' 2×2 translational block A = [[m_A, ½ a2], [½ a2, a1]] over (airship, cuboid),
+/// inverted: A⁻¹, u = A⁻¹ (1, 1) and α = (1, 1)·u.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Axis {
+    inv: [[f64; 2]; 2],
+    u: [f64; 2],
+    alpha: f64,
+}
+
+impl Axis {
+    /// `None` unless A is positive definite.
+    fn new(m_a: f64, a1: f64, h2: f64) -> Option<Axis> {
+        let det = m_a * a1 - h2 * h2;
+        if !(m_a > 0.0 && det > 0.0) {
+            return None;
+        }
+        let inv = [[a1 / det, -h2 / det], [-h2 / det, m_a / det]];
+        let u = [inv[0][0] + inv[0][1], inv[1][0] + inv[1][1]];
+        Some(Axis {
+            inv,
+            u,
+            alpha: u[0] + u[1],
+        })
+    }
+
+    fn u_dot(&self, r: [f64; 2]) -> f64 {
+        self.u[0] * r[0] + self.u[1] * r[1]
+    }
+
+    /// A⁻¹ (r − (1, 1) c) = A⁻¹ r − u c.
+    fn solve(&self, r: [f64; 2], c: f64) -> [f64; 2] {
+        [
+            self.inv[0][0] * r[0] + self.inv[0][1] * r[1] - self.u[0] * c,
+            self.inv[1][0] * r[0] + self.inv[1][1] * r[1] - self.u[1] * c,
+        ]
+    }
+}
+
+/// Both axes' [`Axis`] (surge with m_Ax, sway with m_Ay).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Translation {
+    x: Axis,
+    y: Axis,
 }
 
 /// What the crane's internal law asks and applies at one instant.
@@ -220,9 +267,23 @@ impl SpatialModel {
                     .into(),
             });
         }
+        let c = Coefficients::new(&params);
+        let h2 = 0.5 * c.a2;
+        let a0y = c.a0 - params.airship_mass + params.spatial.airship_mass_y;
+        let translation = match (Axis::new(c.a0, c.a1, h2), Axis::new(a0y, c.a1, h2)) {
+            (Some(x), Some(y)) => Translation { x, y },
+            _ => {
+                return Err(ModelError::MassMatrix {
+                    t: 0.0,
+                    theta: params.initial[2],
+                    delta: params.initial[3].hypot(params.spatial.initial[3]),
+                })
+            }
+        };
         let model = SpatialModel {
-            c: Coefficients::new(&params),
+            c,
             limits: Limits::with_stroke(&params, stroke),
+            translation,
             params,
         };
         let y0 = initial_state(&params);
@@ -397,6 +458,12 @@ impl SpatialModel {
 
     /// The bias b = Ṁ Ẋ − ∂T/∂X + ∂V/∂X + ∂F_R/∂Ẋ, so that M Ẍ = τ − b, with M(X).
     pub fn bias(&self, x: &Vec8, v: &Vec8) -> (Mat8, Vec8) {
+        let (m, b) = self.bias_terms(x, v);
+        (self.assemble(&m), b)
+    }
+
+    /// [`SpatialModel::bias`] with M's varying terms instead of M.
+    fn bias_terms(&self, x: &Vec8, v: &Vec8) -> (MassTerms<f64>, Vec8) {
         type D = Dual<4>;
         let q: [D; 4] = std::array::from_fn(|k| D::seed(x[4 + k], k));
         let m = self.mass_terms(q);
@@ -425,13 +492,43 @@ impl SpatialModel {
             wy: m.wy.map(|d| d.re),
             n: m.n.map(|row| row.map(|d| d.re)),
         };
-        (self.assemble(&re), b)
+        (re, b)
     }
 
     /// Ẍ = M⁻¹(τ − b) for generalised forces τ; `None` where M(X) is not positive definite.
     pub fn accelerations(&self, x: &Vec8, v: &Vec8, tau: &Vec8) -> Option<Vec8> {
-        let (m, b) = self.bias(x, v);
-        Some(m.cholesky()?.solve(&(tau - b)))
+        let (m, b) = self.bias_terms(x, v);
+        self.solve(&m, &(tau - b))
+    }
+
+    /// M⁻¹ r by blocks (docs/spatial.md §4). M = [[A, B], [Bᵀ, N]]: A the constant
+    /// translational block, two 2×2 blocks A_x over (x_A, x_C) and A_y over (y_A, y_C); B's rows
+    /// are w_x for x_A and x_C alike and w_y for y_A and y_C. With u = A_x⁻¹ (1, 1) and
+    /// α = (1, 1)·u per axis, Bᵀ A⁻¹ B = α_x w_x w_xᵀ + α_y w_y w_yᵀ, so the swing block is the
+    /// 4×4 Schur complement S = N − α_x w_x w_xᵀ − α_y w_y w_yᵀ: S z = r_q − w_x (u_x·r_x) −
+    /// w_y (u_y·r_y) gives (θ̈, φ̈, δ̈1, δ̈2), then each axis A⁻¹ r less u (w·z). M is positive
+    /// definite exactly when A (checked once) and S are; `None` otherwise.
+    fn solve(&self, m: &MassTerms<f64>, r: &Vec8) -> Option<Vec8> {
+        let t = &self.translation;
+        let mut s = nalgebra::Matrix4::from_fn(|i, j| {
+            m.n[i][j] - t.x.alpha * m.wx[i] * m.wx[j] - t.y.alpha * m.wy[i] * m.wy[j]
+        });
+        // Exactly symmetric, as nalgebra's Cholesky reads the lower triangle only.
+        for i in 0..4 {
+            for j in 0..i {
+                s[(j, i)] = s[(i, j)];
+            }
+        }
+        let (rx, ry) = ([r[0], r[2]], [r[1], r[3]]);
+        let (bx, by) = (t.x.u_dot(rx), t.y.u_dot(ry));
+        let rq = nalgebra::Vector4::from_fn(|k, _| r[4 + k] - m.wx[k] * bx - m.wy[k] * by);
+        let z = s.cholesky()?.solve(&rq);
+        let dot = |w: &[f64; 4]| w[0] * z[0] + w[1] * z[1] + w[2] * z[2] + w[3] * z[3];
+        let ax = t.x.solve(rx, dot(&m.wx));
+        let ay = t.y.solve(ry, dot(&m.wy));
+        Some(Vec8::from([
+            ax[0], ay[0], ax[1], ay[1], z[0], z[1], z[2], z[3],
+        ]))
     }
 
     /// The horizontal position (x, y) of the load centre p_L = G + S_L a + P d, with

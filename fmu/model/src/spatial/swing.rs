@@ -10,24 +10,24 @@ use crate::dual::{Dual, Scalar};
 /// divide by sin α (f) or cancel to α³ (g); the series' first neglected terms are ≈ 1e-17 here.
 const SERIES_BELOW: f64 = 1e-2;
 
-/// f(α) = α / sin α.
-fn alpha_over_sin(alpha: f64) -> f64 {
+/// f(α) = α / sin α, given sin α (the chord's |h|: no sine to evaluate again).
+fn alpha_over_sin(alpha: f64, sin: f64) -> f64 {
     if alpha < SERIES_BELOW {
         let a2 = alpha * alpha;
         1.0 + a2 * (1.0 / 6.0 + a2 * (7.0 / 360.0 + a2 * (31.0 / 15120.0)))
     } else {
-        alpha / alpha.sin()
+        alpha / sin
     }
 }
 
-/// g(α) = f'(α) / sin α = (sin α − α cos α) / sin³ α: ṡ's term along h.
-fn g(alpha: f64) -> f64 {
+/// g(α) = f'(α) / sin α = (sin α − α cos α) / sin³ α: ṡ's term along h, given sin α and cos α
+/// (|h| and −a_z).
+fn g(alpha: f64, sin: f64, cos: f64) -> f64 {
     if alpha < SERIES_BELOW {
         let a2 = alpha * alpha;
         1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (2.0 / 63.0 + a2 * (4.0 / 675.0)))
     } else {
-        let (s, c) = alpha.sin_cos();
-        (s - alpha * c) / (s * s * s)
+        (sin - alpha * cos) / (sin * sin * sin)
     }
 }
 
@@ -65,9 +65,11 @@ impl Swing {
         let c = ct * cp;
         let rho = (h[0].re * h[0].re + h[1].re * h[1].re).sqrt();
         let alpha = rho.atan2(c.re);
-        let f = alpha_over_sin(alpha);
+        // a is a unit vector, so |h| = sin α and −a_z = cos α (to rounding): the ratios need
+        // no trigonometry beyond the chord's own.
+        let f = alpha_over_sin(alpha, rho);
         let hh = h[0].re * h[0].eps[0] + h[1].re * h[1].eps[0];
-        let k = g(alpha) * hh / c.re;
+        let k = g(alpha, rho, c.re) * hh / c.re;
         let s = [f * h[0].re, f * h[1].re];
         let s_dot = [f * h[0].eps[0] + k * h[0].re, f * h[1].eps[0] + k * h[1].re];
         // d = δ1 b1 + δ2 b2 with b1 = (ct, 0, st), b2 = (−st sp, cp, ct sp).
