@@ -488,10 +488,7 @@ mod tests {
     /// crane outputs.
     #[test]
     fn needs_crane_refuses_names_near_the_crane_outputs() {
-        let crane: Vec<&str> = all_outputs()
-            .filter(|o| o.crane)
-            .map(|o| o.name)
-            .collect();
+        let crane: Vec<&str> = all_outputs().filter(|o| o.crane).map(|o| o.name).collect();
         for name in &crane {
             assert!(needs_crane(name), "{name}");
             let mut near = name.as_bytes().to_vec();
