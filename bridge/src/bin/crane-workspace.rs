@@ -124,7 +124,8 @@ fn plane(m: &clap::ArgMatches, g: &Geometry) -> Result<(), String> {
     let grid = Grid::default();
     let (lo, hi) = ([grid.min[0], grid.min[1]], [grid.max[0], grid.max[1]]);
     let map = capacity_map(g, lo, hi, step, weight, f_hi);
-    let at_home = force_capacity(g, [0.0, 0.0], weight, f_hi);
+    // Rounded down: the bisection's value is what the test passed.
+    let at_home = force_capacity(g, [0.0, 0.0], weight, f_hi).floor();
     let disk = stroke_radius(g, fc_max, weight, 20.0);
     let holding = map.iter().filter(|(_, c)| c.is_finite()).count();
     // Exactly, not from the capacity's 1 N bisection.

@@ -1244,6 +1244,7 @@ pub const HOIST_SPEED: &str = "hoist.speed";
 pub const CONTROL_LAW: &str = "ctrl.law";
 pub const MOTION: &str = "motion";
 pub const CTRL_FC_MAX: &str = "ctrl.fcMax";
+pub const LOAD_MASS: &str = "load.m";
 
 impl Param {
     /// The value as a number: a real, an integer, 0/1 for a Boolean, an enumeration's code.
@@ -1490,6 +1491,30 @@ impl Params {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The names the code refers to by constant are rows of the table (a renamed row would
+    /// otherwise leave an error message or a lookup naming nothing).
+    #[test]
+    fn named_constants_are_rows() {
+        for name in [
+            MAX_STEPS,
+            TOLERANCE,
+            MODEL,
+            CUBOID_ENERGY,
+            AIRSHIP_INTERNAL,
+            CRANE_INTERNAL,
+            TENSION_METHOD,
+            HOIST_INTERNAL,
+            HOIST_TARGET,
+            HOIST_SPEED,
+            CONTROL_LAW,
+            MOTION,
+            CTRL_FC_MAX,
+            LOAD_MASS,
+        ] {
+            assert!(param(name).is_some(), "{name}");
+        }
+    }
 
     #[test]
     fn table_names_are_unique_and_round_trip() {

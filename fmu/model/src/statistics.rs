@@ -167,7 +167,8 @@ impl Statistics {
 
     /// Whether the crane's tension distribution is due at an observation at t: the first at or
     /// after the next grid instant, with a margin for the rounding of t (sums of steps): 1e-9 of
-    /// the interval is far below any step and far above the rounding of t up to 10⁶ s.
+    /// the interval (5e-11 s) is far below any step and above the rounding of t up to about
+    /// 2e5 s (ulp(t) < 5e-11 s; 55 h of simulated time).
     pub fn tension_due(&self, t: f64) -> bool {
         t >= self.next_tension - 1e-9 * TENSION_INTERVAL
     }
@@ -176,8 +177,8 @@ impl Statistics {
     /// computes them) as a tension sample and moves the grid on past t.
     pub fn add_tension(&mut self, c: &CraneState, t: f64) {
         self.margin_min = nan_min(self.margin_min, c.margin);
-        for t in c.tension {
-            self.tension_min = nan_min(self.tension_min, t);
+        for tension in c.tension {
+            self.tension_min = nan_min(self.tension_min, tension);
         }
         self.status_worst = self.status_worst.max(c.status.code());
         self.not_ok |= c.status != TensionStatus::Ok;

@@ -97,7 +97,7 @@ fn planar_part(model: &SpatialModel, y: &State16) -> [f64; 9] {
     ]
 }
 
-/// §7.1: the default gust along +X from rest, 100 s, full model, both cuboid energies. y, φ, δ2
+/// §7.1 (docs/spatial.md §6, item 2): the default gust along +X from rest, 100 s, full model, both cuboid energies. y, φ, δ2
 /// and their rates stay exactly 0, and every planar quantity equals the planar model's (its own
 /// adaptive Dormand–Prince at tolerance 1e-13, so its error is far below the bound) to 1e-9 of
 /// its peak, δ̇ to 5e-9. The spatial run uses its default 10 ms fixed step (measured: δ̇ within
@@ -157,7 +157,7 @@ fn generic_state() -> [f64; 16] {
     ]
 }
 
-/// §7.2: no forces (laws off, zero inputs), k_e = 0, no gust, 100 s from a generic 3-D state:
+/// §7.2 (docs/spatial.md §6, item 3): no forces (laws off, zero inputs), k_e = 0, no gust, 100 s from a generic 3-D state:
 /// E = T + V drifts by ≤ 1e-10 of (E0 − E_eq), E_eq = V(0) = G_rr the rest energy; the four
 /// horizontal momenta (x_A, y_A, x_C, y_C are cyclic) stay within 1e-10 of the largest. With the
 /// default 10 ms step the drift is 1.4e-10 of (E0 − E_eq) (measured), over the bound, so this test
@@ -221,7 +221,7 @@ fn positions(p: Params, steps: usize) -> Vec<[[f64; 2]; 3]> {
     out
 }
 
-/// §7.3: m_Ay = m_Ax, the default gust with the stabiliser of §3 and the airship's PD on, 60 s;
+/// §7.3 (docs/spatial.md §6, item 4): m_Ay = m_Ax, the default gust with the stabiliser of §3 and the airship's PD on, 60 s;
 /// at ψ_g = 30°, 45°, 90° the positions are the ψ_g = 0 run's rotated by ψ_g to ≤ 1e-9 of their
 /// peak, for both cuboid energies. The fixed step makes the two runs the same computation up to
 /// rounding (docs/spatial.md §4).
@@ -262,7 +262,7 @@ fn an_oblique_gust_gives_the_rotated_response() {
     }
 }
 
-/// §7.4: the Jacobian of the spatial right-hand side at rest at the origin (central differences,
+/// §7.4 (docs/spatial.md §6, item 5): the Jacobian of the spatial right-hand side at rest at the origin (central differences,
 /// no gust, the internal PD laws on, m_Ay = m_Ax) has the planar linearisation's eigenvalues
 /// (crane_model::linear, exact by dual numbers) each twice, and no coupling between the planar
 /// and the out-of-plane coordinates. The differences' error is ≈ h² |f'''| + ε |f| / h ≈ 1e-9
@@ -370,7 +370,7 @@ fn quadrature_kinetic(p: &Params, x: &Vec8, v: &Vec8) -> f64 {
         + 0.5 * b.load_inertia() * sq(t)
 }
 
-/// §7.5: at random states the quadrature of the kinematics equals ½ẊᵀMẊ up to the truncated
+/// §7.5 (docs/spatial.md §6, item 6): at random states the quadrature of the kinematics equals ½ẊᵀMẊ up to the truncated
 /// terms, which are of degree ≥ 3 in (δ, δ̇): halving every deflection and its rate divides the
 /// difference by 8 (between 7 and 9: the degree-4 terms shift the ratio by O(δ)).
 #[test]
@@ -486,7 +486,7 @@ fn statistics_in_the_plane_are_the_planar_models() {
     assert_eq!(b.tension_samples, 2001, "every 0.05 s of 100 s, both ends");
 }
 
-/// §7.3 for the statistics: with m_Ay = m_Ax a 40° gust gives the 0° run's magnitudes (the
+/// The rotation check (§7.3, docs/spatial.md §6 item 4) for the statistics: with m_Ay = m_Ax a 40° gust gives the 0° run's magnitudes (the
 /// path is the same rotated to 1e-9 of its peak, so each statistic is held to 1e-9 of itself).
 /// A statistic that read one component (|x_A| for |r_A|) would be cos 40° = 0.77 of it. The
 /// crane's tensions differ: its eight cables are not symmetric under the rotation.
@@ -559,9 +559,11 @@ fn limited_run(p: Params, steps: usize) -> Vec<Limited> {
 ///   5.5e-5, 1.2e-5 of its peak at 10, 5, 2.5 ms; this is the step's error, not a difference of
 ///   the models). x_A is held to 1e-6 of its peak, x_C to 5e-4 and F_C to 1.5e-2 (the guard's
 ///   gain, 1125 N·s/m, turns 1 mm/s into 1 N; measured at 10 ms: 1.3e-7, 1.1e-4, 6.4e-3).
+/// - a third run has both bind (0.2 m, 60 N): the force limit serves the guard's radial braking
+///   first, and the cuboid stays within the stroke as with the full force (0.2024 m).
 #[test]
 fn the_limits_bind_alike_in_every_direction() {
-    for (xc_max, fc_max) in [(0.2, 300.0), (1.5, 25.0)] {
+    for (xc_max, fc_max) in [(0.2, 300.0), (1.5, 25.0), (0.2, 60.0)] {
         let mut p = spatial::defaults();
         p.control.xc_max = xc_max;
         p.control.fc_max = fc_max;
@@ -569,7 +571,8 @@ fn the_limits_bind_alike_in_every_direction() {
         let guarded = xc_max < 1.0;
         if guarded {
             assert!(reference.iter().any(|r| r.guarded), "the stroke guard acts");
-        } else {
+        }
+        if fc_max < 100.0 {
             assert!(
                 reference.iter().any(|r| r.saturated),
                 "the force limit binds"

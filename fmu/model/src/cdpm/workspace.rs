@@ -70,22 +70,28 @@ pub fn holds_at(g: &Geometry, r_c: [f64; 2], f_c: [f64; 2], weight: f64) -> bool
 /// The force directions [`holds_any_direction`] checks: the vertices of a regular 16-gon.
 pub const FORCE_DIRECTIONS: usize = 16;
 
+/// The unit vector k of n evenly spaced directions in the plane, (cos 2πk/n, sin 2πk/n).
+pub fn direction(k: usize, n: usize) -> [f64; 2] {
+    let (s, c) = (2.0 * std::f64::consts::PI * k as f64 / n as f64).sin_cos();
+    [c, s]
+}
+
 /// Whether the crane can hold the cuboid at home + (x_c, y_c, 0) with every horizontal force of
 /// magnitude up to f_max, whatever its direction. For one pose the feasible wrenches W t,
 /// t_min ≤ t ≤ t_max, form a convex set, so it is enough that the vertices of a regular 16-gon
 /// circumscribing the circle |F| = f_max are feasible: they lie at f_max / cos(π/16).
 pub fn holds_any_direction(g: &Geometry, r_c: [f64; 2], f_max: f64, weight: f64) -> bool {
-    let n = FORCE_DIRECTIONS as f64;
-    let radius = f_max / (std::f64::consts::PI / n).cos();
+    let radius = f_max / (std::f64::consts::PI / FORCE_DIRECTIONS as f64).cos();
     (0..FORCE_DIRECTIONS).all(|k| {
-        let (s, c) = (2.0 * std::f64::consts::PI * k as f64 / n).sin_cos();
+        let [c, s] = direction(k, FORCE_DIRECTIONS);
         holds_at(g, r_c, [radius * c, radius * s], weight)
     })
 }
 
 /// The largest horizontal force the crane can apply with the cuboid at home + (x_c, y_c, 0) in
-/// every direction ([`holds_any_direction`]), at most f_hi, to 1 N by bisection; NaN where it
-/// cannot hold the cuboid even at rest. The map of it over the plane is the 3-D stabiliser's
+/// every direction as [`holds_any_direction`] tests it, at most f_hi, to 1 N by bisection (the
+/// largest it passes, rounded down: the 16-gon makes it a lower bound of the true capacity by
+/// at most 1/cos(π/16) − 1 = 2 %); NaN where it cannot hold the cuboid even at rest. The map of it over the plane is the 3-D stabiliser's
 /// workspace (docs/spatial.md §5).
 pub fn force_capacity(g: &Geometry, r_c: [f64; 2], weight: f64, f_hi: f64) -> f64 {
     if !holds_at(g, r_c, [0.0, 0.0], weight) {
@@ -140,8 +146,8 @@ pub const RAYS: usize = 32;
 pub fn stroke_radius(g: &Geometry, f_max: f64, weight: f64, limit: f64) -> f64 {
     let all = |s: f64| {
         (0..RAYS).all(|k| {
-            let (sn, cs) = (2.0 * std::f64::consts::PI * k as f64 / RAYS as f64).sin_cos();
-            holds_any_direction(g, [s * cs, s * sn], f_max, weight)
+            let [c, sn] = direction(k, RAYS);
+            holds_any_direction(g, [s * c, s * sn], f_max, weight)
         })
     };
     outwards(all, limit)

@@ -117,14 +117,16 @@ impl Limits {
 
     /// The stroke use of the stopping point, |x_stop| / xc_max (1: the stop ends on a wall).
     pub fn stroke_use(&self, x: f64, v: f64) -> f64 {
-        self.stopping_point(x, v).abs() / self.xc_max
+        // At most f64::MAX: a force limit so small (subnormal) that a_b is 0 makes the stop
+        // infinitely far, and an infinite statistic could not be saved and read back.
+        (self.stopping_point(x, v).abs() / self.xc_max).min(f64::MAX)
     }
 
     /// The limits on the horizontal plane (docs/spatial.md §5, eq. 5.2), rotation-invariant:
     /// with e_r the unit vector from home towards the cuboid r_C, the guard of
     /// eq. 3.3 acts on the demand's radial component (position |r_C|, speed v·e_r, the wall at
-    /// xc_max), the tangential component passes, then the force is scaled down to |F| ≤ fc_max
-    /// keeping its direction. On the x axis (y = 0, ẏ = 0, F_y = 0) it is [`Limits::apply`]
+    /// xc_max), the tangential component passes; then |F| ≤ fc_max with the radial part first:
+    /// it is clipped to ±fc_max, the tangential part scaled into the rest. On the x axis (y = 0, ẏ = 0, F_y = 0) it is [`Limits::apply`]
     /// bit for bit: at x < 0, e_r = −e_x and the guard's interval is the planar one mirrored.
     pub fn apply_2d(&self, demand: [f64; 2], r: [f64; 2], v: [f64; 2]) -> Limited2 {
         let rho = r[0].hypot(r[1]);
@@ -145,24 +147,24 @@ impl Limits {
         let speed = v[0] * e[0] + v[1] * e[1];
         let guarded_radial = self.guard(radial, rho, speed);
         let guarded = guarded_radial != radial;
+        // The force limit with the radial part first: the guard's braking must not be given up
+        // to a tangential demand. F_r is clipped to ±fc_max as the planar force is, and the
+        // tangential part is scaled into what is left, √(fc_max² − F_r²).
+        let fc = self.fc_max;
+        let f_r = guarded_radial.clamp(-fc, fc);
+        let room = (fc * fc - f_r * f_r).max(0.0).sqrt();
+        let t_norm = tangential[0].hypot(tangential[1]);
+        let scale = if t_norm > room { room / t_norm } else { 1.0 };
         // Rebuilt from the two components (not demand + change), so that on an axis the
-        // tangential part is an exact 0 and the force the planar guard's bits.
-        let f = [
-            guarded_radial * e[0] + tangential[0],
-            guarded_radial * e[1] + tangential[1],
+        // tangential part is an exact 0 and the force the planar limits' bits.
+        let force = [
+            f_r * e[0] + tangential[0] * scale,
+            f_r * e[1] + tangential[1] * scale,
         ];
-        let norm = f[0].hypot(f[1]);
-        let saturated = norm > self.fc_max;
-        // f / |f| first, so that on an axis the result is ±fc_max exactly.
-        let force = if saturated {
-            [f[0] / norm * self.fc_max, f[1] / norm * self.fc_max]
-        } else {
-            f
-        };
         Limited2 {
             force,
             guarded,
-            saturated,
+            saturated: f_r != guarded_radial || t_norm > room,
         }
     }
 
@@ -174,7 +176,7 @@ impl Limits {
             r[0] + v[0] * speed / (2.0 * self.brake),
             r[1] + v[1] * speed / (2.0 * self.brake),
         ];
-        stop[0].hypot(stop[1]) / self.xc_max
+        (stop[0].hypot(stop[1]) / self.xc_max).min(f64::MAX)
     }
 }
 
@@ -198,13 +200,15 @@ pub fn stroke(p: &Params) -> f64 {
 /// on [`workspace::RAYS`] rays), else the widest disk it allows ([`workspace::stroke_radius`]).
 pub fn stroke_radius(p: &Params) -> f64 {
     let (g, c, w) = (&p.crane.geometry, &p.control, p.crane_weight());
+    // Home and the circle only, as the planar check takes the two ends: the disk is taken to be
+    // star-shaped about home there (no dent inside a circle whose points hold), which the
+    // default crane's full scan confirms out to 3.756 m (`the_default_stroke_disk_…`).
     let n = workspace::RAYS;
-    let holds_circle = (0..=n).all(|k| {
-        // k = n: home itself.
-        let (s, cs) = (2.0 * std::f64::consts::PI * k as f64 / n as f64).sin_cos();
-        let r = if k == n { 0.0 } else { c.xc_max };
-        workspace::holds_any_direction(g, [r * cs, r * s], c.fc_max, w)
-    });
+    let holds_circle = workspace::holds_any_direction(g, [0.0, 0.0], c.fc_max, w)
+        && (0..n).all(|k| {
+            let [cs, s] = workspace::direction(k, n);
+            workspace::holds_any_direction(g, [c.xc_max * cs, c.xc_max * s], c.fc_max, w)
+        });
     if holds_circle {
         c.xc_max
     } else {
@@ -298,7 +302,7 @@ mod plane_tests {
     }
 
     /// On the x axis the 3-D limits are the planar ones bit for bit (the 3-D model's planar
-    /// identity, docs/spatial.md §7.1, rests on it), flags included; only a zero force may
+    /// identity, docs/spatial.md §6 item 2, rests on it), flags included; only a zero force may
     /// differ in its sign (the guard's bound on a wall is ±0 in the two forms).
     #[test]
     fn on_the_axis_the_plane_limits_are_the_planar_ones_bit_for_bit() {
@@ -348,10 +352,12 @@ mod plane_tests {
         }
     }
 
-    /// The guard acts along the radius only: a tangential demand passes it; the saturation
-    /// keeps the force's direction and leaves |F| = fcMax.
+    /// The guard acts along the radius only: a tangential demand passes it. The force limit
+    /// serves the radial part first: it is clipped to fcMax like the planar force and the
+    /// tangential part gets what is left, so a large sideways demand cannot take the guard's
+    /// braking away.
     #[test]
-    fn the_guard_is_radial_and_the_saturation_keeps_the_direction() {
+    fn the_guard_is_radial_and_the_force_limit_serves_it_first() {
         let l = limits();
         // At 1.45 m out along y, moving out fast: braked in y, the x demand untouched.
         let r = l.apply_2d([40.0, 50.0], [0.0, 1.45], [0.0, 0.5]);
@@ -360,10 +366,23 @@ mod plane_tests {
         let planar = l.apply(50.0, 1.45, 0.5).force;
         assert_eq!(r.force[1], planar);
         assert!(planar < 0.0);
-        // Saturated: the direction of (300, 400), scaled to 300 N.
-        let s = l.apply_2d([300.0, 400.0], [0.2, -0.1], [0.0, 0.0]);
+        // Saturated at 0.2 m out along x: a radial 100 N passes, the tangential 400 N is
+        // scaled to √(300² − 100²) = 282.8 N; a radial 400 N takes all 300 N, none is left.
+        let s = l.apply_2d([100.0, 400.0], [0.2, 0.0], [0.0, 0.0]);
         assert!(s.saturated && !s.guarded);
-        assert!((s.force[0] - 180.0).abs() < 1e-12 && (s.force[1] - 240.0).abs() < 1e-12);
+        let room = (300.0f64 * 300.0 - 100.0 * 100.0).sqrt();
+        assert!(
+            s.force[0] == 100.0 && (s.force[1] - room).abs() < 1e-12,
+            "{s:?}"
+        );
+        let s = l.apply_2d([400.0, 300.0], [0.2, 0.0], [0.0, 0.0]);
+        assert!(s.saturated && s.force == [300.0, 0.0], "{s:?}");
+        // Braking hard at the wall while asked to push sideways with 900 N: the braking is
+        // the planar guard's, clipped to 300 N, the sideways push what is left: nothing.
+        let b = l.apply_2d([50.0, 900.0], [1.45, 0.0], [1.8, 0.0]);
+        let planar = l.apply(50.0, 1.45, 1.8).force;
+        assert!(b.guarded && b.saturated && planar == -300.0, "{b:?}");
+        assert_eq!(b.force, [-300.0, 0.0]);
         // The stop along the velocity: from (1, 0) moving at (0, v), it ends at
         // (1, v² / (2 a_b)).
         let v = 0.5;

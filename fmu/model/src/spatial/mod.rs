@@ -259,12 +259,28 @@ impl SpatialModel {
             None => ctl.xc_max,
         };
         if stroke == 0.0 {
-            return Err(ModelError::Parameter {
-                name: crate::params::CTRL_FC_MAX,
-                value: ctl.fc_max,
-                reason: "motion = spatial: the crane cannot apply this force in every \
-                         horizontal direction even at home (docs/spatial.md §5); lower it"
-                    .into(),
+            let at_rest = crate::cdpm::workspace::holds_at(
+                &params.crane.geometry,
+                [0.0, 0.0],
+                [0.0, 0.0],
+                params.crane_weight(),
+            );
+            return Err(if at_rest {
+                ModelError::Parameter {
+                    name: crate::params::CTRL_FC_MAX,
+                    value: ctl.fc_max,
+                    reason: "motion = spatial: the crane cannot apply this force in every \
+                             horizontal direction even at home (docs/spatial.md §5); lower it"
+                        .into(),
+                }
+            } else {
+                ModelError::Parameter {
+                    name: crate::params::LOAD_MASS,
+                    value: params.load_mass,
+                    reason: "the crane cannot hold the cuboid and its load even at rest at \
+                             home, within the cables' tension limits"
+                        .into(),
+                }
             });
         }
         let c = Coefficients::new(&params);

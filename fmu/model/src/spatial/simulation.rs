@@ -131,6 +131,7 @@ impl SpatialSimulation {
             |idx: [usize; 4]| -> [f64; 8] { std::array::from_fn(|k| y[idx[k % 4] + 8 * (k / 4)]) };
         let acc = |idx: [usize; 4]| -> [f64; 4] { std::array::from_fn(|k| dy[8 + idx[k]]) };
         let l = p.cable_length;
+        let crane = m.crane_demand(y);
         Ok(Outputs {
             time: t,
             y: pick(planar),
@@ -157,7 +158,7 @@ impl SpatialSimulation {
             hoist_force: f64::NAN,
             hoist_power: f64::NAN,
             crane: Default::default(),
-            control: match m.crane_demand(y) {
+            control: match crane {
                 Some(c) => ControlReport {
                     active: Some(Law::Pd),
                     demand: c.demand[0],
@@ -181,7 +182,7 @@ impl SpatialSimulation {
                 p_a: momenta[ix::YA],
                 p_c: momenta[ix::YC],
                 swing_peak: self.stats.theta_peak,
-                demand: m.crane_demand(y).map_or(0.0, |c| c.demand[1]),
+                demand: crane.map_or(0.0, |c| c.demand[1]),
             },
         })
     }
@@ -230,16 +231,17 @@ impl SpatialSimulation {
         Ok(())
     }
 
-    /// Advances by h > 0 in ⌈h / step − 1e-9⌉ equal internal steps (one 10 ms step by default). A
+    /// Advances by h > 0 in ⌈h / step − 1e-6⌉ equal internal steps (one 10 ms step by default). A
     /// failed step leaves the simulation as it was.
     pub fn advance(&mut self, h: f64) -> Result<(), ModelError> {
         if !(h.is_finite() && h > 0.0) {
             return Err(ModelError::StepSize { h });
         }
         // A master's h is a difference of times: 0.01 may arrive as 0.010000000000001563, which
-        // must stay one step of 10 ms, not become two of 5 ms (1e-9 of a step is far above the
-        // rounding of any time difference and far below a meant fraction of a step).
-        let n = (h / self.model.params().spatial.step - 1e-9)
+        // must stay one step of 10 ms, not become two of 5 ms. 1e-6 of a step (10 ns) is above
+        // the rounding of a time difference up to t ≈ 4e7 s (ulp(t) < 1e-8 s) and far below
+        // any fraction of a step a master means.
+        let n = (h / self.model.params().spatial.step - 1e-6)
             .ceil()
             .max(1.0);
         if n > self.model.params().solver.max_steps as f64 {
@@ -295,16 +297,10 @@ impl SpatialSimulation {
         if stats.tension_due(t) {
             let dy = m.derivative(&self.inputs, t, y)?;
             let a_c = [dy[8 + ix::XC], dy[8 + ix::YC]];
-            let c = p.crane.state_at(r_c, v_c, a_c, f.fc, self.weight());
+            let c = p.crane.state_at(r_c, v_c, a_c, f.fc, p.crane_weight());
             stats.add_tension(&c, t);
         }
         Ok(())
-    }
-
-    /// The weight the crane carries: (m_C + m_L + ρ l) g, at the fixed hanging length.
-    fn weight(&self) -> f64 {
-        let p = self.model.params();
-        (p.cuboid_mass + (p.load_mass + p.cable_rho * p.cable_length)) * p.g
     }
 
     /// One Dormand–Prince step of size h (the 5th-order solution of the planar stepper's
