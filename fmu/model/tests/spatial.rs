@@ -97,11 +97,11 @@ fn planar_part(model: &SpatialModel, y: &State16) -> [f64; 9] {
     ]
 }
 
-/// §7.1 (docs/spatial.md §6, item 2): the default gust along +X from rest, 100 s, full model, both cuboid energies. y, φ, δ2
-/// and their rates stay exactly 0, and every planar quantity equals the planar model's (its own
-/// adaptive Dormand–Prince at tolerance 1e-13, so its error is far below the bound) to 1e-9 of
-/// its peak, δ̇ to 5e-9. The spatial run uses its default 10 ms fixed step (measured: δ̇ within
-/// 3e-11 of its peak, the rest within 2e-12; docs/spatial.md §6).
+/// §7.1 (docs/spatial.md §6, item 2): the default gust along +X from rest, 100 s, full model, both
+/// cuboid energies. y, φ, δ2 and their rates stay exactly 0, and every planar quantity equals the
+/// planar model's (its own adaptive Dormand–Prince at tolerance 1e-13, so its error is far below
+/// the bound) to 1e-9 of its peak, δ̇ to 5e-9. The spatial run uses its default 10 ms fixed step
+/// (measured: δ̇ within 3e-11 of its peak, the rest within 2e-12; docs/spatial.md §6).
 #[test]
 fn planar_reduction_equals_the_planar_model() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -157,11 +157,11 @@ fn generic_state() -> [f64; 16] {
     ]
 }
 
-/// §7.2 (docs/spatial.md §6, item 3): no forces (laws off, zero inputs), k_e = 0, no gust, 100 s from a generic 3-D state:
-/// E = T + V drifts by ≤ 1e-10 of (E0 − E_eq), E_eq = V(0) = G_rr the rest energy; the four
-/// horizontal momenta (x_A, y_A, x_C, y_C are cyclic) stay within 1e-10 of the largest. With the
-/// default 10 ms step the drift is 1.4e-10 of (E0 − E_eq) (measured), over the bound, so this test
-/// uses a 2 ms step (drift 4e-14 to 5e-14; docs/spatial.md §6).
+/// §7.2 (docs/spatial.md §6, item 3): no forces (laws off, zero inputs), k_e = 0, no gust, 100 s
+/// from a generic 3-D state: E = T + V drifts by ≤ 1e-10 of (E0 − E_eq), E_eq = V(0) = G_rr the
+/// rest energy; the four horizontal momenta (x_A, y_A, x_C, y_C are cyclic) stay within 1e-10 of
+/// the largest. With the default 10 ms step the drift is 1.4e-10 of (E0 − E_eq) (measured), over
+/// the bound, so this test uses a 2 ms step (drift 4e-14 to 5e-14; docs/spatial.md §6).
 #[test]
 fn energy_and_momenta_are_conserved() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -221,10 +221,10 @@ fn positions(p: Params, steps: usize) -> Vec<[[f64; 2]; 3]> {
     out
 }
 
-/// §7.3 (docs/spatial.md §6, item 4): m_Ay = m_Ax, the default gust with the stabiliser of §3 and the airship's PD on, 60 s;
-/// at ψ_g = 30°, 45°, 90° the positions are the ψ_g = 0 run's rotated by ψ_g to ≤ 1e-9 of their
-/// peak, for both cuboid energies. The fixed step makes the two runs the same computation up to
-/// rounding (docs/spatial.md §4).
+/// §7.3 (docs/spatial.md §6, item 4): m_Ay = m_Ax, the default gust with the stabiliser of §3 and
+/// the airship's PD on, 60 s; at ψ_g = 30°, 45°, 90° the positions are the ψ_g = 0 run's rotated by
+/// ψ_g to ≤ 1e-9 of their peak, for both cuboid energies. The fixed step makes the two runs the
+/// same computation up to rounding (docs/spatial.md §4).
 #[test]
 fn an_oblique_gust_gives_the_rotated_response() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -262,11 +262,11 @@ fn an_oblique_gust_gives_the_rotated_response() {
     }
 }
 
-/// §7.4 (docs/spatial.md §6, item 5): the Jacobian of the spatial right-hand side at rest at the origin (central differences,
-/// no gust, the internal PD laws on, m_Ay = m_Ax) has the planar linearisation's eigenvalues
-/// (crane_model::linear, exact by dual numbers) each twice, and no coupling between the planar
-/// and the out-of-plane coordinates. The differences' error is ≈ h² |f'''| + ε |f| / h ≈ 1e-9
-/// relative, so the eigenvalues are held to 1e-6 of the largest |λ|.
+/// §7.4 (docs/spatial.md §6, item 5): the Jacobian of the spatial right-hand side at rest at the
+/// origin (central differences, no gust, the internal PD laws on, m_Ay = m_Ax) has the planar
+/// linearisation's eigenvalues (crane_model::linear, exact by dual numbers) each twice, and no
+/// coupling between the planar and the out-of-plane coordinates. The differences' error is ≈ h²
+/// |f'''| + ε |f| / h ≈ 1e-9 relative, so the eigenvalues are held to 1e-6 of the largest |λ|.
 #[test]
 fn linearisation_is_two_copies_of_the_planar_one() {
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
@@ -370,18 +370,13 @@ fn quadrature_kinetic(p: &Params, x: &Vec8, v: &Vec8) -> f64 {
         + 0.5 * b.load_inertia() * sq(t)
 }
 
-/// §7.5 (docs/spatial.md §6, item 6): at random states the quadrature of the kinematics equals ½ẊᵀMẊ up to the truncated
-/// terms, which are of degree ≥ 3 in (δ, δ̇): halving every deflection and its rate divides the
-/// difference by 8 (between 7 and 9: the degree-4 terms shift the ratio by O(δ)).
+/// §7.5 (docs/spatial.md §6, item 6): at random states the quadrature of the kinematics equals
+/// ½ẊᵀMẊ up to the truncated terms, which are of degree ≥ 3 in (δ, δ̇): halving every deflection
+/// and its rate divides the difference by 8 (between 7 and 9: the degree-4 terms shift the ratio by
+/// O(δ)).
 #[test]
 fn kinetic_energy_equals_a_quadrature_of_the_kinematics_to_third_order() {
-    let mut seed = 11u64;
-    let mut rnd = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut rnd = common::uniform(11);
     for energy in [CuboidEnergy::Paper, CuboidEnergy::Consistent] {
         let mut p = spatial(energy);
         p.spatial.airship_mass_y = 650.0;
@@ -486,10 +481,11 @@ fn statistics_in_the_plane_are_the_planar_models() {
     assert_eq!(b.tension_samples, 2001, "every 0.05 s of 100 s, both ends");
 }
 
-/// The rotation check (§7.3, docs/spatial.md §6 item 4) for the statistics: with m_Ay = m_Ax a 40° gust gives the 0° run's magnitudes (the
-/// path is the same rotated to 1e-9 of its peak, so each statistic is held to 1e-9 of itself).
-/// A statistic that read one component (|x_A| for |r_A|) would be cos 40° = 0.77 of it. The
-/// crane's tensions differ: its eight cables are not symmetric under the rotation.
+/// The rotation check (§7.3, docs/spatial.md §6 item 4) for the statistics: with m_Ay = m_Ax a 40°
+/// gust gives the 0° run's magnitudes (the path is the same rotated to 1e-9 of its peak, so each
+/// statistic is held to 1e-9 of itself). A statistic that read one component (|x_A| for |r_A|)
+/// would be cos 40° = 0.77 of it. The crane's tensions differ: its eight cables are not symmetric
+/// under the rotation.
 #[test]
 fn statistics_are_rotation_invariant() {
     let base = Params {
@@ -682,13 +678,7 @@ fn the_block_solve_is_the_full_cholesky() {
     let mut p = spatial(CuboidEnergy::Paper);
     p.spatial.airship_mass_y = 650.0;
     let model = SpatialModel::new(p).unwrap();
-    let mut seed = 7u64;
-    let mut next = || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut next = common::uniform(7);
     let mut states = vec![generic_state()];
     for _ in 0..200 {
         let mut y = [0.0; 16];

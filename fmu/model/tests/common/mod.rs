@@ -73,3 +73,15 @@ pub fn rel_max_error(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     max_abs(a.iter().zip(b).map(|(x, y)| x - y)) / max_abs(b.iter().copied())
 }
+
+/// A reproducible stream of uniform numbers in [−1, 1): a 64-bit LCG (Knuth's MMIX constants)
+/// from `seed`, its top 53 bits. For random test states that must be the same on every run.
+pub fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}
