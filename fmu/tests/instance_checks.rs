@@ -64,3 +64,45 @@ fn do_step_checks_the_step_and_the_communication_point() {
     let e = refused(c.do_step(now + 2e-6, 0.01));
     assert!(e.contains("does not match"), "{e}");
 }
+
+/// A saved state's phase byte must be a phase of its interface (the high bit: Model Exchange):
+/// a Co-Simulation state claiming event or continuous-time mode, or a Model Exchange one
+/// claiming stepComplete or stepFailed, is refused even with a valid frame around it.
+#[test]
+fn a_state_whose_phase_is_not_of_its_interface_is_refused() {
+    use fmi2::state::{decode, encode, Origin};
+    use fmi2::FmuModel;
+    let mut c = instance();
+    c.setup_experiment(None, 0.0, None).unwrap();
+    c.enter_initialization().unwrap();
+    c.exit_initialization().unwrap();
+    c.do_step(0.0, 0.01).unwrap();
+    let mut slot: fmi2::types::fmi2FMUstate = std::ptr::null_mut();
+    c.get_state(&mut slot).unwrap();
+    let bytes = c.serialize(slot).unwrap();
+    let guid = model_guid::<Crane>();
+    let origin = Origin {
+        magic: &Crane::STATE_MAGIC,
+        model: Crane::MODEL_NAME,
+        guid: &guid,
+        layout: Crane::STATE_LAYOUT,
+        earlier: Crane::EARLIER_STATES,
+    };
+    let frame = decode(origin, &bytes).unwrap();
+    assert_eq!(frame.phase, 2, "stepComplete, Co-Simulation");
+    // The same payload with other phase bytes: 7 and 8 are Model Exchange's own phases, 0x80 | 2
+    // and 0x80 | 3 Co-Simulation's under the Model Exchange bit.
+    for phase in [7u8, 8, 0x82, 0x83] {
+        let forged = encode(origin, phase, frame.payload);
+        let mut out: fmi2::types::fmi2FMUstate = std::ptr::null_mut();
+        let e = refused(c.deserialize(&forged, &mut out));
+        assert!(e.contains("phase"), "{phase:#x}: {e}");
+        assert!(out.is_null());
+    }
+    // The genuine bytes still load.
+    let mut out: fmi2::types::fmi2FMUstate = std::ptr::null_mut();
+    c.deserialize(&bytes, &mut out).unwrap();
+    assert!(!out.is_null());
+    c.free_state(&mut out).unwrap();
+    c.free_state(&mut slot).unwrap();
+}
