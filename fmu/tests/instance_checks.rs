@@ -55,7 +55,8 @@ fn do_step_checks_the_step_and_the_communication_point() {
     assert!(refused(c.do_step(-2e-9, 0.01)).contains("currentCommunicationPoint"));
     assert!(refused(c.do_step(f64::NAN, 0.01)).contains("currentCommunicationPoint"));
     assert_eq!(c.time(), 0.0, "nothing moved");
-    c.do_step(0.5e-9, 0.01).unwrap();
+    // Exactly at the allowance is still accepted.
+    c.do_step(1e-9, 0.01).unwrap();
     assert!((c.time() - 0.01).abs() < 1e-15);
     // Further on the allowance is relative: at t = 1000 s, 1e-9 of it is 1e-6 s.
     c.do_step(0.01, 999.99).unwrap();
