@@ -374,6 +374,12 @@ def test_parameter_and_command_retries_through_a_bad_network_converge_and_apply_
     try:
         for name, value in SETS.items():
             station.set(name, value)
+        tries = dict(station.tries)
+        # A PARAM_SET of the value in force, sent again until it is echoed: it is not applied
+        # again (the log count below). The network alone may not have delivered a repeat: a
+        # PARAM_SET lost on its way up reaches the bridge once however often it is sent.
+        first = next(iter(SETS))
+        station.set(first, SETS[first])
         # Read back over the same network: every value in force.
         for name, value in SETS.items():
             assert station.read(name) == np.float32(value), name
@@ -409,10 +415,13 @@ def test_parameter_and_command_retries_through_a_bad_network_converge_and_apply_
     for name, value in SETS.items():
         assert log.count(f"parameter {name} = ") == 1, name
     assert log.count("winch RelativeLength") == steps
-    print(f"\nPARAM_SET tries per value {station.tries}; DO_WINCH sends per command {confirmations}; "
+    print(f"\nPARAM_SET tries per value {tries}; DO_WINCH sends per command {confirmations}; "
           f"bridge got {g['messages_in'].get('PARAM_SET')} PARAM_SET, {g['messages_in'].get('COMMAND_LONG')} "
           f"COMMAND_LONG, {g['duplicate_commands']} copies refused; proxy {counts}")
-    # The network did its worst: the bridge saw more PARAM_SETs than values.
+    # The network did its worst: the station had to send again (p ~ 4e-4 that 14 exchanges
+    # through these losses all get through at the first try). And the bridge saw more PARAM_SETs
+    # than values: at least the repeat above, whatever the network's draw did to the first ones.
+    assert sum(tries.values()) + sum(confirmations) > len(SETS) + steps, (tries, confirmations)
     assert g["messages_in"]["PARAM_SET"] > len(SETS)
 
 
