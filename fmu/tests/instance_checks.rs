@@ -12,6 +12,15 @@ fn instance() -> Box<Instance<Crane>> {
     Instance::<Crane>::new("checks", &model_guid::<Crane>(), None, None, false).unwrap()
 }
 
+/// An instance initialised at t = 0 and ready to step.
+fn started() -> Box<Instance<Crane>> {
+    let mut c = instance();
+    c.setup_experiment(None, 0.0, None).unwrap();
+    c.enter_initialization().unwrap();
+    c.exit_initialization().unwrap();
+    c
+}
+
 /// The refusal's message, or a panic naming what was accepted instead.
 fn refused(outcome: Result<fmi2Status, Failure>) -> String {
     match outcome {
@@ -41,10 +50,7 @@ fn setup_experiment_checks_start_stop_and_tolerance_at_their_boundaries() {
 
 #[test]
 fn do_step_checks_the_step_and_the_communication_point() {
-    let mut c = instance();
-    c.setup_experiment(None, 0.0, None).unwrap();
-    c.enter_initialization().unwrap();
-    c.exit_initialization().unwrap();
+    let mut c = started();
     for h in [0.0, -0.01, f64::NAN, f64::INFINITY] {
         let e = refused(c.do_step(0.0, h));
         assert!(e.contains("communicationStepSize"), "{h}: {e}");
@@ -73,10 +79,7 @@ fn do_step_checks_the_step_and_the_communication_point() {
 fn a_state_whose_phase_is_not_of_its_interface_is_refused() {
     use fmi2::state::{decode, encode, Origin};
     use fmi2::FmuModel;
-    let mut c = instance();
-    c.setup_experiment(None, 0.0, None).unwrap();
-    c.enter_initialization().unwrap();
-    c.exit_initialization().unwrap();
+    let mut c = started();
     c.do_step(0.0, 0.01).unwrap();
     let mut slot: fmi2::types::fmi2FMUstate = std::ptr::null_mut();
     c.get_state(&mut slot).unwrap();

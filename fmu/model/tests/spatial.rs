@@ -10,7 +10,7 @@ use crane_model::linear;
 use crane_model::spatial::{
     self, deg, set_initial_state, SpatialModel, SpatialSimulation, State16, Vec8,
 };
-use crane_model::{CuboidEnergy, Model, Motion, Params, Simulation, Variant};
+use crane_model::{CuboidEnergy, Model, Motion, Params, Simulation, Statistics, Variant};
 use nalgebra::SMatrix;
 
 fn spatial(energy: CuboidEnergy) -> Params {
@@ -429,7 +429,7 @@ fn reduced_is_refused_with_spatial() {
 
 /// The run statistics of a planar and a spatial run of `base` (motion set here), 100 s in 10 ms
 /// advances, the planar stepper at tolerance 1e-13 within 10 ms steps.
-fn statistics_pair(base: Params, psi: f64) -> (crane_model::Statistics, crane_model::Statistics) {
+fn statistics_pair(base: Params, psi: f64) -> (Statistics, Statistics) {
     let mut base = base;
     base.solver.tolerance = 1e-13;
     base.solver.max_step = 0.01;
@@ -443,6 +443,26 @@ fn statistics_pair(base: Params, psi: f64) -> (crane_model::Statistics, crane_mo
         sim.advance(0.01).unwrap();
     }
     (*planar.statistics(), *sim.statistics())
+}
+
+/// The peaks the observer reads from the 10 ms points (the swing, the cable's bending, the
+/// cuboid, both forces and the stroke use), by name.
+fn peaks(s: &Statistics) -> [(&'static str, f64); 6] {
+    [
+        ("thetaPeak", s.theta_peak),
+        ("deltaPeak", s.delta_peak),
+        ("xCPeak", s.xc_peak),
+        ("FAPeak", s.fa_peak),
+        ("FCPeak", s.fc_peak),
+        ("strokeUsePeak", s.stroke_use_peak),
+    ]
+}
+
+/// Each statistic of `b` within `rel` of itself of the same one of `a`.
+fn assert_close(a: &[(&str, f64)], b: &[(&str, f64)], rel: f64) {
+    for (&(name, x), &(_, y)) in a.iter().zip(b) {
+        assert!((x - y).abs() <= rel * x.abs(), "{name}: {x} against {y}");
+    }
 }
 
 /// docs/spatial.md §8: in the plane the 3-D statistics are the planar ones. The planar stepper
@@ -460,19 +480,16 @@ fn statistics_in_the_plane_are_the_planar_models() {
         ..Params::default()
     };
     let (a, b) = statistics_pair(base, 0.0);
-    let close = |name: &str, x: f64, y: f64, rel: f64| {
-        assert!((x - y).abs() <= rel * x.abs(), "{name}: {x} against {y}");
+    assert_close(&peaks(&a), &peaks(&b), 1e-5);
+    let rest = |s: &Statistics| {
+        [
+            ("xAPeak", s.xa_peak),
+            ("settlingTime", s.settling_time),
+            ("tensionMin", s.tension_min),
+            ("tensionMarginMin", s.margin_min),
+        ]
     };
-    close("thetaPeak", a.theta_peak, b.theta_peak, 1e-5);
-    close("deltaPeak", a.delta_peak, b.delta_peak, 1e-5);
-    close("xCPeak", a.xc_peak, b.xc_peak, 1e-5);
-    close("FAPeak", a.fa_peak, b.fa_peak, 1e-5);
-    close("FCPeak", a.fc_peak, b.fc_peak, 1e-5);
-    close("strokeUsePeak", a.stroke_use_peak, b.stroke_use_peak, 1e-5);
-    close("xAPeak", a.xa_peak, b.xa_peak, 1e-9);
-    close("settlingTime", a.settling_time, b.settling_time, 1e-9);
-    close("tensionMin", a.tension_min, b.tension_min, 1e-9);
-    close("tensionMarginMin", a.margin_min, b.margin_min, 1e-9);
+    assert_close(&rest(&a), &rest(&b), 1e-9);
     assert!(a.settling_time > 10.0, "the swing leaves the band");
     assert_eq!(
         (a.tension_samples, a.status_worst, a.not_ok),
@@ -494,19 +511,9 @@ fn statistics_are_rotation_invariant() {
     };
     let (_, a) = statistics_pair(base, 0.0);
     let (_, b) = statistics_pair(base, 40.0);
-    let pairs = [
-        ("swing", a.theta_peak, b.theta_peak),
-        ("delta", a.delta_peak, b.delta_peak),
-        ("rA", a.xa_peak, b.xa_peak),
-        ("rC", a.xc_peak, b.xc_peak),
-        ("FA", a.fa_peak, b.fa_peak),
-        ("FC", a.fc_peak, b.fc_peak),
-        ("stroke use", a.stroke_use_peak, b.stroke_use_peak),
-        ("settling", a.settling_time, b.settling_time),
-    ];
-    for (name, x, y) in pairs {
-        assert!((x - y).abs() <= 1e-9 * x.abs(), "{name}: {x} against {y}");
-    }
+    let rest = |s: &Statistics| [("rA", s.xa_peak), ("settling", s.settling_time)];
+    assert_close(&peaks(&a), &peaks(&b), 1e-9);
+    assert_close(&rest(&a), &rest(&b), 1e-9);
     assert!(b.tension_min.is_finite() && (b.tension_min - a.tension_min).abs() > 1.0);
     assert_eq!(b.tension_samples, a.tension_samples);
 }
