@@ -333,16 +333,13 @@ pub unsafe fn fmi2Instantiate<M: FmuModel>(
 }
 
 /// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi2Component.
-fn register<M: FmuModel>(mut inst: Instance<M>, user: User) -> Option<fmi2Component> {
-    let handle = INSTANCES.insert_with(|h| {
-        inst.set_handle(h.raw());
-        Arc::new(Entry {
-            name: inst.name().to_owned(),
-            callbacks: inst.callbacks(),
-            instance: Mutex::new(inst),
-            _user: user,
-        })
-    })?;
+fn register<M: FmuModel>(inst: Instance<M>, user: User) -> Option<fmi2Component> {
+    let handle = INSTANCES.insert(Arc::new(Entry {
+        name: inst.name().to_owned(),
+        callbacks: inst.callbacks(),
+        instance: Mutex::new(inst),
+        _user: user,
+    }))?;
     Some(handle.as_ptr())
 }
 

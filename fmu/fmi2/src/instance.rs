@@ -15,10 +15,11 @@ use crate::{FmuModel, StepError};
 
 use handles::Registry;
 
-/// Every live FMU state of this layer (of every instance and model), by handle: the value is
-/// the raw handle of the instance that owns it (0 for an instance made by [`Instance::new`]
-/// outside the C API). The snapshot itself is in its instance's `states`.
-static STATES: Registry<usize> = Registry::new(2);
+/// Every live FMU state of this layer (of every instance and model), by handle. Its owner is
+/// the instance whose `states` holds the snapshot under that handle; this registry makes the
+/// handles and says whether one is live, so that another instance's state is told apart from a
+/// freed one.
+static STATES: Registry<()> = Registry::new(2);
 
 /// Frees [`STATES`]'s memory if no state is live (see `functions::release_handles`).
 pub(crate) fn release_states() -> bool {
@@ -235,8 +236,6 @@ const ME_BIT: u8 = 0x80;
 /// An FMU instance. A master names it by a handle of the C API's registry
 /// (`functions::INSTANCES`), never by its address.
 pub struct Instance<M: FmuModel> {
-    /// The raw handle the master holds, or 0 outside the C API.
-    handle: usize,
     name: CString,
     callbacks: Option<fmi2CallbackFunctions>,
     logging_on: bool,
@@ -371,7 +370,6 @@ impl<M: FmuModel> Instance<M> {
             .map(|(i, v)| ((v.value.base_type(), v.value_reference), i))
             .collect();
         Ok(Box::new(Instance {
-            handle: 0,
             name: CString::new(name.replace('\0', "")).unwrap_or_default(),
             callbacks,
             logging_on,
@@ -384,11 +382,6 @@ impl<M: FmuModel> Instance<M> {
             states: HashMap::new(),
             model,
         }))
-    }
-
-    /// Records the handle the C API gave this instance: the owner of the states it makes.
-    pub(crate) fn set_handle(&mut self, handle: usize) {
-        self.handle = handle;
     }
 
     /// The instance name (for the C API's messages when the instance itself is busy).
@@ -869,7 +862,7 @@ impl<M: FmuModel> Instance<M> {
     /// A new state of this instance, its handle as the master's fmi2FMUstate.
     fn new_state(&mut self, snap: Snapshot<M>) -> Result<fmi2FMUstate, Failure> {
         let h = STATES
-            .insert(self.handle)
+            .insert(())
             .ok_or_else(|| Failure::Refused("too many live FMU states in this process".into()))?;
         self.states.insert(h.raw(), snap);
         Ok(h.as_ptr())

@@ -104,18 +104,15 @@ pub fn with_instance<M: Fmi3Model, R>(
 }
 
 /// Puts a new instance in [`INSTANCES`]; its handle is the master's fmi3Instance.
-fn register<M: Fmi3Model>(mut inst: Instance<M>, user: User) -> Option<fmi3Instance> {
-    let handle = INSTANCES.insert_with(|h| {
-        inst.set_handle(h.raw());
-        let (logger, environment) = inst.logger();
-        Arc::new(Entry {
-            name: inst.name().to_owned(),
-            logger,
-            environment,
-            instance: Mutex::new(inst),
-            _user: user,
-        })
-    })?;
+fn register<M: Fmi3Model>(inst: Instance<M>, user: User) -> Option<fmi3Instance> {
+    let (logger, environment) = inst.logger();
+    let handle = INSTANCES.insert(Arc::new(Entry {
+        name: inst.name().to_owned(),
+        logger,
+        environment,
+        instance: Mutex::new(inst),
+        _user: user,
+    }))?;
     Some(handle.as_ptr())
 }
 

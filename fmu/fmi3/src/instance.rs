@@ -18,11 +18,12 @@ use crate::Fmi3Model;
 
 use handles::Registry;
 
-/// Every live FMU state of this layer (of every instance and model), by handle: the value is
-/// the raw handle of the instance that owns it (0 for an instance made by [`Instance::new`]
-/// outside the C API). The snapshot itself is in its instance's `states`. Its tag differs from
+/// Every live FMU state of this layer (of every instance and model), by handle. Its owner is
+/// the instance whose `states` holds the snapshot under that handle; this registry makes the
+/// handles and says whether one is live, so that another instance's state is told apart from a
+/// freed one. Its tag differs from
 /// the fmi2 layer's, so a state of one standard is refused by the other.
-static STATES: Registry<usize> = Registry::new(4);
+static STATES: Registry<()> = Registry::new(4);
 
 /// Frees [`STATES`]'s memory if no state is live (see `functions::release_handles`).
 pub(crate) fn release_states() -> bool {
@@ -237,8 +238,6 @@ pub struct StepReport {
 /// An FMU instance. A master names it by a handle of the C API's registry
 /// (`functions::INSTANCES`), never by its address.
 pub struct Instance<M: Fmi3Model> {
-    /// The raw handle the master holds, or 0 outside the C API.
-    handle: usize,
     name: String,
     environment: fmi3InstanceEnvironment,
     logger: fmi3LogMessageCallback,
@@ -344,7 +343,6 @@ impl<M: Fmi3Model> Instance<M> {
         let layout = Layout::of::<M>()?;
         let model = M::instantiate(resources.clone())?;
         Ok(Box::new(Instance {
-            handle: 0,
             name: name.to_string(),
             environment,
             logger,
@@ -358,11 +356,6 @@ impl<M: Fmi3Model> Instance<M> {
             states: HashMap::new(),
             model,
         }))
-    }
-
-    /// Records the handle the C API gave this instance: the owner of the states it makes.
-    pub(crate) fn set_handle(&mut self, handle: usize) {
-        self.handle = handle;
     }
 
     /// The instance name (for the C API's messages when the instance itself is busy).
@@ -911,7 +904,7 @@ impl<M: Fmi3Model> Instance<M> {
     /// A new state of this instance, its handle as the master's fmi3FMUState.
     fn new_state(&mut self, snap: Snapshot<M>) -> Result<fmi3FMUState, Failure> {
         let h = STATES
-            .insert(self.handle)
+            .insert(())
             .ok_or_else(|| Failure::Refused("too many live FMU states in this process".into()))?;
         self.states.insert(h.raw(), snap);
         Ok(h.as_ptr())
