@@ -22,7 +22,7 @@ fn started() -> Box<Instance<Crane>> {
 }
 
 /// The refusal's message, or a panic naming what was accepted instead.
-fn refused(outcome: Result<fmi2Status, Failure>) -> String {
+fn refused<T: std::fmt::Debug>(outcome: Result<T, Failure>) -> String {
     match outcome {
         Err(Failure::Refused(m)) => m,
         other => panic!("accepted or failed instead of refused: {other:?}"),
@@ -109,4 +109,281 @@ fn a_state_whose_phase_is_not_of_its_interface_is_refused() {
     assert!(!out.is_null());
     c.free_state(&mut out).unwrap();
     c.free_state(&mut slot).unwrap();
+}
+
+/// What the master's logger received: (status, category, message), in order.
+#[derive(Default)]
+struct Received(std::sync::Mutex<Vec<(fmi2Status, String, String)>>);
+
+impl Received {
+    /// The messages received since the last call.
+    fn take(&self) -> Vec<(fmi2Status, String, String)> {
+        std::mem::take(&mut *self.0.lock().unwrap())
+    }
+}
+
+/// The master's logger, non-variadic: the layer calls it with the five fixed arguments only,
+/// which the SysV x86-64 and AAPCS64 ABIs pass exactly as a variadic call's (fmu/tests/handles.rs).
+extern "C" fn record(
+    env: *mut std::ffi::c_void,
+    _name: fmi2::types::fmi2String,
+    status: fmi2Status,
+    category: fmi2::types::fmi2String,
+    message: fmi2::types::fmi2String,
+) {
+    // SAFETY: env is the `Received` the test passed as componentEnvironment, alive while the
+    // instance is; category and message are the layer's NUL-terminated strings.
+    let (received, category, message) = unsafe {
+        (
+            &*(env as *const Received),
+            std::ffi::CStr::from_ptr(category)
+                .to_string_lossy()
+                .into_owned(),
+            std::ffi::CStr::from_ptr(message)
+                .to_string_lossy()
+                .into_owned(),
+        )
+    };
+    received.0.lock().unwrap().push((status, category, message));
+}
+
+/// A Co-Simulation instance whose master logs into `received`.
+fn logged(received: &Received, logging_on: bool) -> Box<Instance<Crane>> {
+    type Variadic = unsafe extern "C" fn(
+        fmi2::types::fmi2ComponentEnvironment,
+        fmi2::types::fmi2String,
+        fmi2Status,
+        fmi2::types::fmi2String,
+        fmi2::types::fmi2String,
+        ...
+    );
+    // SAFETY: see `record`: the layer calls it with the fixed arguments only.
+    let logger = unsafe {
+        std::mem::transmute::<extern "C" fn(_, _, _, _, _), Variadic>(
+            record as extern "C" fn(_, _, _, _, _),
+        )
+    };
+    let callbacks = fmi2::types::fmi2CallbackFunctions {
+        logger: Some(logger),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: received as *const Received as *mut std::ffi::c_void,
+    };
+    Instance::<Crane>::new(
+        "logged",
+        &model_guid::<Crane>(),
+        None,
+        Some(callbacks),
+        logging_on,
+    )
+    .unwrap()
+}
+
+/// FMI 2.0.4 §2.1.5: loggingOn and fmi2SetDebugLogging's categories filter what the master is
+/// sent, except that a Discard, Error or Fatal is always sent (each explains a status the master
+/// must act on). An empty category list enables every category; `logAll` enables them too; an
+/// unknown category is refused and changes nothing. A `%` is sent as `%%` (masters printf it).
+#[test]
+fn the_log_filter_sends_the_enabled_categories_and_every_failure() {
+    use fmi2Status::*;
+    let events = |texts: &[&str]| -> Vec<(fmi2Status, String, String)> {
+        texts
+            .iter()
+            .map(|t| (fmi2OK, "logEvents".to_string(), t.to_string()))
+            .collect()
+    };
+    let r = Received::default();
+    let mut c = logged(&r, false);
+    c.log_event("off");
+    c.log(fmi2Warning, "logStatusWarning", "off");
+    c.log(fmi2Discard, "logStatusDiscard", "d");
+    c.log(fmi2Error, "logStatusError", "e");
+    c.log(fmi2Fatal, "logStatusFatal", "f");
+    let failures = |r: &Received| {
+        r.take()
+            .into_iter()
+            .map(|(s, _, m)| (s, m))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(
+        failures(&r),
+        [
+            (fmi2Discard, "d".to_string()),
+            (fmi2Error, "e".to_string()),
+            (fmi2Fatal, "f".to_string())
+        ],
+        "logging off: the failures only"
+    );
+    let mut on = logged(&r, true);
+    on.log_event("every category is on at instantiation");
+    assert_eq!(r.take(), events(&["every category is on at instantiation"]));
+    on.set_debug_logging(true, &[c"logStatusWarning"]).unwrap();
+    on.log_event("filtered out");
+    on.log(fmi2Warning, "logStatusWarning", "w");
+    assert_eq!(
+        r.take(),
+        [(fmi2Warning, "logStatusWarning".to_string(), "w".to_string())]
+    );
+    on.set_debug_logging(true, &[c"logAll"]).unwrap();
+    on.log_event("logAll");
+    on.set_debug_logging(true, &[]).unwrap();
+    on.log_event("an empty list");
+    assert_eq!(r.take(), events(&["logAll", "an empty list"]));
+    let e = refused(on.set_debug_logging(false, &[c"logNothing"]));
+    assert!(e.contains("unknown log category 'logNothing'"), "{e}");
+    on.log_event("still on");
+    assert_eq!(
+        r.take(),
+        events(&["still on"]),
+        "the refused call changed nothing"
+    );
+    on.set_debug_logging(false, &[]).unwrap();
+    on.log_event("off again");
+    on.log(fmi2Error, "logStatusError", "100 % refused");
+    assert_eq!(
+        r.take(),
+        [(
+            fmi2Error,
+            "logStatusError".to_string(),
+            "100 %% refused".to_string()
+        )]
+    );
+    // A refusal reaches the master through `finish`, as an Error of logStatusError.
+    let outcome = c.do_step(0.0, 0.0);
+    let status = c.finish("fmi2DoStep", outcome);
+    assert_eq!(status, fmi2Error);
+    let got = r.take();
+    assert_eq!(got.len(), 1, "{got:?}");
+    assert_eq!((got[0].0, got[0].1.as_str()), (fmi2Error, "logStatusError"));
+    assert!(got[0].2.starts_with("fmi2DoStep: "), "{got:?}");
+}
+
+fn vr(name: &str) -> u32 {
+    use fmi2::FmuModel;
+    Crane::table()
+        .iter()
+        .find(|v| v.name == name)
+        .unwrap_or_else(|| panic!("{name}"))
+        .value_reference
+}
+
+fn set_real(c: &mut Instance<Crane>, name: &str, x: f64) -> Result<fmi2Status, Failure> {
+    use fmi2::Value;
+    c.set(
+        fmi2::variables::BaseType::Real,
+        &[vr(name)],
+        &[x],
+        |v, m, x| match v {
+            Value::Real { set, .. } => set.as_ref().map(|s| s(m, x)),
+            _ => None,
+        },
+    )
+}
+
+/// fmi2SetReal refused says why (FMI 2.0.4 §3.2.3, §4.2.4): a fixed parameter after
+/// initialisation, a tunable one in continuous-time mode (it waits for event mode), an output
+/// ever. A tunable parameter between steps and an input in continuous-time mode are set.
+#[test]
+fn set_refuses_with_the_rule_that_applies() {
+    let mut c = started();
+    let e = refused(set_real(&mut c, "load.m", 2000.0));
+    assert!(
+        e.contains("a fixed parameter cannot change after initialization"),
+        "{e}"
+    );
+    let e = refused(set_real(&mut c, "cable.theta", 0.1));
+    assert!(e.contains("only parameters and inputs can be set"), "{e}");
+    set_real(&mut c, "ctrl.kpTheta", 200.0).unwrap();
+    let mut me = model_exchange();
+    me.enter_continuous_time_mode().unwrap();
+    let e = refused(set_real(&mut me, "ctrl.kpTheta", 200.0));
+    assert!(
+        e.contains("in event mode, not in continuous-time mode"),
+        "{e}"
+    );
+    let e = refused(set_real(&mut me, "load.m", 2000.0));
+    assert!(
+        e.contains("in event mode, not in continuous-time mode"),
+        "{e}"
+    );
+    set_real(&mut me, "in.Fgust", 50.0).unwrap();
+    me.enter_event_mode().unwrap();
+    set_real(&mut me, "ctrl.kpTheta", 200.0).unwrap();
+}
+
+/// A Model Exchange instance in event mode after initialisation.
+fn model_exchange() -> Box<Instance<Crane>> {
+    let mut c = Instance::<Crane>::with_interface(
+        fmi2::Interface::ModelExchange,
+        "me",
+        &model_guid::<Crane>(),
+        None,
+        None,
+        false,
+    )
+    .unwrap();
+    c.setup_experiment(None, 0.0, None).unwrap();
+    c.enter_initialization().unwrap();
+    c.exit_initialization().unwrap();
+    c
+}
+
+/// fmi2GetDirectionalDerivative's value references (FMI 2.0.4 §3.2.2, §2.2.8): an unknown is
+/// an output or a state derivative, or in initialisation mode also a calculated parameter; a
+/// known is an input or a state; the seed is finite. Each refusal names the variable and the
+/// rule; what passes the layer reaches the model (which computes it or says why not).
+#[test]
+fn directional_derivative_takes_outputs_and_derivatives_of_states_and_inputs() {
+    use fmi2::FmuModel;
+    let derivative = |c: &mut Instance<Crane>, unknown: &str, known: &str, seed: f64| {
+        let mut out = [f64::NAN];
+        c.directional_derivative(&[vr(unknown)], &[vr(known)], &[seed], &mut out)
+            .map(|_| out[0])
+    };
+    let mut c = instance();
+    c.setup_experiment(None, 0.0, None).unwrap();
+    c.enter_initialization().unwrap();
+    let inertia = Crane::table()
+        .iter()
+        .find(|v| v.causality == model_description::Causality::CalculatedParameter)
+        .expect("a calculated parameter")
+        .name;
+    // Initialisation mode: a calculated parameter is an initial unknown the layer lets through.
+    match derivative(&mut c, inertia, "in.Fgust", 1.0) {
+        Ok(d) => assert!(d.is_finite()),
+        Err(Failure::Refused(m)) => assert!(!m.contains("is not an output"), "{m}"),
+        Err(e) => panic!("{e:?}"),
+    }
+    let e = refused(derivative(&mut c, "load.m", "in.Fgust", 1.0));
+    assert!(
+        e.contains("unknown load.m") && e.contains("or an initial unknown"),
+        "{e}"
+    );
+    c.exit_initialization().unwrap();
+    let e = refused(derivative(&mut c, inertia, "in.Fgust", 1.0));
+    assert!(e.contains(&format!("unknown {inertia}")), "{e}");
+    assert!(
+        !e.contains("initial unknown"),
+        "not in initialisation mode: {e}"
+    );
+    let e = refused(derivative(&mut c, "load.m", "in.Fgust", 1.0));
+    assert!(e.contains("is not an output or a state derivative"), "{e}");
+    // An output of an input and of a state, and a state's derivative of a state.
+    let state = Crane::STATES[3];
+    assert!(derivative(&mut c, "cable.theta", "in.Fgust", 1.0)
+        .unwrap()
+        .is_finite());
+    assert!(derivative(&mut c, "cable.theta", state.name, 1.0)
+        .unwrap()
+        .is_finite());
+    let d = derivative(&mut c, state.derivative, state.name, 1.0).unwrap();
+    assert!(d.is_finite());
+    let e = refused(derivative(&mut c, "cable.theta", "cable.tension", 1.0));
+    assert!(
+        e.contains("known cable.tension") && e.contains("not an input or a continuous state"),
+        "{e}"
+    );
+    let e = refused(derivative(&mut c, "cable.theta", "in.Fgust", f64::NAN));
+    assert!(e.contains("seed value NaN is not finite"), "{e}");
 }
