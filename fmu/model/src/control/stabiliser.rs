@@ -80,6 +80,13 @@ pub struct LawDesign {
     schedule: Schedule,
 }
 
+impl LawDesign {
+    /// The LQR gain at hanging length l: the schedule's, as the sampled laws apply it.
+    pub fn gain(&self, l: f64) -> super::design::Gain {
+        self.schedule.gain(l)
+    }
+}
+
 /// Every number a design depends on: the plant at any length, the weights, the limits, the
 /// MPC's settings. Gusts, set points, the PD gains and the hoist's commands are not.
 fn design_inputs(p: &Params) -> Vec<f64> {

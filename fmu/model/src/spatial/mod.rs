@@ -14,13 +14,16 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::actuation::ricker;
 use crate::coefficients::Coefficients;
+use crate::control::design::Gain;
 use crate::control::limits::{stroke_radius, Limited2, Limits};
+use crate::control::stabiliser::Stabiliser;
 use crate::control::Law;
 use crate::dual::{Dual, Scalar};
 use crate::enumeration::Enumerated;
 use crate::error::ModelError;
 use crate::params::{Motion, Params, Variant, CONTROL_LAW, HOIST_INTERNAL, HOIST_TARGET};
 
+pub mod sampler;
 pub mod simulation;
 pub mod swing;
 
@@ -124,6 +127,52 @@ pub struct SpatialModel {
     limits: Limits,
     /// M's constant translational block, inverted once ([`SpatialModel::solve`]).
     translation: Translation,
+    /// The sampled LQR laws' gains, one per axis (docs/spatial.md §5, eq. 5.3); `None` for the PD
+    /// law and without the internal crane law.
+    gains: Option<AxisGains>,
+}
+
+/// The per-axis LQR gains of the sampled laws in 3-D: each is the planar design (docs/control.md
+/// §4, §5) with that axis' airship mass, at the hanging length. With m_Ay = m_Ax they are one
+/// gain, and the law is rotation-invariant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AxisGains {
+    /// Surge: the planar design with m_Ax.
+    pub x: Gain,
+    /// Sway: the planar design with m_Ay.
+    pub y: Gain,
+}
+
+impl AxisGains {
+    /// The planar designs of `ctrl.law` for both axes' airship masses. The planar model's design
+    /// cache serves a retune that changes nothing they depend on.
+    pub fn design(params: &Params) -> Result<AxisGains, ModelError> {
+        let planar = Params {
+            spatial: crate::params::Spatial {
+                motion: Motion::Planar,
+                ..params.spatial
+            },
+            ..*params
+        };
+        let design = |airship_mass: f64| -> Result<Gain, ModelError> {
+            let p = Params {
+                airship_mass,
+                ..planar
+            };
+            let model = crate::dynamics::Model::new(p)?;
+            let law =
+                Stabiliser::default()
+                    .design_for(&model)?
+                    .ok_or_else(|| ModelError::Control {
+                        reason: format!("ctrl.law = {} has no LQR design", p.control.law.name()),
+                    })?;
+            Ok(law.gain(p.cable_length))
+        };
+        Ok(AxisGains {
+            x: design(params.airship_mass)?,
+            y: design(params.spatial.airship_mass_y)?,
+        })
+    }
 }
 
 /// One axis' 2×2 translational block A = [[m_A, ½ a2], [½ a2, a1]] over (airship, cuboid),
@@ -224,11 +273,11 @@ impl SpatialModel {
             });
         }
         // What the 3-D model does not have yet is refused, not ignored.
-        let planar_only = if params.control.crane_internal && params.control.law != Law::Pd {
+        let planar_only = if params.control.crane_internal && params.control.law == Law::Mpc {
             Some((
                 CONTROL_LAW,
                 f64::from(params.control.law.code()),
-                "ctrl.law = pd",
+                "ctrl.law = pd, lqr or lqr_scheduled",
             ))
         } else if !params.hoist.internal {
             Some((HOIST_INTERNAL, 0.0, "hoist.internal = true"))
@@ -246,8 +295,8 @@ impl SpatialModel {
                 name,
                 value,
                 reason: format!(
-                    "motion = spatial needs {needed}: the sampled laws and hoisting are planar \
-                     in this release (docs/spatial.md §7)"
+                    "motion = spatial needs {needed}: the MPC (its stroke is a disk, not a \
+                     box) and hoisting are planar in this release (docs/spatial.md §7)"
                 ),
             });
         }
@@ -296,10 +345,16 @@ impl SpatialModel {
                 })
             }
         };
+        let gains = if ctl.crane_internal && ctl.law.is_sampled() {
+            Some(AxisGains::design(&params)?)
+        } else {
+            None
+        };
         let model = SpatialModel {
             c,
             limits: Limits::with_stroke(&params, stroke),
             translation,
+            gains,
             params,
         };
         let y0 = initial_state(&params);
@@ -325,6 +380,11 @@ impl SpatialModel {
     /// The crane's limits; `xc_max` is the stroke radius the laws keep.
     pub fn limits(&self) -> &Limits {
         &self.limits
+    }
+
+    /// The sampled laws' per-axis gains (`None`: the PD law, or F_C from the input).
+    pub fn gains(&self) -> Option<&AxisGains> {
+        self.gains.as_ref()
     }
 
     /// a0 for the sway axis: the surge mass m_Ax replaced by m_Ay.
@@ -572,6 +632,18 @@ impl SpatialModel {
     /// rotation-invariant stabiliser (docs/spatial.md §5, or the inputs) and the Ricker gust along
     /// ψ_g plus the external gust.
     pub fn forces(&self, inputs: &SpatialInputs, t: f64, y: &State16) -> SpatialForces {
+        self.forces_holding(inputs, None, t, y)
+    }
+
+    /// The forces with F_C = `held` where a sampled law holds it (the law's value at y
+    /// otherwise).
+    pub fn forces_holding(
+        &self,
+        inputs: &SpatialInputs,
+        held: Option<[f64; 2]>,
+        t: f64,
+        y: &State16,
+    ) -> SpatialForces {
         let p = &self.params;
         let ctl = &p.control;
         let sp = &p.spatial;
@@ -583,9 +655,10 @@ impl SpatialModel {
         } else {
             inputs.fa
         };
-        let fc = match self.crane_demand(y) {
-            Some(c) => c.limited.force,
-            None => inputs.fc,
+        let fc = match (held, self.crane_demand(y)) {
+            (Some(f), Some(_)) => f,
+            (_, Some(c)) => c.limited.force,
+            (_, None) => inputs.fc,
         };
         let g = ricker(&p.gust, t);
         let (s, c) = sp.gust_direction.sin_cos();
@@ -597,14 +670,41 @@ impl SpatialModel {
         }
     }
 
-    /// The rotation-invariant stabiliser's demand (docs/spatial.md §5, eq. 5.1) and the force
-    /// after the limits (eq. 5.2); `None` when F_C is the input (`ctrl.craneInternal = false`).
+    /// The crane law's demand at y, the rotation-invariant PD law (docs/spatial.md §5, eq. 5.1)
+    /// or a sampled law's LQR (eq. 5.3, evaluated at y: the simulation samples and holds it),
+    /// and the force after the limits (eq. 5.2); `None` when F_C is the input
+    /// (`ctrl.craneInternal = false`).
     pub fn crane_demand(&self, y: &State16) -> Option<CraneDemand> {
         let ctl = &self.params.control;
         if !ctl.crane_internal {
             return None;
         }
         let sw = swing::Swing::of(y);
+        let r = [y[ix::XC], y[ix::YC]];
+        let v = [y[8 + ix::XC], y[8 + ix::YC]];
+        if let Some(g) = &self.gains {
+            let sp = &self.params.spatial;
+            let (set_a, set_c) = ([ctl.xa_d, sp.ya_d], [ctl.xc_d, sp.yc_d]);
+            // Each axis' error in the planar state's order (x_A, x_C, θ, δ and their rates),
+            // with the swing and deflection vectors for θ and δ.
+            let demand = std::array::from_fn(|k| {
+                let e = SVector::<f64, 8>::from([
+                    y[ix::XA + k] - set_a[k],
+                    y[ix::XC + k] - set_c[k],
+                    sw.s[k],
+                    sw.d_h[k],
+                    y[8 + ix::XA + k],
+                    y[8 + ix::XC + k],
+                    sw.s_dot[k],
+                    sw.d_h_dot[k],
+                ]);
+                -((if k == 0 { g.x } else { g.y }) * e)[0]
+            });
+            return Some(CraneDemand {
+                demand,
+                limited: self.limits.apply_2d(demand, r, v),
+            });
+        }
         let set = [ctl.xc_d, self.params.spatial.yc_d];
         let demand = std::array::from_fn(|k| {
             (sw.s[k] * ctl.kp_theta
@@ -615,8 +715,6 @@ impl SpatialModel {
                 - (y[ix::XC + k] - set[k]) * ctl.kp_c
                 - y[8 + ix::XC + k] * ctl.kv_c
         });
-        let r = [y[ix::XC], y[ix::YC]];
-        let v = [y[8 + ix::XC], y[8 + ix::YC]];
         Some(CraneDemand {
             demand,
             limited: self.limits.apply_2d(demand, r, v),
@@ -630,7 +728,18 @@ impl SpatialModel {
         t: f64,
         y: &State16,
     ) -> Result<State16, ModelError> {
-        let f = self.forces(inputs, t, y);
+        self.derivative_holding(inputs, None, t, y)
+    }
+
+    /// ẏ with F_C = `held` where a sampled law holds it ([`SpatialModel::forces_holding`]).
+    pub fn derivative_holding(
+        &self,
+        inputs: &SpatialInputs,
+        held: Option<[f64; 2]>,
+        t: f64,
+        y: &State16,
+    ) -> Result<State16, ModelError> {
+        let f = self.forces_holding(inputs, held, t, y);
         let x = Vec8::from_fn(|i, _| y[i]);
         let v = Vec8::from_fn(|i, _| y[8 + i]);
         let tau = Vec8::from([

@@ -3,6 +3,7 @@
 //! internal step (docs/spatial.md §4). A fixed step keeps a rotated run's step sequence the
 //! unrotated one's, so rotation invariance holds to rounding rather than to the tolerance.
 
+use super::sampler::Sampler;
 use super::{initial_state, ix, SpatialInputs, SpatialModel, State16, Vec8};
 use crate::actuation::Forces;
 use crate::control::Law;
@@ -24,6 +25,8 @@ pub struct SpatialSimulation {
     /// The run statistics, observed at the start and after every internal step (docs/spatial.md
     /// §8): the rotation-invariant magnitudes; `theta_peak` is `stats.swingPeak`, max α.
     stats: Statistics,
+    /// The sampled law's held force and instants (`None`: the PD law or F_C from the input).
+    sampler: Option<Sampler>,
 }
 
 impl SpatialSimulation {
@@ -46,7 +49,15 @@ impl SpatialSimulation {
             clock: Clock::from_parts(t0, 0.0),
             inputs: SpatialInputs::default(),
             stats: Statistics::empty(t0),
+            sampler: None,
         };
+        // A sampled law takes its first sample at t0, so that the outputs at t0 report the F_C
+        // the first advance holds.
+        if sim.model.gains().is_some() {
+            let mut sampler = Sampler::starting_at(t0);
+            sampler.update(&sim.model, &y)?;
+            sim.sampler = Some(sampler);
+        }
         let mut stats = sim.stats;
         sim.observe(&mut stats, t0, &y)?;
         sim.stats = stats;
@@ -69,8 +80,49 @@ impl SpatialSimulation {
         }
         // The fixed parameters hold y(0) and M's coefficients: the new set is as valid as the
         // old, and M at the running state is unchanged.
-        self.model = self.model.retuned(params)?;
+        let model = self.model.retuned(params)?;
+        let (was, now) = (self.model.gains().is_some(), model.gains().is_some());
+        // A switch into a sampled law, or between two, starts a new grid of instants now with
+        // a sample now (as the planar stabiliser does); a retune within one keeps the held force
+        // until its next instant, which uses the new gains.
+        let sampler = match self.sampler {
+            Some(s) if now && old.control.law == params.control.law => Some(s),
+            _ if now => {
+                let mut s = Sampler::starting_at(self.time());
+                if let Some(old) = self.sampler.filter(|_| was) {
+                    s.counts = old.counts;
+                }
+                s.update(&model, &self.y)?;
+                Some(s)
+            }
+            _ => None,
+        };
+        self.model = model;
+        self.sampler = sampler;
         Ok(())
+    }
+
+    /// The sampled law's state (`None`: the PD law, or F_C from the input).
+    pub fn sampler(&self) -> Option<&Sampler> {
+        self.sampler.as_ref()
+    }
+
+    /// Puts back a saved sampled-law state (an FMU state being restored): refused unless the
+    /// parameters have a sampled law and the state is valid.
+    pub fn restore_sampler(&mut self, saved: Sampler) -> Result<(), ModelError> {
+        saved.check()?;
+        if self.sampler.is_none() {
+            return Err(ModelError::Control {
+                reason: "a saved sampled-law state, but ctrl.law is not sampled".into(),
+            });
+        }
+        self.sampler = Some(saved);
+        Ok(())
+    }
+
+    /// F_C as the sampled law holds it now.
+    fn held(sampler: &Option<Sampler>) -> Option<[f64; 2]> {
+        sampler.map(|s| s.sample.limited.force)
     }
 
     pub fn clock(&self) -> Clock {
@@ -119,8 +171,9 @@ impl SpatialSimulation {
         let (t, y) = (self.clock.now(), &self.y);
         let m = &self.model;
         let p = m.params();
-        let f = m.forces(&self.inputs, t, y);
-        let dy = m.derivative(&self.inputs, t, y)?;
+        let held = Self::held(&self.sampler);
+        let f = m.forces_holding(&self.inputs, held, t, y);
+        let dy = m.derivative_holding(&self.inputs, held, t, y)?;
         let x = Vec8::from_fn(|i, _| y[i]);
         let v = Vec8::from_fn(|i, _| y[8 + i]);
         let momenta = m.momenta(&x, &v);
@@ -158,8 +211,17 @@ impl SpatialSimulation {
             hoist_force: f64::NAN,
             hoist_power: f64::NAN,
             crane: Default::default(),
-            control: match crane {
-                Some(c) => ControlReport {
+            control: match (self.sampler, crane) {
+                (Some(s), _) => ControlReport {
+                    active: Some(p.control.law),
+                    demand: s.sample.demand[0],
+                    saturated: s.sample.limited.saturated,
+                    guarded: s.sample.limited.guarded,
+                    stroke_use: s.sample.stroke_use,
+                    counts: s.counts,
+                    iterations: 0,
+                },
+                (None, Some(c)) => ControlReport {
                     active: Some(Law::Pd),
                     demand: c.demand[0],
                     saturated: c.limited.saturated,
@@ -169,7 +231,7 @@ impl SpatialSimulation {
                         .stroke_use_2d([y[ix::XC], y[ix::YC]], [y[8 + ix::XC], y[8 + ix::YC]]),
                     ..ControlReport::default()
                 },
-                None => ControlReport::default(),
+                (None, None) => ControlReport::default(),
             },
             stats: self.stats,
             lateral: Lateral {
@@ -182,7 +244,10 @@ impl SpatialSimulation {
                 p_a: momenta[ix::YA],
                 p_c: momenta[ix::YC],
                 swing_peak: self.stats.theta_peak,
-                demand: crane.map_or(0.0, |c| c.demand[1]),
+                demand: match (self.sampler, crane) {
+                    (Some(s), _) => s.sample.demand[1],
+                    (None, c) => c.map_or(0.0, |c| c.demand[1]),
+                },
             },
         })
     }
@@ -255,14 +320,44 @@ impl SpatialSimulation {
         let mut y = self.y;
         let mut clock = self.clock;
         let mut stats = self.stats;
+        let mut sampler = self.sampler;
+        let period = self.model.params().control.period;
         for _ in 0..n {
-            y = self.step(clock.now(), &y, hs)?;
+            let t0 = clock.now();
+            // An instant closer to a step's ends than this is taken at the end: the clock's
+            // rounding, not a piece to integrate.
+            let slack = 1e-13 * t0.abs().max(1.0);
+            let mut done = 0.0;
+            // A sampled law's instants cut the step (F_C jumps there): sample, then integrate
+            // to the next instant or the step's end.
+            while done < hs {
+                let t = t0 + done;
+                if let Some(s) = sampler.as_mut().filter(|s| s.is_due(t, period, slack)) {
+                    s.update(&self.model, &y)?;
+                }
+                let end = sampler
+                    .map(|s| s.next_instant(period) - t0)
+                    .filter(|&ts| ts < hs - slack && ts - done > slack)
+                    .unwrap_or(hs);
+                y = self.step(t, &y, end - done, Self::held(&sampler))?;
+                done = end;
+            }
             clock.add(hs);
-            self.observe(&mut stats, clock.now(), &y)?;
+            self.observe_holding(&mut stats, clock.now(), &y, &sampler)?;
+        }
+        // An advance that ends on an instant samples there, so that the outputs report the F_C
+        // held from it.
+        let t1 = clock.now();
+        if let Some(s) = sampler
+            .as_mut()
+            .filter(|s| s.is_due(t1, period, 1e-13 * t1.abs().max(1.0)))
+        {
+            s.update(&self.model, &y)?;
         }
         self.y = y;
         self.clock = clock;
         self.stats = stats;
+        self.sampler = sampler;
         Ok(())
     }
 
@@ -270,16 +365,29 @@ impl SpatialSimulation {
     /// |r_A|, |r_C|, the magnitudes of F_A and F_C applied at y, the stroke use of the stop
     /// along the velocity, and every 0.05 s the 3-D crane's tension distribution.
     fn observe(&self, stats: &mut Statistics, t: f64, y: &State16) -> Result<(), ModelError> {
+        self.observe_holding(stats, t, y, &self.sampler)
+    }
+
+    /// [`Self::observe`] with the sampled law's state `sampler` (the held F_C and, as the
+    /// planar statistics take it, the stroke use of its last sample).
+    fn observe_holding(
+        &self,
+        stats: &mut Statistics,
+        t: f64,
+        y: &State16,
+        sampler: &Option<Sampler>,
+    ) -> Result<(), ModelError> {
         let m = &self.model;
         let p = m.params();
-        let f = m.forces(&self.inputs, t, y);
+        let held = Self::held(sampler);
+        let f = m.forces_holding(&self.inputs, held, t, y);
         let pair = |i: usize, j: usize| [y[i], y[j]];
         let (r_c, v_c) = (pair(ix::XC, ix::YC), pair(8 + ix::XC, 8 + ix::YC));
         let norm = |v: [f64; 2]| v[0].hypot(v[1]);
-        let stroke_use = if p.control.crane_internal {
-            m.limits().stroke_use_2d(r_c, v_c)
-        } else {
-            0.0
+        let stroke_use = match sampler {
+            Some(s) => s.sample.stroke_use,
+            None if p.control.crane_internal => m.limits().stroke_use_2d(r_c, v_c),
+            None => 0.0,
         };
         stats.record(
             p.stats_band,
@@ -295,7 +403,7 @@ impl SpatialSimulation {
             },
         );
         if stats.tension_due(t) {
-            let dy = m.derivative(&self.inputs, t, y)?;
+            let dy = m.derivative_holding(&self.inputs, held, t, y)?;
             let a_c = [dy[8 + ix::XC], dy[8 + ix::YC]];
             let c = p.crane.state_at(r_c, v_c, a_c, f.fc, p.crane_weight());
             stats.add_tension(&c, t);
@@ -304,13 +412,20 @@ impl SpatialSimulation {
     }
 
     /// One Dormand–Prince step of size h (the 5th-order solution of the planar stepper's
-    /// tableau, without its error estimate).
-    fn step(&self, t: f64, y: &State16, h: f64) -> Result<State16, ModelError> {
+    /// tableau, without its error estimate), with F_C = `held` where a sampled law holds it.
+    fn step(
+        &self,
+        t: f64,
+        y: &State16,
+        h: f64,
+        held: Option<[f64; 2]>,
+    ) -> Result<State16, ModelError> {
         let f = |dt: f64, y: State16| -> Result<State16, ModelError> {
             if !y.iter().all(|v| v.is_finite()) {
                 return Err(ModelError::NonFinite { t });
             }
-            self.model.derivative(&self.inputs, t + dt, &y)
+            self.model
+                .derivative_holding(&self.inputs, held, t + dt, &y)
         };
         let k1 = f(0.0, *y)?;
         let (y_new, _) = dopri::step(y, &k1, h, f)?;
