@@ -25,6 +25,7 @@ use crane_model::params::{
     param, real_param, Domain, Tunability, CONTROL_LAW, DEFAULT_TOLERANCE, MOTION, PARAMS,
     TOLERANCE,
 };
+use crane_model::spatial::sampler::Sampler;
 use crane_model::spatial::SpatialSimulation;
 use crane_model::{
     needs_crane, Clock, Direction, Enumerated, Inputs, ModelError, Motion, Outputs, Params,
@@ -251,7 +252,8 @@ impl FmuModel for Crane {
         heavy flexible cable and load with the PD stabiliser and a Ricker gust (Guesmi, Azouz and Neji, \
         Design of an Airship On-Board Crane, Aerospace 2023)";
     const AUTHOR: &'static str = "CHAYA-SC simulation team";
-    /// 7: the spatial simulation's run statistics (all of them, in the planar order) in place of
+    /// 8: the spatial simulation's sampled law (whether it has one; its held sample, counters and
+    /// instants), after its statistics. 7: the spatial simulation's run statistics (all of them, in the planar order) in place of
     /// its swing peak. 6: motion = spatial: the y inputs and the spatial simulation (clock and 16
     /// states), after everything else; the rows from `motion` on. 5: Model Exchange's held event (the drive piece's time and the next time event reported),
     /// after everything else. 4: the run statistics (stats.band, and the statistics after the sampled law's state).
@@ -259,7 +261,7 @@ impl FmuModel for Crane {
     /// sample, counters and instants). 2: the hoist (its parameters, whether hoist.target and
     /// hoist.speed were set, the rate input, the drive's origin and command). 1: the release
     /// before hoisting.
-    const STATE_LAYOUT: u32 = 7;
+    const STATE_LAYOUT: u32 = 8;
     /// The release before hoisting (layout 1): its states load, with the hoist at rest at
     /// cable.length (fmu/tests/data/state_layout1.bin, fmu/tests/fmu_state.rs). The release
     /// before Model Exchange (layout 4; its GUID was the table's alone): its Co-Simulation
@@ -849,8 +851,53 @@ fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec
             out.put_u8(1);
             write_clock_and_state(sim.clock(), sim.state().iter(), out);
             write_statistics(sim.statistics(), out);
+            write_sampler(sim.sampler(), out);
         }
     }
+}
+
+/// A 3-D sampled law's state (layout 8): a flag, then its held sample, instants and counters.
+fn write_sampler(sampler: Option<&Sampler>, out: &mut Vec<u8>) {
+    let Some(s) = sampler else {
+        out.put_u8(0);
+        return;
+    };
+    out.put_u8(1);
+    let x = &s.sample;
+    for v in x.demand.iter().chain(&x.limited.force) {
+        out.put_f64(*v);
+    }
+    out.put_f64(x.stroke_use);
+    out.put_f64(s.origin);
+    for b in [x.limited.guarded, x.limited.saturated] {
+        out.put_u8(b as u8);
+    }
+    let c = &s.counts;
+    for n in [s.next, c.updates, c.saturated, c.guarded] {
+        out.put_f64(n as f64);
+    }
+}
+
+fn read_sampler(r: &mut ByteReader) -> Result<Option<Sampler>, String> {
+    match r.u8()? {
+        0 => return Ok(None),
+        1 => {}
+        b => return Err(format!("serialized state: bad sampled-law flag {b}")),
+    }
+    let mut s = Sampler::default();
+    let x = &mut s.sample;
+    for v in x.demand.iter_mut().chain(x.limited.force.iter_mut()) {
+        *v = r.f64()?;
+    }
+    x.stroke_use = r.f64()?;
+    s.origin = r.f64()?;
+    x.limited.guarded = flag(r.u8()?, "ctrl.guarded")?;
+    x.limited.saturated = flag(r.u8()?, "ctrl.saturated")?;
+    s.next = count(r.f64()?, "control instant")?;
+    s.counts.updates = count(r.f64()?, "ctrl.updates")?;
+    s.counts.saturated = count(r.f64()?, "ctrl.saturations")?;
+    s.counts.guarded = count(r.f64()?, "ctrl.guardings")?;
+    Ok(Some(s))
 }
 
 fn read_spatial(
@@ -881,6 +928,27 @@ fn read_spatial(
                 let stats = read_statistics(r)?;
                 sim.restore(clock, y, stats)
                     .map_err(|e| format!("serialized state: {e}"))?;
+                // Layouts 6 and 7 had no sampled law in 3-D (only the PD law ran there).
+                let saved = if layout >= 8 { read_sampler(r)? } else { None };
+                match (saved, sim.sampler().is_some()) {
+                    (Some(s), true) => sim
+                        .restore_sampler(s)
+                        .map_err(|e| format!("serialized state: {e}"))?,
+                    (None, false) => {}
+                    (saved, _) => {
+                        return Err(format!(
+                            "serialized state: the spatial simulation {} a sampled law's state, \
+                             but ctrl.law = {} {}",
+                            if saved.is_some() { "has" } else { "lacks" },
+                            p.control.law.name(),
+                            if saved.is_some() {
+                                "is not sampled"
+                            } else {
+                                "is"
+                            },
+                        ))
+                    }
+                }
             } else {
                 // Layout 6 saved the swing peak alone: the rest starts anew.
                 let swing_peak = r.f64()?;
@@ -944,27 +1012,32 @@ fn read_event(r: &mut ByteReader) -> Result<Option<HeldEvent>, String> {
     }
 }
 
-/// The sampled law's saved part (layout 3), in the order `save` writes it.
-fn read_stabiliser(r: &mut ByteReader) -> Result<Saved, String> {
-    let (demand, force, stroke_use, origin) = (r.f64()?, r.f64()?, r.f64()?, r.f64()?);
-    let flag = |b: u8, name: &str| match b {
+/// A saved Boolean: 0 or 1.
+fn flag(b: u8, name: &str) -> Result<bool, String> {
+    match b {
         0 => Ok(false),
         1 => Ok(true),
         b => Err(format!("serialized state: bad {name} flag {b}")),
-    };
+    }
+}
+
+/// A saved counter: a whole number below 2^53, saved as a double.
+fn count(v: f64, name: &str) -> Result<u64, String> {
+    if v.fract() == 0.0 && (0.0..9.0e15).contains(&v) {
+        Ok(v as u64)
+    } else {
+        Err(format!("serialized state: bad {name} {v}"))
+    }
+}
+
+/// The sampled law's saved part (layout 3), in the order `save` writes it.
+fn read_stabiliser(r: &mut ByteReader) -> Result<Saved, String> {
+    let (demand, force, stroke_use, origin) = (r.f64()?, r.f64()?, r.f64()?, r.f64()?);
     let guarded = flag(r.u8()?, "ctrl.guarded")?;
     let saturated = flag(r.u8()?, "ctrl.saturated")?;
     let code = r.u8()?;
     let active = Law::from_code(i32::from(code))
         .ok_or_else(|| format!("serialized state: bad ctrl.active code {code}"))?;
-    // Counters are whole numbers below 2^53, saved as doubles.
-    let count = |v: f64, name: &str| {
-        if v.fract() == 0.0 && (0.0..9.0e15).contains(&v) {
-            Ok(v as u64)
-        } else {
-            Err(format!("serialized state: bad {name} {v}"))
-        }
-    };
     let iterations = count(r.f64()?, "ctrl.mpcIterations")?;
     let next = count(r.f64()?, "control instant")?;
     let counts = Counts {
@@ -1226,6 +1299,49 @@ mod tests {
         assert!(err.contains("motion"), "{err}");
     }
 
+    /// A spatial state with a sampled law saves what it holds (layout 8): restored between two
+    /// instants (ctrl.period = 0.05 s, saved 0.02 s after one), the copy holds the same force
+    /// to the next instant and goes on bit for bit. A state whose sampled-law flag does not
+    /// match its parameters' ctrl.law is refused.
+    #[test]
+    fn a_spatial_state_with_a_sampled_law_round_trips() {
+        let mut a = Crane::instantiate(None).unwrap();
+        a.params = crane_model::spatial::defaults();
+        a.params.spatial.gust_direction = 0.7;
+        a.params.control.law = crane_model::control::Law::Lqr;
+        a.params.control.period = 0.05;
+        a.exit_initialization().unwrap();
+        for _ in 0..2502 {
+            a.do_step(0.01).unwrap();
+        }
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&bytes);
+        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
+        r.finish().unwrap();
+        let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
+        assert_eq!(sb.sampler(), sa.sampler());
+        let held = sa.sampler().unwrap();
+        assert_eq!((held.next, held.counts.updates), (501, 501));
+        assert!(held.sample.limited.force[1] != 0.0, "a force in y is held");
+        for _ in 0..100 {
+            a.do_step(0.01).unwrap();
+            b.do_step(0.01).unwrap();
+        }
+        let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
+        assert_eq!((sb.state(), sb.time()), (sa.state(), sa.time()));
+        assert_eq!(sb.sampler(), sa.sampler());
+        // The same payload under the PD law: a sampled-law state it cannot hold.
+        let row = PARAMS.iter().position(|r| r.name == CONTROL_LAW).unwrap();
+        let mut pd = bytes.clone();
+        pd[8 * row..8 * row + 8].copy_from_slice(&1.0f64.to_le_bytes());
+        let err = b
+            .load(Crane::STATE_LAYOUT, &mut ByteReader::new(&pd))
+            .unwrap_err();
+        assert!(err.contains("sampled law") && err.contains("pd"), "{err}");
+    }
+
     /// A spatial state of layout 6 (the swing peak alone where layout 7 saves the statistics)
     /// loads: the state goes on bit for bit, the swing peak is kept, and the other statistics
     /// start at the restored point.
@@ -1242,9 +1358,17 @@ mod tests {
         a.save(&mut bytes);
         let sa = a.spatial.as_ref().unwrap();
         let peak = sa.statistics().theta_peak;
+        // Layout 8 ends with the sampled-law flag (0: the PD law), after the statistics.
+        assert_eq!(bytes.last(), Some(&0));
         let stats = 15 * 8 + 1;
-        let cut = bytes.len() - stats;
+        let cut = bytes.len() - 1 - stats;
         let old = [&bytes[..cut], &peak.to_le_bytes()].concat();
+        // Without the flag it is a layout-7 payload, which loads with its statistics.
+        let mut d = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&bytes[..bytes.len() - 1]);
+        d.load(7, &mut r).unwrap();
+        r.finish().unwrap();
+        assert_eq!(d.spatial.as_ref().unwrap().statistics(), sa.statistics());
         let mut b = Crane::instantiate(None).unwrap();
         let mut r = ByteReader::new(&old);
         b.load(6, &mut r).unwrap();
