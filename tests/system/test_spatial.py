@@ -36,13 +36,20 @@ def _path(fmu_path):
     _fmu[:] = [fmu_path]
 
 
-def test_a_40_degree_gust_gives_the_axial_path_rotated_by_40_degrees():
+# ctrl.law: the paper's PD law (1), continuous, and the LQR (2), sampled at ctrl.period and
+# held, per axis (docs/spatial.md §5, eq. 5.3).
+LAWS = [1, 2]
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_a_40_degree_gust_gives_the_axial_path_rotated_by_40_degrees(law):
     """§7.3 through fmpy: with the sway mass equal to the surge mass and the stabiliser on, the
     40° run's positions are the 0° run's rotated by 40°, to 1e-9 of each body's peak distance
     (the fixed internal step makes both runs the same computation up to rounding)."""
-    axial = bodies(run())
+    axial_run = run(**{"ctrl.law": law})
+    axial = bodies(axial_run)
     psi = math.radians(40.0)
-    oblique_run = run(**{"gust.direction": psi})
+    oblique_run = run(**{"gust.direction": psi, "ctrl.law": law})
     oblique = bodies(oblique_run)
     c, s = math.cos(psi), math.sin(psi)
     rotated = np.stack([c * axial[..., 0] - s * axial[..., 1],
@@ -52,10 +59,13 @@ def test_a_40_degree_gust_gives_the_axial_path_rotated_by_40_degrees():
         err = np.max(np.hypot(*(oblique[:, k] - rotated[:, k]).T))
         assert peak > 0.1, body                # the gust moved it: the comparison means something
         assert err <= 1e-9 * peak, (body, err, peak)
-    # The axial run stays in the plane exactly; the oblique one swings out of it (about
-    # sin 40° of the axial swing, so |φ| is tens of milliradians).
+    # The axial run stays in the plane exactly; the oblique one swings out of it by about
+    # sin 40° of the axial swing (small angles: φ ≈ α sin 40°; tens of milliradians under the
+    # PD law, about one under the LQR, which damps the swing harder).
     assert np.all(axial[..., 1] == 0.0)
-    assert np.max(np.abs(oblique_run["cable.phi"])) > 0.01
+    swing = np.max(np.abs(axial_run["cable.theta"]))
+    phi = np.max(np.abs(oblique_run["cable.phi"]))
+    assert abs(phi / (swing * s) - 1.0) < 0.01, (phi, swing)
 
 
 def test_the_3d_run_statistics_are_the_magnitudes_of_the_sampled_path():
@@ -97,21 +107,28 @@ def test_the_3d_run_statistics_are_the_magnitudes_of_the_sampled_path():
     assert 400.0 < end["stats.tensionMin"] < 500.0
 
 
-def test_the_axial_gust_in_3d_is_the_planar_full_model():
+@pytest.mark.parametrize("law", LAWS)
+def test_the_axial_gust_in_3d_is_the_planar_full_model(law):
     """§7.1 through fmpy: ψ_g = 0 with no out-of-plane state gives the planar full model's
     trajectory (its adaptive stepper held to 1e-13 with 10 ms steps at most) to 1e-9 of each
-    output's peak; the 3-D model's own accuracy at its 10 ms step is about 3e-11 of the peaks."""
-    names = ["airship.x", "cuboid.x", "cable.theta", "load.x"]
-    spatial = simulate_fmu(_fmu[0], output_interval=0.01, stop_time=100.0, start_values=SPATIAL,
-                           output=names)
+    output's peak; the 3-D model's own accuracy at its 10 ms step is about 3e-11 of the peaks.
+    With the LQR both models sample at the same instants and hold F_C between them: the same
+    number of updates, and the same F_C."""
+    names = ["airship.x", "cuboid.x", "cable.theta", "load.x", "force.FC"]
+    spatial = simulate_fmu(_fmu[0], output_interval=0.01, stop_time=100.0,
+                           start_values={**SPATIAL, "ctrl.law": law},
+                           output=names + ["force.FCy", "ctrl.updates"])
     planar = simulate_fmu(_fmu[0], output_interval=0.01, stop_time=100.0,
                           start_values={"model": 2, "solver.tolerance": 1e-13,
-                                        "solver.maxStep": 0.01},
-                          output=names)
+                                        "solver.maxStep": 0.01, "ctrl.law": law},
+                          output=names + ["ctrl.updates"])
     for n in names:
         peak = np.max(np.abs(planar[n]))
         assert peak > 0.0, n
         assert np.max(np.abs(spatial[n] - planar[n])) <= 1e-9 * peak, n
+    assert np.all(spatial["force.FCy"] == 0.0)
+    assert np.array_equal(spatial["ctrl.updates"], planar["ctrl.updates"])
+    assert spatial["ctrl.updates"][-1] == (10001 if law == 2 else 0)
 
 
 def test_a_spatial_state_restores_and_goes_on_bit_for_bit(fmu_path):
@@ -139,12 +156,12 @@ def test_a_spatial_state_restores_and_goes_on_bit_for_bit(fmu_path):
 
 @pytest.mark.parametrize("start, words", [
     ({"motion": 2}, ["model = full", "3-D analogue"]),
-    ({**SPATIAL, "ctrl.law": 2}, ["ctrl.law = pd"]),
+    ({**SPATIAL, "ctrl.law": 4}, ["ctrl.law = pd, lqr or lqr_scheduled", "MPC"]),
     ({**SPATIAL, "hoist.target": 12.0}, ["hoist.target = cable.length"]),
 ])
 def test_what_3d_does_not_support_is_refused_with_the_reason(fmu_path, start, words):
-    """The paper's reduced model has no unique 3-D analogue (§4), and the sampled laws and the
-    hoist are planar in this release: initialisation fails with fmi2Error and the log says why."""
+    """The paper's reduced model has no unique 3-D analogue (§4), and the MPC and the hoist are
+    planar in this release: initialisation fails with fmi2Error and the log says why."""
     log = []
     crane = Crane(fmu_path, log=log)
     with pytest.raises(Exception):
