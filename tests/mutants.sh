@@ -25,7 +25,9 @@
 #                       tests/mutants.sh fmu/fmi2/src/state.rs);
 #   MUTANTS_JOBS=N      parallel build/test jobs (default 2);
 #   MUTANTS_TIMEOUT=S   test timeout per mutant, s (default: cargo-mutants' own, from the
-#                       baseline; 300 with MUTANTS_TEST_PACKAGE, which runs no baseline).
+#                       baseline; 300 with MUTANTS_TEST_PACKAGE, which runs no baseline);
+#   MUTANTS_ARGS="..."  more cargo-mutants arguments, e.g. MUTANTS_ARGS="--re log_event" to rerun
+#                       only the mutants of some functions after adding tests for them.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -101,7 +103,7 @@ status=0
 # Exit 2 means some mutants were missed, 3 timeouts: the table below says which; other codes
 # (a failing baseline, a usage error) stop the script.
 "$TOOL" mutants "${file_args[@]}" --profile dev --jobs "${MUTANTS_JOBS:-2}" \
-  --output target/mutants --no-shuffle "${timeout_args[@]}" "${test_args[@]}" ||
+  --output target/mutants --no-shuffle "${timeout_args[@]}" "${test_args[@]}" ${MUTANTS_ARGS:-} ||
   status=$?
 wall=$(($(date +%s) - start))
 case $status in 0 | 2 | 3) ;; *) echo "cargo mutants failed ($status)" >&2; exit "$status" ;; esac

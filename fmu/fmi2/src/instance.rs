@@ -976,8 +976,21 @@ impl<M: FmuModel> Instance<M> {
 
 #[cfg(test)]
 mod tests {
-    use super::file_uri_to_path;
+    use super::{file_uri_to_path, release_states, STATES};
     use std::path::PathBuf;
+
+    /// The unload's check (`functions::release_handles`): the state registry is released only
+    /// when no state is live, and a handle made before the release is not live after it. (The
+    /// only test of this crate's lib that makes FMU states: none runs beside it.)
+    #[test]
+    fn the_state_registry_is_released_only_when_no_state_is_live() {
+        let h = STATES.insert(()).unwrap();
+        assert!(!release_states(), "a state is live");
+        assert!(STATES.contains(h.raw()), "and stays live");
+        STATES.remove(h.raw());
+        assert!(release_states());
+        assert!(!STATES.contains(h.raw()));
+    }
 
     #[test]
     fn resource_locations_are_file_uris() {
