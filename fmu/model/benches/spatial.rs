@@ -44,6 +44,20 @@ fn bench(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    // 100 s from rest in 10 ms advances: the average advance, with the statistics' tension
+    // sample every 0.05 s that the cloned advance below mostly misses.
+    let start = SpatialSimulation::new(p).unwrap();
+    c.bench_function("spatial/scenario_100s", |b| {
+        b.iter_batched_ref(
+            || start.clone(),
+            |s| {
+                for _ in 0..10_000 {
+                    s.advance(black_box(0.01)).unwrap();
+                }
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
     c.bench_function("spatial/advance_10ms", |b| {
         b.iter_batched_ref(
             || sim.clone(),
