@@ -46,6 +46,15 @@ cargo build --workspace --locked -q
 target/debug/crane-package --portable
 export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 
+# The native build test_portable_binary.py compares the portable one with, in the background from
+# here: a release build of its own (target/release, not the debug or fuzz directories the stages
+# below lock) whose fat-LTO link runs on one core, beside the single-threaded valgrind and fuzz
+# runs. In the foreground at the end of the pipeline it cost 2.5 min of the CI machine.
+mkdir -p target/fmu-native
+native_log=target/fmu-native/build.log
+target/debug/crane-package --native target/fmu-native/CraneAirship.fmu >"$native_log" 2>&1 &
+native_pid=$!
+
 stage "the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
 bash tests/native/valgrind.sh --stale-handles
 
@@ -57,6 +66,15 @@ CRANE_FUZZ_SANITIZER=none CRANE_FUZZ_PROFILE=dev bash fuzz/run.sh 10
 
 stage "Rust tests"
 cargo test --workspace --locked
+
+stage "the native FMU build (started after packaging) finishes"
+if ! wait "$native_pid"; then
+  echo "the native FMU build failed:" >&2
+  cat "$native_log" >&2
+  exit 1
+fi
+grep -q "native build" "$native_log" || { cat "$native_log" >&2; exit 1; }
+export CRANE_NATIVE_FMU="$PWD/target/fmu-native/CraneAirship.fmu"
 
 stage "system tests (fmpy, libcosim, fmutool, pymavlink, MAVProxy, MAVSDK, PX4 SITL, crane-sweep on Dask)"
 # The bridge binary `cargo test` built (debug: the FMU it hosts is the release build).
