@@ -851,13 +851,17 @@ fn write_spatial(inputs: &Inputs, sim: Option<&SpatialSimulation>, out: &mut Vec
             out.put_u8(1);
             write_clock_and_state(sim.clock(), sim.state().iter(), out);
             write_statistics(sim.statistics(), out);
-            write_sampler(sim.sampler(), out);
+            write_sampler(sim.sampler(), sim.counts(), out);
         }
     }
 }
 
-/// A 3-D sampled law's state (layout 8): a flag, then its held sample, instants and counters.
-fn write_sampler(sampler: Option<&Sampler>, out: &mut Vec<u8>) {
+/// The 3-D control counters and sampled law (layout 8): the counters (they run on across
+/// switches of the law), then a flag and the sampler's held sample and instants.
+fn write_sampler(sampler: Option<&Sampler>, counts: Counts, out: &mut Vec<u8>) {
+    for n in [counts.updates, counts.saturated, counts.guarded] {
+        out.put_f64(n as f64);
+    }
     let Some(s) = sampler else {
         out.put_u8(0);
         return;
@@ -872,15 +876,18 @@ fn write_sampler(sampler: Option<&Sampler>, out: &mut Vec<u8>) {
     for b in [x.limited.guarded, x.limited.saturated] {
         out.put_u8(b as u8);
     }
-    let c = &s.counts;
-    for n in [s.next, c.updates, c.saturated, c.guarded] {
-        out.put_f64(n as f64);
-    }
+    out.put_f64(s.next as f64);
 }
 
-fn read_sampler(r: &mut ByteReader) -> Result<Option<Sampler>, String> {
+fn read_sampler(r: &mut ByteReader) -> Result<(Option<Sampler>, Counts), String> {
+    let counts = Counts {
+        updates: count(r.f64()?, "ctrl.updates")?,
+        saturated: count(r.f64()?, "ctrl.saturations")?,
+        guarded: count(r.f64()?, "ctrl.guardings")?,
+        fallbacks: 0,
+    };
     match r.u8()? {
-        0 => return Ok(None),
+        0 => return Ok((None, counts)),
         1 => {}
         b => return Err(format!("serialized state: bad sampled-law flag {b}")),
     }
@@ -894,10 +901,7 @@ fn read_sampler(r: &mut ByteReader) -> Result<Option<Sampler>, String> {
     x.limited.guarded = flag(r.u8()?, "ctrl.guarded")?;
     x.limited.saturated = flag(r.u8()?, "ctrl.saturated")?;
     s.next = count(r.f64()?, "control instant")?;
-    s.counts.updates = count(r.f64()?, "ctrl.updates")?;
-    s.counts.saturated = count(r.f64()?, "ctrl.saturations")?;
-    s.counts.guarded = count(r.f64()?, "ctrl.guardings")?;
-    Ok(Some(s))
+    Ok((Some(s), counts))
 }
 
 fn read_spatial(
@@ -929,25 +933,10 @@ fn read_spatial(
                 sim.restore(clock, y, stats)
                     .map_err(|e| format!("serialized state: {e}"))?;
                 // Layouts 6 and 7 had no sampled law in 3-D (only the PD law ran there).
-                let saved = if layout >= 8 { read_sampler(r)? } else { None };
-                match (saved, sim.sampler().is_some()) {
-                    (Some(s), true) => sim
-                        .restore_sampler(s)
-                        .map_err(|e| format!("serialized state: {e}"))?,
-                    (None, false) => {}
-                    (saved, _) => {
-                        return Err(format!(
-                            "serialized state: the spatial simulation {} a sampled law's state, \
-                             but ctrl.law = {} {}",
-                            if saved.is_some() { "has" } else { "lacks" },
-                            p.control.law.name(),
-                            if saved.is_some() {
-                                "is not sampled"
-                            } else {
-                                "is"
-                            },
-                        ))
-                    }
+                if layout >= 8 {
+                    let (saved, counts) = read_sampler(r)?;
+                    sim.restore_sampler(saved, counts)
+                        .map_err(|e| format!("serialized state: {e}"))?;
                 }
             } else {
                 // Layout 6 saved the swing peak alone: the rest starts anew.
@@ -1323,7 +1312,8 @@ mod tests {
         let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
         assert_eq!(sb.sampler(), sa.sampler());
         let held = sa.sampler().unwrap();
-        assert_eq!((held.next, held.counts.updates), (501, 501));
+        assert_eq!((held.next, sa.counts().updates), (501, 501));
+        assert_eq!(sb.counts(), sa.counts());
         assert!(held.sample.limited.force[1] != 0.0, "a force in y is held");
         for _ in 0..100 {
             a.do_step(0.01).unwrap();
@@ -1358,14 +1348,16 @@ mod tests {
         a.save(&mut bytes);
         let sa = a.spatial.as_ref().unwrap();
         let peak = sa.statistics().theta_peak;
-        // Layout 8 ends with the sampled-law flag (0: the PD law), after the statistics.
+        // Layout 8 ends with the control counters and the sampled-law flag (0: the PD law),
+        // after the statistics.
+        let layout8 = 3 * 8 + 1;
         assert_eq!(bytes.last(), Some(&0));
         let stats = 15 * 8 + 1;
-        let cut = bytes.len() - 1 - stats;
+        let cut = bytes.len() - layout8 - stats;
         let old = [&bytes[..cut], &peak.to_le_bytes()].concat();
-        // Without the flag it is a layout-7 payload, which loads with its statistics.
+        // Without them it is a layout-7 payload, which loads with its statistics.
         let mut d = Crane::instantiate(None).unwrap();
-        let mut r = ByteReader::new(&bytes[..bytes.len() - 1]);
+        let mut r = ByteReader::new(&bytes[..bytes.len() - layout8]);
         d.load(7, &mut r).unwrap();
         r.finish().unwrap();
         assert_eq!(d.spatial.as_ref().unwrap().statistics(), sa.statistics());

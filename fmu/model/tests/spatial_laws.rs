@@ -6,7 +6,7 @@
 use crane_model::control::design::gain_at;
 use crane_model::control::Law;
 use crane_model::spatial::{self, deg, SpatialModel, SpatialSimulation};
-use crane_model::{Model, Motion, Params, Simulation};
+use crane_model::{Model, Motion, Params, Simulation, Statistics};
 
 /// One 10 ms point: the airship and the cuboid (absolute), (x, y) each, F_C applied, and the
 /// law's counters.
@@ -31,23 +31,32 @@ fn point(sim: &SpatialSimulation) -> Point {
     }
 }
 
-/// `steps` advances of 10 ms; `retune` is applied before the advance of its index.
-fn run(p: Params, steps: usize, retune: Option<(usize, Params)>) -> Vec<Point> {
+/// `steps` advances of 10 ms; each retune is applied before the advance of its index. The
+/// points and the run statistics at the end.
+fn run_stats(p: Params, steps: usize, retunes: &[(usize, Params)]) -> (Vec<Point>, Statistics) {
     let mut sim = SpatialSimulation::new(p).unwrap();
     let mut out = vec![point(&sim)];
     for k in 0..steps {
-        if let Some((_, q)) = retune.filter(|(at, _)| *at == k) {
-            sim.set_params(q).unwrap();
+        for (_, q) in retunes.iter().filter(|(at, _)| *at == k) {
+            sim.set_params(*q).unwrap();
         }
         sim.advance(0.01).unwrap();
         out.push(point(&sim));
     }
-    out
+    (out, *sim.statistics())
 }
 
-/// The planar model's run of the same parameters (x only): x_A, x_C absolute, F_C; its
-/// adaptive stepper at tolerance 1e-13, cut at the control instants.
-fn planar(p: Params, steps: usize, retune: Option<(usize, Params)>) -> Vec<[f64; 3]> {
+fn run(p: Params, steps: usize, retune: Option<(usize, Params)>) -> Vec<Point> {
+    run_stats(p, steps, retune.as_slice()).0
+}
+
+/// The planar model's run of the same parameters (x only): x_A, x_C absolute, F_C and
+/// ctrl.updates; its adaptive stepper at tolerance 1e-13, cut at the control instants.
+fn planar_stats(
+    p: Params,
+    steps: usize,
+    retunes: &[(usize, Params)],
+) -> (Vec<[f64; 4]>, Statistics) {
     let plane = |mut q: Params| {
         q.spatial.motion = Motion::Planar;
         q.solver.tolerance = 1e-13;
@@ -57,17 +66,27 @@ fn planar(p: Params, steps: usize, retune: Option<(usize, Params)>) -> Vec<[f64;
     let mut sim = Simulation::new(plane(p)).unwrap();
     let at = |sim: &Simulation| {
         let y = sim.state();
-        [y[0], y[0] + y[1], sim.outputs().unwrap().forces.fc]
+        let o = sim.outputs().unwrap();
+        [
+            y[0],
+            y[0] + y[1],
+            o.forces.fc,
+            o.control.counts.updates as f64,
+        ]
     };
     let mut out = vec![at(&sim)];
     for k in 0..steps {
-        if let Some((_, q)) = retune.filter(|(at, _)| *at == k) {
-            sim.set_params(plane(q)).unwrap();
+        for (_, q) in retunes.iter().filter(|(at, _)| *at == k) {
+            sim.set_params(plane(*q)).unwrap();
         }
         sim.advance(0.01).unwrap();
         out.push(at(&sim));
     }
-    out
+    (out, *sim.statistics())
+}
+
+fn planar(p: Params, steps: usize, retune: Option<(usize, Params)>) -> Vec<[f64; 4]> {
+    planar_stats(p, steps, retune.as_slice()).0
 }
 
 /// max |a − b| over a run, and the peak of |b|.
@@ -96,8 +115,8 @@ fn in_the_plane_the_sampled_laws_are_the_planar_ones_and_they_are_rotation_invar
     for law in [Law::Lqr, Law::LqrScheduled] {
         let p = with_law(law);
         let steps = 6000;
-        let ours = run(p, steps, None);
-        let theirs = planar(p, steps, None);
+        let (ours, stats) = run_stats(p, steps, &[]);
+        let (theirs, planar_stats) = planar_stats(p, steps, &[]);
         let (ea, pa) = gap(
             ours.iter().map(|q| q.airship[0]),
             theirs.iter().map(|q| q[0]),
@@ -116,8 +135,28 @@ fn in_the_plane_the_sampled_laws_are_the_planar_ones_and_they_are_rotation_invar
         assert!(pf > 5.0, "the law acts: F_C peaks at {pf} N");
         assert!(ea <= 1e-11 * pa && ec <= 1e-11 * pc && ef <= 1e-10 * pf);
         assert!(ours.iter().all(|q| q.fc[1] == 0.0 && q.active == Some(law)));
-        // One update per 10 ms, the first at t = 0.
+        // One update per 10 ms, the first at t = 0, as in the plane.
         assert_eq!(ours.last().unwrap().updates, steps as u64 + 1);
+        assert!(ours
+            .iter()
+            .zip(&theirs)
+            .all(|(a, b)| a.updates as f64 == b[3]));
+        // The statistics take F_C and the stroke use as held, as the planar ones do: the peak
+        // of a held force is one of the samples both models take, so it is held to the same
+        // 1e-10 as F_C itself, not to the 1e-5 of a peak read between points.
+        for (name, a, b) in [
+            ("FCPeak", stats.fc_peak, planar_stats.fc_peak),
+            (
+                "strokeUsePeak",
+                stats.stroke_use_peak,
+                planar_stats.stroke_use_peak,
+            ),
+        ] {
+            assert!(
+                b > 0.0 && (a - b).abs() <= 1e-10 * b,
+                "{name}: {a} against {b}"
+            );
+        }
 
         let mut rotated = p;
         rotated.spatial.gust_direction = deg(40.0);
@@ -229,7 +268,8 @@ fn the_force_is_held_between_instants_that_need_not_fall_on_steps() {
         );
         // Measured: x_C 9.1e-14 and F_C 4.3e-13 of their peaks at 0.015 s; 8.8e-13 and 1.3e-10
         // with the switch (the PD law's F_C, continuous, is what the fixed step meets first).
-        assert!(ec <= 1e-11 * pc && ef <= 1e-9 * pf);
+        let bound = if switch.is_some() { 1e-9 } else { 1e-10 };
+        assert!(ec <= 1e-11 * pc && ef <= bound * pf);
         if let Some(at) = switch {
             assert_eq!(ours[at].active, Some(Law::Pd));
             assert_eq!(ours[at + 1].active, Some(Law::Lqr));
@@ -240,6 +280,53 @@ fn the_force_is_held_between_instants_that_need_not_fall_on_steps() {
             assert_eq!(ours.last().unwrap().updates, 2001);
         }
     }
+}
+
+/// Switching the law mid-run as the planar model does (docs/control.md §7): pd → lqr starts a
+/// grid of instants at the switch with a sample there, lqr → lqr_scheduled a new grid too,
+/// → pd holds no more, the internal law off takes in.FC (0 here), and back on with lqr samples
+/// again. At every 10 ms point the counters equal the planar model's (they run on across the
+/// switches) and the cuboid's path is the planar one (to 1e-11 of its peak: measured 2.8e-12).
+#[test]
+fn switching_laws_mid_run_is_the_planar_models_switching() {
+    let pd = with_law(Law::Pd);
+    let lqr = with_law(Law::Lqr);
+    let scheduled = with_law(Law::LqrScheduled);
+    let mut off = lqr;
+    off.control.crane_internal = false;
+    let retunes = [
+        (300, lqr),
+        (600, scheduled),
+        (900, pd),
+        (1200, off),
+        (1500, lqr),
+    ];
+    let (ours, _) = run_stats(pd, 2000, &retunes);
+    let (theirs, _) = planar_stats(pd, 2000, &retunes);
+    for (k, (a, b)) in ours.iter().zip(&theirs).enumerate() {
+        assert_eq!(a.updates as f64, b[3], "updates at point {k}");
+    }
+    let updates = |k: usize| ours[k].updates;
+    assert_eq!(updates(300), 0);
+    assert_eq!(
+        updates(600),
+        301,
+        "301 samples of lqr, the first at the switch"
+    );
+    assert_eq!(updates(900), 602);
+    assert_eq!(
+        updates(1500),
+        602,
+        "the counters stay under pd and with the law off"
+    );
+    assert_eq!(updates(2000), 602 + 501);
+    assert!(ours[1300].fc == [0.0, 0.0] && ours[1300].active.is_none());
+    let (ec, pc) = gap(
+        ours.iter().map(|q| q.cuboid[0] - q.airship[0]),
+        theirs.iter().map(|q| q[1] - q[0]),
+    );
+    println!("switches: x_C {:.1e} of its peak", ec / pc);
+    assert!(ec <= 1e-11 * pc);
 }
 
 /// The MPC is still planar: its stroke constraint is a box, which in 3-D is a disk and not a QP.

@@ -655,10 +655,10 @@ impl SpatialModel {
         } else {
             inputs.fa
         };
-        let fc = match (held, self.crane_demand(y)) {
-            (Some(f), Some(_)) => f,
-            (_, Some(c)) => c.limited.force,
-            (_, None) => inputs.fc,
+        // A held force is the internal law's: it is not computed again at each evaluation.
+        let fc = match held.filter(|_| ctl.crane_internal) {
+            Some(f) => f,
+            None => self.crane_demand(y).map_or(inputs.fc, |c| c.limited.force),
         };
         let g = ricker(&p.gust, t);
         let (s, c) = sp.gust_direction.sin_cos();

@@ -18,13 +18,12 @@ pub struct Sample2 {
     pub stroke_use: f64,
 }
 
-/// The sampled law's state in time: the held sample, the grid of instants and the counters.
-/// The gains follow from the parameters ([`SpatialModel::gains`]).
+/// The sampled law's state in time: the held sample and the grid of instants. The gains follow
+/// from the parameters ([`SpatialModel::gains`]); the counters are the simulation's (they run on
+/// across switches of the law, as the planar ones do).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Sampler {
     pub sample: Sample2,
-    /// Updates so far, and how many of them the limits changed (`fallbacks` stays 0: no MPC).
-    pub counts: Counts,
     /// The instant k = 0, s.
     pub origin: f64,
     /// k of the next instant.
@@ -50,8 +49,14 @@ impl Sampler {
         t >= self.next_instant(period) - slack
     }
 
-    /// The update at the next instant, from state y.
-    pub fn update(&mut self, model: &SpatialModel, y: &State16) -> Result<(), ModelError> {
+    /// The update at the next instant, from state y, counted in `counts` (updates, and how many
+    /// the limits changed; `fallbacks` stays 0: no MPC in 3-D).
+    pub fn update(
+        &mut self,
+        model: &SpatialModel,
+        y: &State16,
+        counts: &mut Counts,
+    ) -> Result<(), ModelError> {
         let c = model.crane_demand(y).ok_or_else(|| ModelError::Control {
             reason: "no sampled law to update: F_C is the input".into(),
         })?;
@@ -63,14 +68,14 @@ impl Sampler {
             limited: c.limited,
             stroke_use,
         };
-        self.counts.updates += 1;
-        self.counts.saturated += u64::from(c.limited.saturated);
-        self.counts.guarded += u64::from(c.limited.guarded);
+        counts.updates += 1;
+        counts.saturated += u64::from(c.limited.saturated);
+        counts.guarded += u64::from(c.limited.guarded);
         self.next += 1;
         Ok(())
     }
 
-    /// Checks a saved sampler (an FMU state): its numbers finite, its counts consistent.
+    /// Checks a saved sampler (an FMU state): its numbers finite.
     pub fn check(&self) -> Result<(), ModelError> {
         let s = &self.sample;
         let numbers = [
@@ -81,12 +86,7 @@ impl Sampler {
             s.stroke_use,
             self.origin,
         ];
-        let c = &self.counts;
-        if !numbers.iter().all(|v| v.is_finite())
-            || c.saturated > c.updates
-            || c.guarded > c.updates
-            || c.fallbacks != 0
-        {
+        if !numbers.iter().all(|v| v.is_finite()) {
             return Err(ModelError::Control {
                 reason: format!("saved 3-D sampled-law state is not valid: {self:?}"),
             });

@@ -6,8 +6,10 @@
 use super::sampler::Sampler;
 use super::{initial_state, ix, SpatialInputs, SpatialModel, State16, Vec8};
 use crate::actuation::Forces;
+use crate::control::stabiliser::Counts;
 use crate::control::Law;
 use crate::dopri;
+use crate::enumeration::Enumerated;
 use crate::error::ModelError;
 use crate::hoisting::Reeling;
 use crate::outputs::{ControlReport, Lateral, Outputs};
@@ -27,6 +29,9 @@ pub struct SpatialSimulation {
     stats: Statistics,
     /// The sampled law's held force and instants (`None`: the PD law or F_C from the input).
     sampler: Option<Sampler>,
+    /// The sampled laws' updates since the start, across switches of the law (`ctrl.updates`,
+    /// `ctrl.saturations`, `ctrl.guardings`; reported under every law, as in the plane).
+    counts: Counts,
 }
 
 impl SpatialSimulation {
@@ -50,12 +55,13 @@ impl SpatialSimulation {
             inputs: SpatialInputs::default(),
             stats: Statistics::empty(t0),
             sampler: None,
+            counts: Counts::default(),
         };
         // A sampled law takes its first sample at t0, so that the outputs at t0 report the F_C
         // the first advance holds.
         if sim.model.gains().is_some() {
             let mut sampler = Sampler::starting_at(t0);
-            sampler.update(&sim.model, &y)?;
+            sampler.update(&sim.model, &y, &mut sim.counts)?;
             sim.sampler = Some(sampler);
         }
         let mut stats = sim.stats;
@@ -81,24 +87,22 @@ impl SpatialSimulation {
         // The fixed parameters hold y(0) and M's coefficients: the new set is as valid as the
         // old, and M at the running state is unchanged.
         let model = self.model.retuned(params)?;
-        let (was, now) = (self.model.gains().is_some(), model.gains().is_some());
         // A switch into a sampled law, or between two, starts a new grid of instants now with
         // a sample now (as the planar stabiliser does); a retune within one keeps the held force
-        // until its next instant, which uses the new gains.
+        // until its next instant, which uses the new gains. The counters run on.
+        let mut counts = self.counts;
         let sampler = match self.sampler {
-            Some(s) if now && old.control.law == params.control.law => Some(s),
-            _ if now => {
+            _ if model.gains().is_none() => None,
+            Some(s) if old.control.law == params.control.law => Some(s),
+            _ => {
                 let mut s = Sampler::starting_at(self.time());
-                if let Some(old) = self.sampler.filter(|_| was) {
-                    s.counts = old.counts;
-                }
-                s.update(&model, &self.y)?;
+                s.update(&model, &self.y, &mut counts)?;
                 Some(s)
             }
-            _ => None,
         };
         self.model = model;
         self.sampler = sampler;
+        self.counts = counts;
         Ok(())
     }
 
@@ -107,16 +111,49 @@ impl SpatialSimulation {
         self.sampler.as_ref()
     }
 
-    /// Puts back a saved sampled-law state (an FMU state being restored): refused unless the
-    /// parameters have a sampled law and the state is valid.
-    pub fn restore_sampler(&mut self, saved: Sampler) -> Result<(), ModelError> {
-        saved.check()?;
-        if self.sampler.is_none() {
+    /// The sampled laws' counters since the start.
+    pub fn counts(&self) -> Counts {
+        self.counts
+    }
+
+    /// Puts back a saved sampled-law state and the counters (an FMU state being restored):
+    /// refused unless a saved sampler comes with parameters that sample (and none without), the
+    /// sampler is finite and the counts are consistent (no more limited updates than updates,
+    /// no MPC fallback).
+    pub fn restore_sampler(
+        &mut self,
+        saved: Option<Sampler>,
+        counts: Counts,
+    ) -> Result<(), ModelError> {
+        if counts.saturated > counts.updates
+            || counts.guarded > counts.updates
+            || counts.fallbacks != 0
+        {
             return Err(ModelError::Control {
-                reason: "a saved sampled-law state, but ctrl.law is not sampled".into(),
+                reason: format!("saved 3-D control counters are not consistent: {counts:?}"),
             });
         }
-        self.sampler = Some(saved);
+        let p = self.model.params();
+        match (saved, self.sampler.is_some()) {
+            (Some(s), true) => {
+                s.check()?;
+                self.sampler = Some(s);
+            }
+            (None, false) => {}
+            (saved, samples) => {
+                return Err(ModelError::Control {
+                    reason: format!(
+                        "a saved state {} a sampled law's, but ctrl.law = {} with \
+                         ctrl.craneInternal = {} {} sample",
+                        if saved.is_some() { "has" } else { "lacks" },
+                        p.control.law.name(),
+                        p.control.crane_internal,
+                        if samples { "does" } else { "does not" },
+                    ),
+                })
+            }
+        }
+        self.counts = counts;
         Ok(())
     }
 
@@ -218,7 +255,7 @@ impl SpatialSimulation {
                     saturated: s.sample.limited.saturated,
                     guarded: s.sample.limited.guarded,
                     stroke_use: s.sample.stroke_use,
-                    counts: s.counts,
+                    counts: self.counts,
                     iterations: 0,
                 },
                 (None, Some(c)) => ControlReport {
@@ -229,9 +266,13 @@ impl SpatialSimulation {
                     stroke_use: m
                         .limits()
                         .stroke_use_2d([y[ix::XC], y[ix::YC]], [y[8 + ix::XC], y[8 + ix::YC]]),
+                    counts: self.counts,
                     ..ControlReport::default()
                 },
-                (None, None) => ControlReport::default(),
+                (None, None) => ControlReport {
+                    counts: self.counts,
+                    ..ControlReport::default()
+                },
             },
             stats: self.stats,
             lateral: Lateral {
@@ -321,7 +362,12 @@ impl SpatialSimulation {
         let mut clock = self.clock;
         let mut stats = self.stats;
         let mut sampler = self.sampler;
+        let mut counts = self.counts;
         let period = self.model.params().control.period;
+        // The work cap counts every piece integrated: a sampled law's instants inside the fixed
+        // steps add pieces (at ctrl.period = 1e-4 s a hundred per 10 ms step).
+        let cap = self.model.params().solver.max_steps;
+        let mut pieces = 0u64;
         for _ in 0..n {
             let t0 = clock.now();
             // An instant closer to a step's ends than this is taken at the end: the clock's
@@ -333,12 +379,16 @@ impl SpatialSimulation {
             while done < hs {
                 let t = t0 + done;
                 if let Some(s) = sampler.as_mut().filter(|s| s.is_due(t, period, slack)) {
-                    s.update(&self.model, &y)?;
+                    s.update(&self.model, &y, &mut counts)?;
                 }
                 let end = sampler
                     .map(|s| s.next_instant(period) - t0)
                     .filter(|&ts| ts < hs - slack && ts - done > slack)
                     .unwrap_or(hs);
+                pieces += 1;
+                if pieces > cap {
+                    return Err(ModelError::WorkCap { h, cap });
+                }
                 y = self.step(t, &y, end - done, Self::held(&sampler))?;
                 done = end;
             }
@@ -352,12 +402,13 @@ impl SpatialSimulation {
             .as_mut()
             .filter(|s| s.is_due(t1, period, 1e-13 * t1.abs().max(1.0)))
         {
-            s.update(&self.model, &y)?;
+            s.update(&self.model, &y, &mut counts)?;
         }
         self.y = y;
         self.clock = clock;
         self.stats = stats;
         self.sampler = sampler;
+        self.counts = counts;
         Ok(())
     }
 
