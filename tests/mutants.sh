@@ -94,6 +94,10 @@ if [ -n "${MUTANTS_TEST_PACKAGE:-}" ]; then
   [ -n "${MUTANTS_TIMEOUT:-}" ] || timeout_args=(--timeout 300)
 fi
 
+# MUTANTS_ARGS as the shell would split it, quotes included (a regex in quotes stays one word and
+# is not globbed): the developer's own command line, so eval is what it means.
+eval "extra_args=(${MUTANTS_ARGS:-})"
+
 mkdir -p target/mutants
 echo "== cargo mutants over ${files[*]} (tests: ${MUTANTS_TESTS:-lib} of ${MUTANTS_TEST_PACKAGE:-its own package}, jobs: ${MUTANTS_JOBS:-2})"
 # Each run builds the dependencies once in its scratch copy (about 4 min on 2 cores): copying
@@ -103,7 +107,7 @@ status=0
 # Exit 2 means some mutants were missed, 3 timeouts: the table below says which; other codes
 # (a failing baseline, a usage error) stop the script.
 "$TOOL" mutants "${file_args[@]}" --profile dev --jobs "${MUTANTS_JOBS:-2}" \
-  --output target/mutants --no-shuffle "${timeout_args[@]}" "${test_args[@]}" ${MUTANTS_ARGS:-} ||
+  --output target/mutants --no-shuffle "${timeout_args[@]}" "${test_args[@]}" "${extra_args[@]}" ||
   status=$?
 wall=$(($(date +%s) - start))
 case $status in 0 | 2 | 3) ;; *) echo "cargo mutants failed ($status)" >&2; exit "$status" ;; esac

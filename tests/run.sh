@@ -52,8 +52,11 @@ export CRANE_FMU="$PWD/target/fmu/CraneAirship.fmu"
 # runs. In the foreground at the end of the pipeline it cost 2.5 min of the CI machine.
 mkdir -p target/fmu-native
 native_log=target/fmu-native/build.log
-target/debug/crane-package --native target/fmu-native/CraneAirship.fmu >"$native_log" 2>&1 &
+# setsid: its own process group (cargo and its rustc jobs with it), so that a stage failing below
+# stops the whole build instead of leaving it running.
+setsid target/debug/crane-package --native target/fmu-native/CraneAirship.fmu >"$native_log" 2>&1 &
 native_pid=$!
+trap 'kill -- -"$native_pid" 2>/dev/null || true' EXIT
 
 stage "the FMU binary under valgrind: 1000 instance cycles, Model Exchange, FMI 3.0, 100 s run, stale handles"
 bash tests/native/valgrind.sh --stale-handles

@@ -349,12 +349,13 @@ fn directional_derivative_takes_outputs_and_derivatives_of_states_and_inputs() {
         .find(|v| v.causality == model_description::Causality::CalculatedParameter)
         .expect("a calculated parameter")
         .name;
-    // Initialisation mode: a calculated parameter is an initial unknown the layer lets through.
-    match derivative(&mut c, inertia, "in.Fgust", 1.0) {
-        Ok(d) => assert!(d.is_finite()),
-        Err(Failure::Refused(m)) => assert!(!m.contains("is not an output"), "{m}"),
-        Err(e) => panic!("{e:?}"),
-    }
+    // Initialisation mode: a calculated parameter is an initial unknown the layer lets through
+    // to the model, which says a parameter has no derivative here (the crane's own reason).
+    let e = refused(derivative(&mut c, inertia, "in.Fgust", 1.0));
+    assert!(
+        e.contains(&format!("no directional derivative of {inertia}")) && e.contains("parameter"),
+        "{e}"
+    );
     let e = refused(derivative(&mut c, "load.m", "in.Fgust", 1.0));
     assert!(
         e.contains("unknown load.m") && e.contains("or an initial unknown"),

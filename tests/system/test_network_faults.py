@@ -420,7 +420,8 @@ def test_parameter_and_command_retries_through_a_bad_network_converge_and_apply_
           f"COMMAND_LONG, {g['duplicate_commands']} copies refused; proxy {counts}")
     # The network did its worst: the station had to send again (p ~ 4e-4 that 14 exchanges
     # through these losses all get through at the first try). And the bridge saw more PARAM_SETs
-    # than values: at least the repeat above, whatever the network's draw did to the first ones.
+    # than values: the repeat above reached it (its echo could also have been a late copy of an
+    # earlier one, so this is checked, not assumed).
     assert sum(tries.values()) + sum(confirmations) > len(SETS) + steps, (tries, confirmations)
     assert g["messages_in"]["PARAM_SET"] > len(SETS)
 
