@@ -51,7 +51,7 @@ crate::enumeration!(TensionStatus, "TensionStatus", "Outcome of the crane's tens
 
 impl TensionStatus {
     /// Whether the cables carry a valid distribution (ok, or the fallback's after a failed
-    /// closed form).
+    /// closed form): what the bridge's ground-station telemetry reports as tensions.
     pub fn usable(self) -> bool {
         matches!(self, TensionStatus::Ok | TensionStatus::MethodFailed)
     }
@@ -500,5 +500,176 @@ pub fn distribute(
         // must never be reported as one.
         Method::MinimumNorm => decide(Ok(polygon.minimum_norm())),
         Method::Barycentric => decide(Ok(polygon.barycentre())),
+    }
+}
+
+/// The tolerances and tie-breaks of §5, each at its boundary, on matrices whose singular values
+/// and distributions can be written out by hand (the crane's own poses are tested in
+/// fmu/model/tests/cdpm_*.rs).
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// W = [diag(σ) | 0 0]: its singular values are σ and two padding zeros, exactly.
+    fn diagonal(sigma: [f64; 6]) -> WrenchMatrix {
+        let mut w = WrenchMatrix::zeros();
+        for (k, s) in sigma.into_iter().enumerate() {
+            w[(k, k)] = s;
+        }
+        w
+    }
+
+    /// §5 step 1: W is regular when σ6/σ1 ≥ 1e-12, the boundary included; the distribution's
+    /// test and the improved closed form's test of its free columns agree. σ1 = 10 with
+    /// σ6 = 5e-12 is singular (5e-13), though σ6·σ1 or σ6 mod σ1 would pass.
+    #[test]
+    fn the_rank_test_is_sigma6_over_sigma1_at_least_1e_12() {
+        let cases = [
+            ([1.0, 1.0, 1.0, 1.0, 1.0, 1e-12], true),
+            ([1.0, 1.0, 1.0, 1.0, 1.0, 0.999e-12], false),
+            ([10.0, 10.0, 10.0, 10.0, 10.0, 5e-12], false),
+            ([3.0, 1.0, 2.0, 1.0, 1.0, 0.5], true),
+            ([0.0; 6], false),
+        ];
+        for (sigma, regular) in cases {
+            let w = diagonal(sigma);
+            let d = Decomposition::new(&w).unwrap();
+            assert_eq!(d.regular(), regular, "{sigma:?}");
+            let wd = DMatrix::from_fn(6, 8, |r, c| w[(r, c)]);
+            assert_eq!(rank_is_full(&wd), regular, "{sigma:?}");
+        }
+        assert!(
+            !rank_is_full(&DMatrix::from_element(6, 5, 1.0)),
+            "five columns"
+        );
+    }
+
+    /// The statuses whose tensions are a distribution: ok, and the fallback's of a failed
+    /// closed form; not the NaN ones.
+    #[test]
+    fn usable_statuses_are_ok_and_method_failed() {
+        use TensionStatus::*;
+        for (status, usable) in [
+            (Ok, true),
+            (MethodFailed, true),
+            (Infeasible, false),
+            (Singular, false),
+            (InvalidInput, false),
+        ] {
+            assert_eq!(status.usable(), usable, "{status:?}");
+        }
+    }
+
+    /// A tension within BOUND_TOL (1e-6 N) of a limit is within; beyond it, not.
+    #[test]
+    fn within_allows_bound_tol_on_both_sides() {
+        let (lo, hi) = (10.0, 5000.0);
+        assert!(within(&[lo - 0.9e-6, hi + 0.9e-6, lo, hi], lo, hi));
+        assert!(!within(&[hi + 1.1e-6], lo, hi));
+        assert!(!within(&[lo - 1.1e-6], lo, hi));
+    }
+
+    /// A polygon of `g`, `h` rows (the unused ones 0·λ ≤ 1), λ mapped to the first two
+    /// tensions, with its vertices found.
+    fn polygon(rows: &[([f64; 2], f64)]) -> Polygon {
+        let mut n = SMatrix::<f64, 8, 2>::zeros();
+        n[(0, 0)] = 1.0;
+        n[(1, 1)] = 1.0;
+        let mut p = Polygon {
+            t_p: Tensions::zeros(),
+            n,
+            g: [Vector2::zeros(); 16],
+            h: [1.0; 16],
+            vertices: Vec::new(),
+        };
+        for (k, (g, h)) in rows.iter().enumerate() {
+            p.g[k] = Vector2::new(g[0], g[1]);
+            p.h[k] = *h;
+        }
+        p.vertices = p.find_vertices();
+        p
+    }
+
+    /// The square 1 ≤ x ≤ 3, −1 ≤ y ≤ 1 and a fifth constraint x + y ≤ 4 through its corner
+    /// (3, 1): three constraints meet there, and the corner is one vertex, not three. A point
+    /// is inside within 1e-9 (1 + |h|) of each constraint (here 4e-9 for h = 3).
+    #[test]
+    fn vertices_are_found_once_and_inside_has_its_slack() {
+        let p = polygon(&[
+            ([1.0, 0.0], 3.0),
+            ([-1.0, 0.0], -1.0),
+            ([0.0, 1.0], 1.0),
+            ([0.0, -1.0], 1.0),
+            ([1.0, 1.0], 4.0),
+        ]);
+        assert_eq!(p.vertices.len(), 4, "{:?}", p.vertices);
+        for corner in [[1.0, -1.0], [3.0, -1.0], [3.0, 1.0], [1.0, 1.0]] {
+            let c = Vector2::new(corner[0], corner[1]);
+            assert!(p.vertices.iter().any(|v| (v - c).norm() < 1e-12), "{c:?}");
+        }
+        assert!(p.inside(&Vector2::new(3.0 + 3.5e-9, 0.0)));
+        assert!(!p.inside(&Vector2::new(3.0 + 4.5e-9, 0.0)));
+    }
+
+    /// §5.5: the area centroid, and for a degenerate polygon (collinear vertices, area 0) the
+    /// mean of its vertices.
+    #[test]
+    fn the_barycentre_is_the_centroid_or_the_vertex_mean_of_a_degenerate_polygon() {
+        let square = polygon(&[
+            ([1.0, 0.0], 3.0),
+            ([-1.0, 0.0], -1.0),
+            ([0.0, 1.0], 1.0),
+            ([0.0, -1.0], 1.0),
+        ]);
+        let t = square.barycentre();
+        assert!((t[0] - 2.0).abs() < 1e-15 && t[1].abs() < 1e-15, "{t:?}");
+        let mut segment = square;
+        segment.vertices = vec![
+            Vector2::new(1.0, 0.0),
+            Vector2::new(2.0, 0.0),
+            Vector2::new(6.0, 0.0),
+        ];
+        assert_eq!(segment.barycentre()[..2], [3.0, 0.0]);
+    }
+
+    /// The W of [`improved`]: the first six columns the unit vectors, the last two e1 and e2
+    /// again, so that W t = (t1 + t7, t2 + t8, t3, t4, t5, t6): cables 3–6 take w3–w6 alone.
+    fn improved(w_req: [f64; 6]) -> Result<[f64; 8], [f64; 8]> {
+        let mut w = DMatrix::zeros(6, 8);
+        for k in 0..6 {
+            w[(k, k)] = 1.0;
+        }
+        w[(0, 6)] = 1.0;
+        w[(1, 7)] = 1.0;
+        improved_closed_form(&w, &DVector::from_row_slice(&w_req), 10.0, 100.0)
+    }
+
+    /// §5.2: within the bounds the improved closed form is the closed form (t_m = 55 N plus the
+    /// minimum-norm correction: pairs share w1, w2 equally). Otherwise it clamps the cable that
+    /// violates its bound most (the upper one on a tie of sizes, the lowest index among equals)
+    /// and solves again; here the clamped cable alone carried its row, so the rest cannot
+    /// rebalance and the partial distribution is returned.
+    #[test]
+    fn the_improved_closed_form_clamps_the_worst_violation_first() {
+        let t = improved([100.0, 60.0, 20.0, 30.0, 40.0, 50.0]).unwrap();
+        let want = [50.0, 30.0, 20.0, 30.0, 40.0, 50.0, 50.0, 30.0];
+        assert!(
+            t.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{t:?}"
+        );
+        // t3 is 5 N above 100, t4 3 N below 10: t3 is clamped.
+        let e = improved([100.0, 60.0, 105.0, 7.0, 40.0, 50.0]).unwrap_err();
+        assert_eq!((e[2], e[3]), (100.0, 7.0), "{e:?}");
+        // 3 N above and 5 N below: t4.
+        let e = improved([100.0, 60.0, 103.0, 5.0, 40.0, 50.0]).unwrap_err();
+        assert_eq!((e[2], e[3]), (103.0, 10.0), "{e:?}");
+        // 4 N each way: the lower (the upper must violate strictly more).
+        let e = improved([100.0, 60.0, 104.0, 6.0, 40.0, 50.0]).unwrap_err();
+        assert_eq!((e[2], e[3]), (104.0, 10.0), "{e:?}");
+        // Two equal lower violations: the first; two equal upper ones: the first.
+        let e = improved([100.0, 60.0, 50.0, 6.0, 6.0, 50.0]).unwrap_err();
+        assert_eq!((e[3], e[4]), (10.0, 6.0), "{e:?}");
+        let e = improved([100.0, 60.0, 104.0, 50.0, 50.0, 104.0]).unwrap_err();
+        assert_eq!((e[2], e[5]), (100.0, 104.0), "{e:?}");
     }
 }
