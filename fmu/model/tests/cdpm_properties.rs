@@ -412,6 +412,58 @@ fn hard_poses_fail_the_closed_forms_or_are_infeasible_and_get_an_optimal_fallbac
     );
 }
 
+/// A demand the cables cannot carry even at t_max (the cuboid made 20 times heavier, 1800 kg, and
+/// accelerated): the fallback puts cables at t_max, not only at t_min, and is still the box's
+/// least-squares optimum by the exhaustive oracle (1e-9) with its KKT conditions; the poses
+/// above never bind t_max, so the fallback's upper-bound steps were met nowhere else.
+#[test]
+fn a_demand_beyond_t_max_gets_cables_at_t_max_and_the_optimal_fallback() {
+    let g = Geometry::default();
+    let mut seed = 9;
+    let mut at_max = 0;
+    for _ in 0..8 {
+        let p = Vector3::new(
+            3.0 * lcg(&mut seed),
+            2.0 * lcg(&mut seed),
+            2.5 + lcg(&mut seed),
+        );
+        let acc = Vector6::new(
+            3.0 * lcg(&mut seed),
+            3.0 * lcg(&mut seed),
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+        );
+        let k = kinematics(&g, &p, &Vector3::zeros(), &Vector6::zeros(), &acc).unwrap();
+        let w_req = -external_wrench(
+            &g,
+            1800.0,
+            9.81,
+            &k.rotation,
+            &Vector6::zeros(),
+            &acc,
+            &Vector3::zeros(),
+        );
+        let TensionResult::Infeasible { fallback, residual } =
+            distribute(&k.wrench, &w_req, g.t_min, g.t_max, Method::Barycentric)
+        else {
+            panic!("1800 kg must be beyond the cables at {p:?}");
+        };
+        at_max += fallback.iter().filter(|t| **t == g.t_max).count();
+        assert!(fallback.iter().all(|t| *t >= g.t_min && *t <= g.t_max));
+        assert_kkt(&k.wrench, &fallback, &residual, g.t_min, g.t_max);
+        let r = k.wrench * nalgebra::SVector::<f64, 8>::from(fallback) - w_req;
+        let oracle = exhaustive_residual(&k.wrench, &w_req, g.t_min, g.t_max);
+        assert!(
+            (r.norm() - oracle).abs() <= 1e-9 * oracle,
+            "BVLS {} vs exhaustive {oracle}",
+            r.norm()
+        );
+    }
+    assert!(at_max >= 8, "cables at t_max: {at_max}");
+}
+
 /// Near the edge of the feasible set Λ is a thin sliver: the exact methods must still return
 /// tensions within the bounds (a centroid computed from raw coordinates once did not).
 #[test]
