@@ -560,6 +560,26 @@ mod tests {
         }
     }
 
+    /// t_min = t_max is invalid input: not feasible, even for the demand that equal tensions
+    /// meet exactly (W·(50 N, …) with W = [I | I₂]: every tension 50 N); with a 1 N box around
+    /// it, feasible.
+    #[test]
+    fn equal_bounds_are_invalid_even_where_they_would_be_met() {
+        let mut w = WrenchMatrix::zeros();
+        for k in 0..6 {
+            w[(k, k)] = 1.0;
+        }
+        w[(0, 6)] = 1.0;
+        w[(1, 7)] = 1.0;
+        let w_req = w * Tensions::from_element(50.0);
+        assert!(!is_feasible(&w, &w_req, 50.0, 50.0));
+        assert_eq!(
+            distribute(&w, &w_req, 50.0, 50.0, Method::MinimumNorm),
+            TensionResult::InvalidInput
+        );
+        assert!(is_feasible(&w, &w_req, 49.5, 50.5));
+    }
+
     /// A tension within BOUND_TOL (1e-6 N) of a limit is within; beyond it, not.
     #[test]
     fn within_allows_bound_tol_on_both_sides() {
