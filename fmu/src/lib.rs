@@ -1251,6 +1251,17 @@ mod tests {
         );
     }
 
+    /// a's saved payload, and a new instance that has loaded it whole.
+    fn saved_and_loaded(a: &Crane) -> (Vec<u8>, Crane) {
+        let mut bytes = Vec::new();
+        a.save(&mut bytes);
+        let mut b = Crane::instantiate(None).unwrap();
+        let mut r = ByteReader::new(&bytes);
+        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
+        r.finish().unwrap();
+        (bytes, b)
+    }
+
     /// With motion = spatial the state holds the spatial simulation: a restored copy goes on
     /// bit for bit, and a payload whose simulation is not of its motion is refused.
     #[test]
@@ -1263,12 +1274,7 @@ mod tests {
         for _ in 0..2500 {
             a.do_step(0.01).unwrap();
         }
-        let mut bytes = Vec::new();
-        a.save(&mut bytes);
-        let mut b = Crane::instantiate(None).unwrap();
-        let mut r = ByteReader::new(&bytes);
-        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
-        r.finish().unwrap();
+        let (mut bytes, mut b) = saved_and_loaded(&a);
         assert_eq!((b.params, b.inputs), (a.params, a.inputs));
         for _ in 0..100 {
             a.do_step(0.01).unwrap();
@@ -1303,12 +1309,7 @@ mod tests {
         for _ in 0..2502 {
             a.do_step(0.01).unwrap();
         }
-        let mut bytes = Vec::new();
-        a.save(&mut bytes);
-        let mut b = Crane::instantiate(None).unwrap();
-        let mut r = ByteReader::new(&bytes);
-        b.load(Crane::STATE_LAYOUT, &mut r).unwrap();
-        r.finish().unwrap();
+        let (bytes, mut b) = saved_and_loaded(&a);
         let (sa, sb) = (a.spatial.as_ref().unwrap(), b.spatial.as_ref().unwrap());
         assert_eq!(sb.sampler(), sa.sampler());
         let held = sa.sampler().unwrap();

@@ -11,10 +11,12 @@ use std::ptr::{null, null_mut};
 use std::sync::atomic::{AtomicBool, AtomicPtr, Ordering};
 use std::sync::Mutex;
 
+mod common;
+
+use common::vr;
 use crane_fmu::Crane;
 use fmi2::description::model_guid;
 use fmi2::types::*;
-use fmi2::FmuModel;
 use fmi2Status::*;
 use fmi3::types::*;
 
@@ -163,14 +165,6 @@ type VariadicLogger = unsafe extern "C" fn(
     fmi2String,
     ...
 );
-
-fn vr(name: &str) -> u32 {
-    Crane::table()
-        .iter()
-        .find(|v| v.name == name)
-        .unwrap_or_else(|| panic!("{name}"))
-        .value_reference
-}
 
 /// An initialised FMI 2 Co-Simulation instance with its log.
 struct Fmu2 {

@@ -3,6 +3,9 @@
 //! tolerance, and fmi2DoStep's communication point and step size, each at its boundary: what
 //! is refused says why and changes nothing, what is accepted goes on.
 
+mod common;
+
+use common::vr;
 use crane_fmu::Crane;
 use fmi2::description::model_guid;
 use fmi2::instance::{Failure, Instance};
@@ -257,15 +260,6 @@ fn the_log_filter_sends_the_enabled_categories_and_every_failure() {
     assert_eq!(got.len(), 1, "{got:?}");
     assert_eq!((got[0].0, got[0].1.as_str()), (fmi2Error, "logStatusError"));
     assert!(got[0].2.starts_with("fmi2DoStep: "), "{got:?}");
-}
-
-fn vr(name: &str) -> u32 {
-    use fmi2::FmuModel;
-    Crane::table()
-        .iter()
-        .find(|v| v.name == name)
-        .unwrap_or_else(|| panic!("{name}"))
-        .value_reference
 }
 
 fn set_real(c: &mut Instance<Crane>, name: &str, x: f64) -> Result<fmi2Status, Failure> {

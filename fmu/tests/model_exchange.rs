@@ -6,6 +6,9 @@
 use std::ffi::{c_char, c_void, CStr, CString};
 use std::sync::Mutex;
 
+mod common;
+
+use common::vr;
 use crane_fmu::Crane;
 use crane_model::Enumerated;
 use fmi2::description::model_guid;
@@ -86,14 +89,6 @@ impl Drop for Fmu {
         // SAFETY: the instance this test created.
         unsafe { fmi2FreeInstance::<Crane>(self.c) };
     }
-}
-
-fn vr(name: &str) -> u32 {
-    Crane::table()
-        .iter()
-        .find(|v| v.name == name)
-        .unwrap_or_else(|| panic!("{name}"))
-        .value_reference
 }
 
 const NX: usize = 8;
