@@ -680,41 +680,41 @@ impl SpatialModel {
             return None;
         }
         let sw = swing::Swing::of(y);
+        let demand: [f64; 2] = match &self.gains {
+            Some(g) => {
+                let sp = &self.params.spatial;
+                let (set_a, set_c) = ([ctl.xa_d, sp.ya_d], [ctl.xc_d, sp.yc_d]);
+                // Each axis' error in the planar state's order (x_A, x_C, θ, δ and their
+                // rates), with the swing and deflection vectors for θ and δ.
+                std::array::from_fn(|k| {
+                    let e = SVector::<f64, 8>::from([
+                        y[ix::XA + k] - set_a[k],
+                        y[ix::XC + k] - set_c[k],
+                        sw.s[k],
+                        sw.d_h[k],
+                        y[8 + ix::XA + k],
+                        y[8 + ix::XC + k],
+                        sw.s_dot[k],
+                        sw.d_h_dot[k],
+                    ]);
+                    -((if k == 0 { g.x } else { g.y }) * e)[0]
+                })
+            }
+            None => {
+                let set = [ctl.xc_d, self.params.spatial.yc_d];
+                std::array::from_fn(|k| {
+                    (sw.s[k] * ctl.kp_theta
+                        + sw.s_dot[k] * ctl.kv_theta
+                        + sw.d_h[k] * ctl.kp_delta
+                        + sw.d_h_dot[k] * ctl.kv_delta)
+                        * ctl.sign
+                        - (y[ix::XC + k] - set[k]) * ctl.kp_c
+                        - y[8 + ix::XC + k] * ctl.kv_c
+                })
+            }
+        };
         let r = [y[ix::XC], y[ix::YC]];
         let v = [y[8 + ix::XC], y[8 + ix::YC]];
-        if let Some(g) = &self.gains {
-            let sp = &self.params.spatial;
-            let (set_a, set_c) = ([ctl.xa_d, sp.ya_d], [ctl.xc_d, sp.yc_d]);
-            // Each axis' error in the planar state's order (x_A, x_C, θ, δ and their rates),
-            // with the swing and deflection vectors for θ and δ.
-            let demand = std::array::from_fn(|k| {
-                let e = SVector::<f64, 8>::from([
-                    y[ix::XA + k] - set_a[k],
-                    y[ix::XC + k] - set_c[k],
-                    sw.s[k],
-                    sw.d_h[k],
-                    y[8 + ix::XA + k],
-                    y[8 + ix::XC + k],
-                    sw.s_dot[k],
-                    sw.d_h_dot[k],
-                ]);
-                -((if k == 0 { g.x } else { g.y }) * e)[0]
-            });
-            return Some(CraneDemand {
-                demand,
-                limited: self.limits.apply_2d(demand, r, v),
-            });
-        }
-        let set = [ctl.xc_d, self.params.spatial.yc_d];
-        let demand = std::array::from_fn(|k| {
-            (sw.s[k] * ctl.kp_theta
-                + sw.s_dot[k] * ctl.kv_theta
-                + sw.d_h[k] * ctl.kp_delta
-                + sw.d_h_dot[k] * ctl.kv_delta)
-                * ctl.sign
-                - (y[ix::XC + k] - set[k]) * ctl.kp_c
-                - y[8 + ix::XC + k] * ctl.kv_c
-        });
         Some(CraneDemand {
             demand,
             limited: self.limits.apply_2d(demand, r, v),

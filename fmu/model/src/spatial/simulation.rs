@@ -221,7 +221,7 @@ impl SpatialSimulation {
             |idx: [usize; 4]| -> [f64; 8] { std::array::from_fn(|k| y[idx[k % 4] + 8 * (k / 4)]) };
         let acc = |idx: [usize; 4]| -> [f64; 4] { std::array::from_fn(|k| dy[8 + idx[k]]) };
         let l = p.cable_length;
-        let crane = m.crane_demand(y);
+        let (control, demand_y) = self.control_report();
         Ok(Outputs {
             time: t,
             y: pick(planar),
@@ -248,32 +248,7 @@ impl SpatialSimulation {
             hoist_force: f64::NAN,
             hoist_power: f64::NAN,
             crane: Default::default(),
-            control: match (self.sampler, crane) {
-                (Some(s), _) => ControlReport {
-                    active: Some(p.control.law),
-                    demand: s.sample.demand[0],
-                    saturated: s.sample.limited.saturated,
-                    guarded: s.sample.limited.guarded,
-                    stroke_use: s.sample.stroke_use,
-                    counts: self.counts,
-                    iterations: 0,
-                },
-                (None, Some(c)) => ControlReport {
-                    active: Some(Law::Pd),
-                    demand: c.demand[0],
-                    saturated: c.limited.saturated,
-                    guarded: c.limited.guarded,
-                    stroke_use: m
-                        .limits()
-                        .stroke_use_2d([y[ix::XC], y[ix::YC]], [y[8 + ix::XC], y[8 + ix::YC]]),
-                    counts: self.counts,
-                    ..ControlReport::default()
-                },
-                (None, None) => ControlReport {
-                    counts: self.counts,
-                    ..ControlReport::default()
-                },
-            },
+            control,
             stats: self.stats,
             lateral: Lateral {
                 y: pick(lateral),
@@ -285,12 +260,54 @@ impl SpatialSimulation {
                 p_a: momenta[ix::YA],
                 p_c: momenta[ix::YC],
                 swing_peak: self.stats.theta_peak,
-                demand: match (self.sampler, crane) {
-                    (Some(s), _) => s.sample.demand[1],
-                    (None, c) => c.map_or(0.0, |c| c.demand[1]),
-                },
+                demand: demand_y,
             },
         })
+    }
+
+    /// What the crane's law is doing now, and its demand's y component: a sampled law's held
+    /// sample, the PD law's demand and limits at the current state, or nothing but the
+    /// counters when F_C is the input.
+    fn control_report(&self) -> (ControlReport, f64) {
+        let counts = self.counts;
+        if let Some(s) = self.sampler {
+            let x = &s.sample;
+            let report = ControlReport {
+                active: Some(self.model.params().control.law),
+                demand: x.demand[0],
+                saturated: x.limited.saturated,
+                guarded: x.limited.guarded,
+                stroke_use: x.stroke_use,
+                counts,
+                iterations: 0,
+            };
+            return (report, x.demand[1]);
+        }
+        let y = &self.y;
+        match self.model.crane_demand(y) {
+            Some(c) => {
+                let report = ControlReport {
+                    active: Some(Law::Pd),
+                    demand: c.demand[0],
+                    saturated: c.limited.saturated,
+                    guarded: c.limited.guarded,
+                    stroke_use: self
+                        .model
+                        .limits()
+                        .stroke_use_2d([y[ix::XC], y[ix::YC]], [y[8 + ix::XC], y[8 + ix::YC]]),
+                    counts,
+                    ..ControlReport::default()
+                };
+                (report, c.demand[1])
+            }
+            None => (
+                ControlReport {
+                    counts,
+                    ..ControlReport::default()
+                },
+                0.0,
+            ),
+        }
     }
 
     pub fn model(&self) -> &SpatialModel {
@@ -370,9 +387,7 @@ impl SpatialSimulation {
         let mut pieces = 0u64;
         for _ in 0..n {
             let t0 = clock.now();
-            // An instant closer to a step's ends than this is taken at the end: the clock's
-            // rounding, not a piece to integrate.
-            let slack = 1e-13 * t0.abs().max(1.0);
+            let slack = instant_slack(t0);
             let mut done = 0.0;
             // A sampled law's instants cut the step (F_C jumps there): sample, then integrate
             // to the next instant or the step's end.
@@ -400,7 +415,7 @@ impl SpatialSimulation {
         let t1 = clock.now();
         if let Some(s) = sampler
             .as_mut()
-            .filter(|s| s.is_due(t1, period, 1e-13 * t1.abs().max(1.0)))
+            .filter(|s| s.is_due(t1, period, instant_slack(t1)))
         {
             s.update(&self.model, &y, &mut counts)?;
         }
@@ -485,6 +500,12 @@ impl SpatialSimulation {
         }
         Ok(y_new)
     }
+}
+
+/// How close to a control instant a time counts as on it (at t): an instant closer to a step's
+/// ends than this is taken at the end, the clock's rounding, not a piece to integrate.
+fn instant_slack(t: f64) -> f64 {
+    1e-13 * t.abs().max(1.0)
 }
 
 /// α at a state y (docs/spatial.md §5).
